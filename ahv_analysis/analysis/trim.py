@@ -1,0 +1,226 @@
+"""Trim of the flexible AHV at a flight condition.
+
+At given ``V``, ``h``, ``gamma`` the trim makes ``V_dot = gamma_dot = Q_dot = 0`` with
+``Q = 0`` (so ``alpha_dot = 0``) and the elastic states at their static deflection
+``eta_i = N_i / omega_i^2`` (``eta_i_dot = 0``), which is exact because ``Q_dot = 0``
+in eq. (6).  The canard makes ``alpha`` a free choice, so two problems are offered:
+
+* ``alpha`` given: solve ``(Phi, delta_c, delta_e)``;
+* ``delta_c`` given (default ``delta_c = 0``): solve ``(alpha, Phi, delta_e)``.
+
+The three equations are solved by ``scipy.optimize.root`` (``hybr``) on the model's
+one formulation with the FER left unsaturated; the solution is then checked on the
+real, saturated plant.  A trim that does not converge, leaves a residual, or needs an
+FER outside ``[Phi_cool, Phi_choke]`` raises :class:`TrimError`; no silent wrong point
+is ever returned.
+"""
+
+import dataclasses
+import math
+
+import numpy as np
+from scipy.optimize import root
+
+from ahv_analysis.model.atmosphere import MAX_ALTITUDE_FT
+from ahv_analysis.model.dynamics import CHOKE_CONSTANT, INPUTS, STATES, plant_equations
+from ahv_analysis.model.plant import plant_params
+
+__all__ = ["TrimError", "TrimResult", "find_trim"]
+
+RESIDUAL_TOL = 1e-8
+
+
+class TrimError(ValueError):
+    """A trim that cannot be found or is not physical."""
+
+
+@dataclasses.dataclass(frozen=True)
+class TrimResult:
+    """A converged trim point.
+
+    Attributes
+    ----------
+    states : ndarray
+        Plant states in the order of ``STATES`` (ft, ft/s, rad, rad/s).
+    inputs : ndarray
+        Plant inputs ``(Phi_com, delta_c, delta_e, thrust_dist)`` (rad for surfaces).
+    residual : ndarray
+        State derivatives at the trim, ``h_dot`` left out (it is ``V sin gamma``).
+    residual_norm : float
+        Scaled norm of ``residual`` (``V_dot/g``, ``gamma_dot V/g``, rates in rad/s).
+    success : bool
+        Solver status (always True for a returned result).
+    message : str
+        Solver message.
+    nfev : int
+        Number of residual evaluations.
+    signals : dict
+        ``Mach``, ``qbar`` [psf], ``Phi_choke``, ``T``, ``L``, ``D`` at the trim.
+    solved_for : tuple of str
+        The unknowns of the problem that was solved.
+    params : dict
+        Plant parameters used.
+    """
+
+    states: np.ndarray
+    inputs: np.ndarray
+    residual: np.ndarray
+    residual_norm: float
+    success: bool
+    message: str
+    nfev: int
+    signals: dict
+    solved_for: tuple
+    params: dict = dataclasses.field(repr=False)
+
+    def __getattr__(self, name):
+        if name in STATES:
+            return float(self.states[STATES.index(name)])
+        if name in ("Phi", "delta_c", "delta_e"):
+            return float(self.inputs[INPUTS.index("Phi_com" if name == "Phi" else name)])
+        raise AttributeError(name)
+
+    def to_dict(self):
+        """JSON-ready summary with stable keys (degrees only in ``*_deg`` names)."""
+        return {
+            "V": self.V, "h": self.h, "gamma_deg": math.degrees(self.gamma),
+            "alpha_deg": math.degrees(self.alpha), "Phi": self.Phi,
+            "delta_c_deg": math.degrees(self.delta_c),
+            "delta_e_deg": math.degrees(self.delta_e),
+            "eta1": self.eta1, "eta2": self.eta2,
+            "Mach": float(self.signals["Mach"]), "qbar": float(self.signals["qbar"]),
+            "Phi_choke": float(self.signals["Phi_choke"]),
+            "residual_norm": float(self.residual_norm),
+            "solved_for": list(self.solved_for),
+        }
+
+
+def find_trim(V, h, gamma=0.0, *, alpha=None, delta_c=None, params=None,
+              choking="rayleigh", x0=None):
+    """Trim the plant at ``(V, h, gamma)``.
+
+    Parameters
+    ----------
+    V : float
+        Velocity [ft/s], > 0.
+    h : float
+        Altitude [ft], in [0, 282,152].
+    gamma : float, optional
+        Flight-path angle [rad], ``|gamma| < pi/2``.
+    alpha : float, optional
+        Angle of attack [rad] to hold; then ``(Phi, delta_c, delta_e)`` are solved.
+    delta_c : float, optional
+        Canard deflection [rad] to hold; then ``(alpha, Phi, delta_e)`` are solved.
+        Default 0 when ``alpha`` is not given.
+    params : ParameterSet, str, path-like or dict, optional
+        Parameter set, or a plant parameter dictionary (:func:`plant_params`).
+    choking : {"rayleigh"} or float or ChokingTable, optional
+        Choking limit, when ``params`` is not already a plant dictionary.
+    x0 : sequence of 3 float, optional
+        Initial guess of the unknowns (rad for angles).
+
+    Returns
+    -------
+    TrimResult
+
+    Raises
+    ------
+    TrimError
+        Bad flight condition, no convergence, residual above tolerance, or an FER
+        outside ``[Phi_cool, Phi_choke]``.
+    """
+    V, h, gamma = _check_condition(V, h, gamma)
+    if alpha is not None and delta_c is not None:
+        raise TrimError(f"give alpha or delta_c, not both (alpha = {alpha!r}, "
+                        f"delta_c = {delta_c!r}): the trim has three unknowns")
+    c = params if isinstance(params, dict) else plant_params(params, choking=choking)
+    free = dict(c, Phi_cool=-1e9, choke_mode=CHOKE_CONSTANT, choke_const=1e9)
+    g = c["g0"]
+
+    if alpha is not None:
+        alpha = _check_angle(alpha, "alpha", limit=math.radians(30.0))
+        solved_for = ("Phi", "delta_c", "delta_e")
+
+        def unpack(z):
+            return alpha, z[0], z[1], z[2]
+        guess = [0.3, 0.0, 0.2] if x0 is None else list(x0)
+    else:
+        delta_c = 0.0 if delta_c is None else _check_angle(delta_c, "delta_c",
+                                                           limit=math.radians(60.0))
+        solved_for = ("alpha", "Phi", "delta_e")
+
+        def unpack(z):
+            return z[0], z[1], delta_c, z[2]
+        guess = [0.03, 0.3, 0.2] if x0 is None else list(x0)
+
+    def point(z, coeffs):
+        a, phi, dc, de = unpack(z)
+        n1 = coeffs["N1_alpha2"] * a * a + coeffs["N1_alpha"] * a + coeffs["N1_0"]
+        n2 = (coeffs["N2_alpha2"] * a * a + coeffs["N2_alpha"] * a + coeffs["N2_0"]
+              + coeffs["N2_dc"] * dc + coeffs["N2_de"] * de)
+        x = (V, h, gamma, a, 0.0, n1 / coeffs["omega1"] ** 2, 0.0,
+             n2 / coeffs["omega2"] ** 2, 0.0)
+        u = (phi, dc, de, 0.0)
+        return x, u
+
+    def scaled(xdot):
+        return np.array([xdot[0] / g, xdot[2] * V / g, xdot[4]])
+
+    def residual(z):
+        x, u = point(z, free)
+        xdot, _ = plant_equations(0.0, x, u, free)
+        return scaled(xdot)
+
+    sol = root(residual, guess, method="hybr", options={"xtol": 1e-13})
+    if not sol.success or not np.all(np.isfinite(sol.x)):
+        raise TrimError(f"trim did not converge at V = {V} ft/s, h = {h} ft, "
+                        f"gamma = {math.degrees(gamma):.4g} deg ({sol.message})")
+    x, u = point(sol.x, c)
+    xdot, sig = plant_equations(0.0, x, u, c, choke_mode=c["choke_mode"],
+                                choke_const=c["choke_const"],
+                                choke_table=c["choke_table"])
+    phi = u[0]
+    if phi < c["Phi_cool"] or phi > sig["Phi_choke"]:
+        raise TrimError(
+            f"trim at V = {V} ft/s, h = {h} ft needs Phi = {phi:.4f}, outside the FER "
+            f"limits [Phi_cool, Phi_choke] = [{c['Phi_cool']:.4f}, {sig['Phi_choke']:.4f}]")
+    res = np.array([xdot[i] for i in range(len(STATES)) if STATES[i] != "h"], dtype=float)
+    res_norm = float(np.linalg.norm(scaled(xdot)))
+    if not res_norm < RESIDUAL_TOL:
+        raise TrimError(f"trim residual {res_norm:.3e} above {RESIDUAL_TOL:.0e} at "
+                        f"V = {V} ft/s, h = {h} ft")
+    a = x[3]
+    if abs(a) > math.radians(30.0):
+        raise TrimError(f"trim found alpha = {math.degrees(a):.2f} deg, outside the "
+                        "model's validity (|alpha| <= 30 deg)")
+    return TrimResult(
+        states=np.array(x, dtype=float), inputs=np.array(u, dtype=float), residual=res,
+        residual_norm=res_norm, success=True, message=str(sol.message),
+        nfev=int(sol.nfev),
+        signals={k: float(sig[k]) for k in ("Mach", "qbar", "Phi_choke", "T", "L", "D")},
+        solved_for=solved_for, params=c)
+
+
+def _check_condition(V, h, gamma):
+    for label, value in (("V", V), ("h", h), ("gamma", gamma)):
+        if isinstance(value, bool) or not isinstance(value, (int, float, np.floating)) \
+                or not math.isfinite(value):
+            raise TrimError(f"{label} = {value!r} must be a finite number")
+    if not V > 0.0:
+        raise TrimError(f"V = {V!r} ft/s must be > 0")
+    if not 0.0 <= h <= MAX_ALTITUDE_FT:
+        raise TrimError(f"h = {h!r} ft must be in [0, {MAX_ALTITUDE_FT:.0f}] ft "
+                        "(the standard atmosphere's range)")
+    if not abs(gamma) < math.pi / 2:
+        raise TrimError(f"gamma = {gamma!r} rad must satisfy |gamma| < pi/2")
+    return float(V), float(h), float(gamma)
+
+
+def _check_angle(value, label, *, limit):
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.floating)) \
+            or not math.isfinite(value):
+        raise TrimError(f"{label} = {value!r} must be a finite number [rad]")
+    if abs(value) > limit:
+        raise TrimError(f"{label} = {value!r} rad ({math.degrees(value):.1f} deg) is "
+                        f"beyond +/-{math.degrees(limit):.0f} deg")
+    return float(value)

@@ -1,0 +1,1 @@
+"""Subcommands of the ``ahv-analysis`` command line (see ``ahv_analysis.cli``)."""

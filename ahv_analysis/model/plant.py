@@ -1,0 +1,128 @@
+"""The flexible AHV as a python-control ``NonlinearIOSystem``.
+
+Signals of the block (native units):
+
+===========  =====  ==========================================  ==============
+signal       kind   meaning                                     unit
+===========  =====  ==========================================  ==============
+V            state  velocity                                    ft/s
+h            state  altitude                                    ft
+gamma        state  flight-path angle                           rad
+alpha        state  angle of attack                             rad
+Q            state  pitch rate                                  rad/s
+eta1         state  first elastic coordinate                    ft*slug^0.5/ft
+eta1_dot     state  its rate                                    ft*slug^0.5/ft/s
+eta2         state  second elastic coordinate                   ft*slug^0.5/ft
+eta2_dot     state  its rate                                    ft*slug^0.5/ft/s
+Phi_com      input  commanded FER (saturated inside, eq. (13))  -
+delta_c      input  canard deflection                           rad
+delta_e      input  elevator deflection                         rad
+thrust_dist  input  relative thrust disturbance                 -
+(states)     out    the nine states                             as above
+Phi          out    applied FER                                 -
+Phi_choke    out    thermal-choking FER limit                   -
+Mach         out    free-stream Mach number                     -
+qbar         out    dynamic pressure                            lbf/ft^2
+T            out    thrust (disturbance included)               lbf/ft
+L            out    lift                                        lbf/ft
+D            out    drag                                        lbf/ft
+M            out    pitching moment (thrust and aerodynamic)    lbf*ft/ft
+===========  =====  ==========================================  ==============
+
+The block's parameters are the coefficient names of the parameter set (``mass``,
+``CL_alpha``, ...), their time-variation entries (``<name>_tv_amp``, ``_tv_freq``,
+``_tv_phase``), and ``choke_mode``, ``choke_const``, ``choke_table``.  Controller blocks
+use prefixed names, so the merge done by ``control.interconnect`` never mixes them.
+"""
+
+import numbers
+
+import control as ct
+import numpy as np
+
+from ahv_analysis.model.dynamics import (
+    CHOKE_CONSTANT, CHOKE_RAYLEIGH, CHOKE_TABLE, INPUTS, OUTPUTS, STATES,
+    plant_equations)
+from ahv_analysis.model.parameters import ParameterSet, load_parameters
+from ahv_analysis.model.propulsion import ChokingTable
+
+__all__ = ["ahv_plant", "plant_params", "plant_rhs", "plant_output"]
+
+
+def plant_params(params=None, *, choking="rayleigh"):
+    """Parameter dictionary of the plant block.
+
+    Parameters
+    ----------
+    params : ParameterSet, str, path-like or None
+        A parameter set, or a name or file for :func:`load_parameters` (default set
+        when ``None``).
+    choking : {"rayleigh"} or float or ChokingTable, optional
+        The thermal-choking limit: the assumed Rayleigh / oblique-shock model, a
+        constant FER, or a user table ``Phi_choke(M, alpha)``.
+    """
+    pset = _as_parameter_set(params)
+    out = pset.to_params()
+    if isinstance(choking, str):
+        if choking != "rayleigh":
+            raise ValueError(f"choking = {choking!r}: use 'rayleigh', a number or a "
+                             "ChokingTable")
+        out.update(choke_mode=CHOKE_RAYLEIGH, choke_const=0.0, choke_table=None)
+    elif isinstance(choking, ChokingTable):
+        out.update(choke_mode=CHOKE_TABLE, choke_const=0.0, choke_table=choking)
+    elif isinstance(choking, numbers.Real) and not isinstance(choking, bool):
+        if not (np.isfinite(choking) and choking > out["Phi_cool"]):
+            raise ValueError(f"choking = {choking!r}: a constant limit must be finite "
+                             f"and above Phi_cool = {out['Phi_cool']}")
+        out.update(choke_mode=CHOKE_CONSTANT, choke_const=float(choking), choke_table=None)
+    else:
+        raise TypeError(f"choking must be 'rayleigh', a number or a ChokingTable, "
+                        f"got {type(choking).__name__}")
+    return out
+
+
+def plant_rhs(t, x, u, params):
+    """State derivative of the plant block, ``f(t, x, u, params)``."""
+    xdot, _ = plant_equations(t, x, u, params, choke_mode=params["choke_mode"],
+                              choke_const=params["choke_const"],
+                              choke_table=params["choke_table"])
+    return np.array(xdot, dtype=float)
+
+
+def plant_output(t, x, u, params):
+    """Outputs of the plant block (:data:`OUTPUTS`), ``g(t, x, u, params)``."""
+    _, sig = plant_equations(t, x, u, params, choke_mode=params["choke_mode"],
+                             choke_const=params["choke_const"],
+                             choke_table=params["choke_table"])
+    return np.concatenate([np.asarray(x, dtype=float),
+                           [sig[k] for k in OUTPUTS[len(STATES):]]])
+
+
+def ahv_plant(params=None, *, choking="rayleigh", name="plant"):
+    """Build the flexible AHV plant block.
+
+    Parameters
+    ----------
+    params : ParameterSet, str, path-like or None
+        Parameter set (default ``an2020-substitute``).
+    choking : {"rayleigh"} or float or ChokingTable, optional
+        Thermal-choking limit (see :func:`plant_params`).
+    name : str, optional
+        System name.
+
+    Returns
+    -------
+    control.NonlinearIOSystem
+        Inputs :data:`INPUTS`, states :data:`STATES`, outputs :data:`OUTPUTS`.
+    """
+    return ct.nlsys(plant_rhs, plant_output, inputs=list(INPUTS), outputs=list(OUTPUTS),
+                    states=list(STATES), params=plant_params(params, choking=choking),
+                    name=name)
+
+
+def _as_parameter_set(params):
+    if params is None:
+        return load_parameters()
+    if isinstance(params, ParameterSet):
+        return params
+    return load_parameters(params)

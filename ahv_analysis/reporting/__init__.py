@@ -1,0 +1,1 @@
+"""ahv_analysis subpackage."""
