@@ -50,6 +50,10 @@ class NumericOps:
         return a if cond else b
 
     @staticmethod
+    def abs(x):
+        return abs(x)
+
+    @staticmethod
     def lt(a, b):
         return a < b
 
@@ -58,8 +62,20 @@ class NumericOps:
         return a > b
 
     @staticmethod
+    def le(a, b):
+        return a <= b
+
+    @staticmethod
+    def ge(a, b):
+        return a >= b
+
+    @staticmethod
     def and_(*conds):
         return all(conds)
+
+    @staticmethod
+    def or_(*conds):
+        return any(conds)
 
 
 class SymbolicOps:
@@ -87,6 +103,8 @@ class SymbolicOps:
     def where(cond, a, b):
         return sp.Piecewise((a, cond), (b, True))
 
+    abs = staticmethod(sp.Abs)
+
     @staticmethod
     def lt(a, b):
         return sp.Lt(a, b)
@@ -96,8 +114,20 @@ class SymbolicOps:
         return sp.Gt(a, b)
 
     @staticmethod
+    def le(a, b):
+        return sp.Le(a, b)
+
+    @staticmethod
+    def ge(a, b):
+        return sp.Ge(a, b)
+
+    @staticmethod
     def and_(*conds):
         return sp.And(*conds)
+
+    @staticmethod
+    def or_(*conds):
+        return sp.Or(*conds)
 
 
 NUMERIC = NumericOps()

@@ -50,6 +50,7 @@ __all__ = [
     "aero_coefficients",
     "aerodynamics",
     "generalized_forces",
+    "flight_condition",
     "plant_equations",
 ]
 
@@ -122,8 +123,35 @@ def generalized_forces(alpha, delta_c, delta_e, c):
     return n1, n2
 
 
+def flight_condition(t, x, c, ops=NUMERIC, *, choke_mode=CHOKE_RAYLEIGH,
+                     choke_const=None, choke_table=None):
+    """The part of the model that depends on time and state only.
+
+    Returns a dict with ``rho`` [slug/ft^3], ``qbar`` [psf], ``temperature`` [K],
+    ``Mach``, ``Phi_choke`` and ``coefficients`` (the aerodynamic coefficients at
+    ``t``).  :func:`plant_equations` computes it unless it is handed one for the same
+    ``(t, x)``, which lets a caller that evaluates the plant several times per state
+    (the python-control interconnection does) compute it once.
+    """
+    V, h, alpha = x[0], x[1], x[3]
+    rho = density(h, c, ops)
+    temp = temperature(h, ops)
+    mach = V / speed_of_sound(h, ops)
+    if choke_mode == CHOKE_RAYLEIGH:
+        phi_choke = choking_fer(mach, alpha, temp, c, ops)
+    elif choke_mode == CHOKE_CONSTANT:
+        phi_choke = choke_const
+    elif choke_mode == CHOKE_TABLE:
+        phi_choke = choke_table(mach, alpha)
+    else:
+        raise ValueError(f"choke_mode = {choke_mode!r} is not one of 0 (Rayleigh), "
+                         "1 (constant), 2 (table)")
+    return {"rho": rho, "qbar": 0.5 * rho * V * V, "temperature": temp, "Mach": mach,
+            "Phi_choke": phi_choke, "coefficients": aero_coefficients(t, c, ops)}
+
+
 def plant_equations(t, x, u, c, ops=NUMERIC, *, choke_mode=CHOKE_RAYLEIGH,
-                    choke_const=None, choke_table=None):
+                    choke_const=None, choke_table=None, condition=None):
     """State derivatives and named signals of the flexible AHV, eqs. (1)-(13).
 
     Parameters
@@ -138,6 +166,8 @@ def plant_equations(t, x, u, c, ops=NUMERIC, *, choke_mode=CHOKE_RAYLEIGH,
         Coefficients (:meth:`ParameterSet.to_params`).
     ops : namespace, optional
         :data:`ahv_analysis.ops.NUMERIC` or :data:`~ahv_analysis.ops.SYMBOLIC`.
+    condition : dict, optional
+        :func:`flight_condition` of the same ``(t, x)``, if already computed.
     choke_mode : int, optional
         :data:`CHOKE_RAYLEIGH` (model of ``AHV-MODEL.md``), :data:`CHOKE_CONSTANT`
         (``choke_const``) or :data:`CHOKE_TABLE` (``choke_table(M, alpha)``, numeric
@@ -154,22 +184,14 @@ def plant_equations(t, x, u, c, ops=NUMERIC, *, choke_mode=CHOKE_RAYLEIGH,
     V, h, gamma, alpha, Q, eta1, eta1_dot, eta2, eta2_dot = x
     Phi_com, delta_c, delta_e, thrust_dist = u
 
-    rho = density(h, c, ops)
-    qbar = 0.5 * rho * V * V
-    temp = temperature(h, ops)
-    mach = V / speed_of_sound(h, ops)
-    if choke_mode == CHOKE_RAYLEIGH:
-        phi_choke = choking_fer(mach, alpha, temp, c, ops)
-    elif choke_mode == CHOKE_CONSTANT:
-        phi_choke = choke_const
-    elif choke_mode == CHOKE_TABLE:
-        phi_choke = choke_table(mach, alpha)
-    else:
-        raise ValueError(f"choke_mode = {choke_mode!r} is not one of 0 (Rayleigh), "
-                         "1 (constant), 2 (table)")
+    if condition is None:
+        condition = flight_condition(t, x, c, ops, choke_mode=choke_mode,
+                                     choke_const=choke_const, choke_table=choke_table)
+    rho, qbar, mach = condition["rho"], condition["qbar"], condition["Mach"]
+    phi_choke = condition["Phi_choke"]
     phi = fer_saturation(Phi_com, c["Phi_cool"], phi_choke, ops)
 
-    k = aero_coefficients(t, c, ops)
+    k = condition["coefficients"]
     thrust_force = thrust(alpha, phi, qbar, c, ops) * (1.0 + thrust_dist)
     lift, drag, moment_aero = aerodynamics(alpha, delta_c, delta_e, qbar, k, c)
     moment = c["zT"] * thrust_force + moment_aero

@@ -42,7 +42,7 @@ import numpy as np
 
 from ahv_analysis.model.dynamics import (
     CHOKE_CONSTANT, CHOKE_RAYLEIGH, CHOKE_TABLE, INPUTS, OUTPUTS, STATES,
-    plant_equations)
+    flight_condition, plant_equations)
 from ahv_analysis.model.parameters import ParameterSet, load_parameters
 from ahv_analysis.model.propulsion import ChokingTable
 
@@ -81,24 +81,46 @@ def plant_params(params=None, *, choking="rayleigh"):
     return out
 
 
-def plant_rhs(t, x, u, params):
+def plant_rhs(t, x, u, params, *, condition=None):
     """State derivative of the plant block, ``f(t, x, u, params)``."""
     xdot, _ = plant_equations(t, x, u, params, choke_mode=params["choke_mode"],
                               choke_const=params["choke_const"],
-                              choke_table=params["choke_table"])
+                              choke_table=params["choke_table"], condition=condition)
     return np.array(xdot, dtype=float)
 
 
-def plant_output(t, x, u, params):
+def plant_output(t, x, u, params, *, condition=None):
     """Outputs of the plant block (:data:`OUTPUTS`), ``g(t, x, u, params)``."""
     _, sig = plant_equations(t, x, u, params, choke_mode=params["choke_mode"],
                              choke_const=params["choke_const"],
-                             choke_table=params["choke_table"])
+                             choke_table=params["choke_table"], condition=condition)
     return np.concatenate([np.asarray(x, dtype=float),
                            [sig[k] for k in OUTPUTS[len(STATES):]]])
 
 
-def ahv_plant(params=None, *, choking="rayleigh", name="plant"):
+class _ConditionCache:
+    """Remembers the last :func:`flight_condition` by ``(t, x, params)`` identity.
+
+    python-control evaluates the plant's output function several times per
+    right-hand side with the same state while the interconnection's signals settle;
+    the state-only part (atmosphere, choking limit, coefficients) is computed once.
+    """
+
+    def __init__(self):
+        self.key = None
+        self.value = None
+
+    def __call__(self, t, x, params):
+        key = (float(t), np.asarray(x, dtype=float).tobytes(), id(params))
+        if key != self.key:
+            self.value = flight_condition(t, x, params, choke_mode=params["choke_mode"],
+                                          choke_const=params["choke_const"],
+                                          choke_table=params["choke_table"])
+            self.key = key
+        return self.value
+
+
+def ahv_plant(params=None, *, choking="rayleigh", name="plant", observer=None):
     """Build the flexible AHV plant block.
 
     Parameters
@@ -109,13 +131,26 @@ def ahv_plant(params=None, *, choking="rayleigh", name="plant"):
         Thermal-choking limit (see :func:`plant_params`).
     name : str, optional
         System name.
+    observer : callable, optional
+        Called as ``observer(t)`` at every right-hand-side evaluation (progress bars,
+        evaluation counts); it must not change anything.
 
     Returns
     -------
     control.NonlinearIOSystem
         Inputs :data:`INPUTS`, states :data:`STATES`, outputs :data:`OUTPUTS`.
     """
-    return ct.nlsys(plant_rhs, plant_output, inputs=list(INPUTS), outputs=list(OUTPUTS),
+    cache = _ConditionCache()
+
+    def update(t, x, u, params):
+        if observer is not None:
+            observer(t)
+        return plant_rhs(t, x, u, params, condition=cache(t, x, params))
+
+    def output(t, x, u, params):
+        return plant_output(t, x, u, params, condition=cache(t, x, params))
+
+    return ct.nlsys(update, output, inputs=list(INPUTS), outputs=list(OUTPUTS),
                     states=list(STATES), params=plant_params(params, choking=choking),
                     name=name)
 

@@ -1,0 +1,114 @@
+"""``ahv-analysis reproduce``: the paper's simulation study (Sect. 4, Figs. 2-9)."""
+
+import dataclasses
+import json
+import sys
+
+from ahv_analysis.simulation.scenario import Scenario, load_scenario, paper_scenario
+
+__all__ = ["add_arguments", "run", "scenario_from_args", "add_scenario_arguments"]
+
+
+def add_scenario_arguments(parser):
+    """Flags shared by the commands that run the paper's scenario."""
+    parser.add_argument("--scenario", metavar="FILE",
+                        help="TOML or JSON file of scenario fields (others default)")
+    parser.add_argument("--params", metavar="NAME|FILE",
+                        help="parameter set name or TOML file (default an2020-substitute)")
+    parser.add_argument("--duration", type=float, metavar="S",
+                        help="simulated time [s] (default 250)")
+    parser.add_argument("--seed", type=int, help="seed of the coefficient draw (default 2020)")
+    parser.add_argument("--nominal", action="store_true",
+                        help="no coefficient uncertainty (nominal plant)")
+    parser.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
+                        help="override any scenario field, e.g. --set k_Q=30 (repeatable)")
+
+
+def scenario_from_args(args):
+    """The scenario the flags describe (file, then --set, then the named flags)."""
+    base = load_scenario(args.scenario) if args.scenario else paper_scenario()
+    changes = {}
+    fields = {f.name: f for f in dataclasses.fields(Scenario)}
+    for item in args.set:
+        if "=" not in item:
+            raise ValueError(f"--set {item!r}: expected FIELD=VALUE")
+        key, text = item.split("=", 1)
+        key = key.strip()
+        if key not in fields:
+            raise ValueError(f"--set {key!r}: unknown scenario field; known: "
+                             f"{', '.join(fields)}")
+        changes[key] = _parse_value(text.strip(), getattr(base, key), key)
+    if args.params is not None:
+        changes["params"] = args.params
+    if args.duration is not None:
+        changes["duration"] = args.duration
+        changes["n_points"] = max(2, int(round(args.duration * 10)) + 1)
+    if args.seed is not None:
+        changes["seed"] = args.seed
+    if args.nominal:
+        changes["nominal"] = True
+    return base.replace(**changes) if changes else base
+
+
+def add_arguments(parser):
+    parser.add_argument("--out", default="out/reproduce", metavar="DIR",
+                        help="output folder (default out/reproduce)")
+    add_scenario_arguments(parser)
+    parser.add_argument("--parquet", action="store_true",
+                        help="also write the time series as Parquet")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    parser.add_argument("--json", action="store_true", help="print summary.json")
+
+
+def run(args):
+    from ahv_analysis.controllers.closedloop import build_closed_loop, simulate
+    from ahv_analysis.reporting.report import write_run
+
+    scenario = scenario_from_args(args)
+    closed_loop = build_closed_loop(scenario, progress=not args.no_progress)
+    result = simulate(closed_loop)
+    summary = write_run(result, args.out,
+                        formats=("csv", "parquet") if args.parquet else ("csv",))
+    if args.json:
+        print(json.dumps(summary, indent=2, default=str))
+    else:
+        _print_human(summary, args.out)
+    return 0 if result.completed else 1
+
+
+def _print_human(summary, out):
+    keys = ("t_precision_V_s", "final_abs_eV_ftps", "max_ratio_eV_betaV",
+            "max_ratio_egamma_betagamma", "max_ratio_ealpha_betaalpha",
+            "max_ratio_eQ_betaQ", "alpha_band_margin_deg", "fer_saturated",
+            "fer_saturation_end_s", "final_V_error_ftps", "final_h_error_ft",
+            "max_abs_delta_c_deg", "max_abs_delta_e_deg", "surface_limit_exceeded",
+            "all_bounds_held", "wall_time_s")
+    for key in keys:
+        value = summary.get(key)
+        text = f"{value:.6g}" if isinstance(value, float) else str(value)
+        print(f"{key:28s} {text}")
+    if summary.get("diagnostic"):
+        print(f"stopped early: {summary['diagnostic']['message']}", file=sys.stderr)
+    print(f"figures, time series, summary.json and index.html in {out}")
+
+
+def _parse_value(text, current, key):
+    if isinstance(current, bool):
+        if text.lower() in ("1", "true", "yes", "on"):
+            return True
+        if text.lower() in ("0", "false", "no", "off"):
+            return False
+        raise ValueError(f"--set {key}={text!r}: expected true or false")
+    if isinstance(current, int):
+        try:
+            return int(text)
+        except ValueError:
+            raise ValueError(f"--set {key}={text!r}: expected an integer") from None
+    if isinstance(current, float) or current is None:
+        if current is None and text.lower() == "none":
+            return None
+        try:
+            return float(text)
+        except ValueError:
+            raise ValueError(f"--set {key}={text!r}: expected a number") from None
+    return text

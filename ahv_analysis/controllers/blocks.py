@@ -1,0 +1,229 @@
+"""Reference and control blocks as named python-control ``NonlinearIOSystem`` objects.
+
+Each factory wraps one law of :mod:`ahv_analysis.controllers.laws` (the one
+formulation).  Signals are in native units (ft, ft/s, rad, rad/s); parameter names
+carry the block's prefix so that ``control.interconnect`` can merge them safely.
+
+=====================  ===================================  ==============================
+block (default name)   inputs                               outputs
+=====================  ===================================  ==============================
+``vfilter``            --                                   V_des, V_des_dot
+``hfilter``            --                                   h_ref, h_ref_dot
+``fpa_governor``       h, V, h_ref, h_ref_dot               gamma_ref
+``vgovernor``          V_des, Phi_com, Phi, thetaphi_psi    V_ref, V_adj
+``velocity``           V, V_ref, V_des_dot, V_adj, gamma,   Phi_com, thetaphi_psi, e_V,
+                       alpha, delta_c, delta_e, qbar, Phi   beta_V, e_V_nor, theta_hat
+``altitude``           gamma, gamma_ref, alpha, Q           delta_c, delta_e, errors,
+                                                            bounds, band (see below)
+``disturbance``        --                                   thrust_dist
+=====================  ===================================  ==============================
+
+``control.interconnect`` resolves the static signals by evaluating every block's
+output function repeatedly, the first time with all inputs zero.  A velocity
+``V <= 0`` or a dynamic pressure ``qbar <= 0`` can only come from that first,
+unresolved pass, so the FPA governor and the velocity law return zeros for it instead
+of dividing by zero; every later pass sees the real signals.
+"""
+
+import control as ct
+import numpy as np
+
+from ahv_analysis.controllers import laws
+
+__all__ = [
+    "command_filter",
+    "fpa_governor",
+    "velocity_governor",
+    "velocity_controller",
+    "altitude_controller",
+    "disturbance_source",
+    "ALTITUDE_OUTPUTS",
+    "VELOCITY_OUTPUTS",
+    "VELOCITY_INPUTS",
+    "VELOCITY_STATES",
+]
+
+VELOCITY_INPUTS = ("V", "V_ref", "V_des_dot", "V_adj", "gamma", "alpha", "delta_c",
+                   "delta_e", "qbar", "Phi")
+VELOCITY_STATES = ("theta_hat",) + laws.THETA_PHI_STATES
+VELOCITY_OUTPUTS = ("Phi_com", "thetaphi_psi", "e_V", "beta_V", "e_V_nor", "theta_hat")
+ALTITUDE_OUTPUTS = (
+    "delta_c", "delta_e", "e_gamma", "e_gamma_nor", "e_alpha", "e_alpha_nor", "e_Q",
+    "e_Q_nor", "beta_gamma", "beta_alpha", "beta_Q", "v_alpha", "v_Q", "alpha_nom",
+    "alpha_lo", "alpha_hi",
+)
+
+
+def command_filter(signal, *, command, initial, zeta, omega_n, prefix, name):
+    """Second-order command filter giving ``<signal>`` and ``<signal>_dot``.
+
+    Parameters
+    ----------
+    signal : str
+        Output name (``"V_des"`` or ``"h_ref"``).
+    command : float
+        Step command [unit of the signal].
+    initial : float
+        Initial value of the filter state (stored in ``<prefix>initial``; the
+        simulation's initial state sets it).
+    zeta : float
+        Damping ratio [-], > 0.
+    omega_n : float
+        Natural frequency [rad/s], > 0.
+    prefix : str
+        Parameter prefix (``"vfilt_"``, ``"hfilt_"``).
+    name : str
+        Block name.
+    """
+    _positive(zeta, f"{prefix}zeta")
+    _positive(omega_n, f"{prefix}omega_n")
+
+    def update(t, x, u, p):
+        return np.array(laws.command_filter_rates(x[0], x[1], p[f"{prefix}cmd"],
+                                                  p[f"{prefix}zeta"], p[f"{prefix}wn"]))
+
+    def output(t, x, u, p):
+        return np.array([x[0], x[1]])
+
+    return ct.nlsys(update, output, inputs=[], states=[signal, f"{signal}_dot"],
+                    outputs=[signal, f"{signal}_dot"], name=name,
+                    params={f"{prefix}cmd": float(command), f"{prefix}zeta": float(zeta),
+                            f"{prefix}wn": float(omega_n),
+                            f"{prefix}initial": float(initial)})
+
+
+def fpa_governor(*, k_h, name="fpa_governor"):
+    """FPA reference governor (15): ``gamma_ref`` from ``h, V, h_ref, h_ref_dot``.
+
+    Parameters
+    ----------
+    k_h : float
+        Altitude gain [1/s], > 0 (parameter ``fpag_k_h``).
+    """
+    _positive(k_h, "k_h")
+
+    def output(t, x, u, p):
+        h, V, h_ref, h_ref_dot = u
+        if not V > 0.0:  # unresolved first pass of the interconnection
+            return np.zeros(1)
+        return np.array([laws.fpa_reference(h, h_ref, h_ref_dot, V, p["fpag_k_h"])])
+
+    return ct.nlsys(None, output, inputs=["h", "V", "h_ref", "h_ref_dot"],
+                    outputs=["gamma_ref"], name=name,
+                    params={"fpag_k_h": float(k_h)})
+
+
+def velocity_governor(*, k_V, name="vgovernor"):
+    """Velocity reference governor (14) with its state ``V_adj`` (``V_adj(0) = 0``).
+
+    Parameters
+    ----------
+    k_V : float
+        Governor gain [1/s], > 0 (parameter ``vgov_k_V``).
+    """
+    _positive(k_V, "k_V")
+
+    def update(t, x, u, p):
+        _, Phi_com, Phi, thetaphi_psi = u
+        return np.array([laws.velocity_governor_rate(x[0], Phi_com, Phi, thetaphi_psi,
+                                                     p["vgov_k_V"])])
+
+    def output(t, x, u, p):
+        return np.array([u[0] + x[0], x[0]])
+
+    return ct.nlsys(update, output, inputs=["V_des", "Phi_com", "Phi", "thetaphi_psi"],
+                    outputs=["V_ref", "V_adj"], states=["V_adj"], name=name,
+                    params={"vgov_k_V": float(k_V)})
+
+
+def velocity_controller(params, *, name="velocity"):
+    """Adaptive FER law (29) with the update laws (30), (31) and projection.
+
+    Parameters
+    ----------
+    params : mapping
+        The ``vel_*`` parameters: ``vel_k_V`` [1/s]; bound ``vel_w0``, ``vel_winf``
+        [ft/s], ``vel_tau`` [1/s]; ``vel_rho1``, ``vel_rho2``, ``vel_kappa1``,
+        ``vel_kappa2``, ``vel_eps``, ``vel_c``; model knowledge ``vel_mass``
+        [slug/ft], ``vel_S`` [ft^2/ft], ``vel_g`` [ft/s^2]; projection box
+        ``vel_box_lo_i``, ``vel_box_hi_i`` (i = 0..3 in the order of ``Theta_Phi``).
+        Build them with :func:`ahv_analysis.simulation.scenario.controller_params`.
+    """
+    p0 = dict(params)
+
+    def update(t, x, u, p):
+        V, V_ref, V_des_dot, V_adj, gamma, alpha, dc, de, qbar, Phi = u
+        if not qbar > 0.0:  # unresolved first pass of the interconnection
+            return np.zeros(5)
+        r = laws.velocity_law(t, V, V_ref, V_des_dot, V_adj, gamma, alpha, dc, de, qbar,
+                              Phi, x[0], x[1:5], p)
+        return np.array((r["theta_hat_dot"],) + r["theta_phi_hat_dot"])
+
+    def output(t, x, u, p):
+        V, V_ref, V_des_dot, V_adj, gamma, alpha, dc, de, qbar, Phi = u
+        if not qbar > 0.0:  # unresolved first pass of the interconnection
+            return np.zeros(len(VELOCITY_OUTPUTS))
+        r = laws.velocity_law(t, V, V_ref, V_des_dot, V_adj, gamma, alpha, dc, de, qbar,
+                              Phi, x[0], x[1:5], p)
+        return np.array([r["Phi_com"], r["thetaphi_psi"], r["e_V"], r["beta_V"],
+                         r["e_V_nor"], x[0]])
+
+    return ct.nlsys(update, output, inputs=list(VELOCITY_INPUTS),
+                    outputs=list(VELOCITY_OUTPUTS), states=list(VELOCITY_STATES),
+                    name=name, params=p0)
+
+
+def altitude_controller(params, *, name="altitude"):
+    """CDA law (41) and EDA law (56) with the virtual controls (35), (48).
+
+    Parameters
+    ----------
+    params : mapping
+        The ``alt_*`` parameters: gains ``alt_k_gamma``, ``alt_k_alpha`` [1/s],
+        ``alt_k_Q``; bounds ``alt_bg_*`` [rad], ``alt_ba_*`` [rad], ``alt_bq_*``
+        [rad/s] (``w0``, ``winf``, ``tau``); nominal AoA ``alt_anom_a``,
+        ``alt_anom_b`` [rad], ``alt_anom_rate`` [1/s]; ``alt_sign_g_gamma``,
+        ``alt_sign_g_Q``; ``alt_limit_dc``, ``alt_limit_de`` [rad] or ``None``.
+
+    Outputs are :data:`ALTITUDE_OUTPUTS`.
+    """
+    p0 = dict(params)
+
+    def output(t, x, u, p):
+        gamma, gamma_ref, alpha, Q = u
+        r = laws.altitude_law(t, gamma, gamma_ref, alpha, Q, p)
+        return np.array([r[k] for k in ALTITUDE_OUTPUTS])
+
+    return ct.nlsys(None, output, inputs=["gamma", "gamma_ref", "alpha", "Q"],
+                    outputs=list(ALTITUDE_OUTPUTS), name=name, params=p0)
+
+
+def disturbance_source(*, amplitude, frequency, phase=0.0, name="disturbance"):
+    """Relative thrust disturbance ``amp sin(w t + phi)`` (parameters ``dist_*``).
+
+    Parameters
+    ----------
+    amplitude : float
+        Relative amplitude [-] (Sect. 4: 0.05), >= 0.
+    frequency : float
+        Angular frequency [rad/s], >= 0.
+    phase : float, optional
+        Phase [rad].
+    """
+    if not amplitude >= 0.0:
+        raise ValueError(f"disturbance amplitude = {amplitude!r} must be >= 0")
+    if not frequency >= 0.0:
+        raise ValueError(f"disturbance frequency = {frequency!r} rad/s must be >= 0")
+
+    def output(t, x, u, p):
+        return np.array([laws.thrust_disturbance(t, p)])
+
+    return ct.nlsys(None, output, inputs=[], outputs=["thrust_dist"], name=name,
+                    params={"dist_amp": float(amplitude), "dist_freq": float(frequency),
+                            "dist_phase": float(phase)})
+
+
+def _positive(value, label):
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.floating)) \
+            or not np.isfinite(value) or not value > 0.0:
+        raise ValueError(f"{label} = {value!r} must be a finite number > 0")

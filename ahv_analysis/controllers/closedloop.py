@@ -1,0 +1,312 @@
+"""The closed loop of Fig. 1: blocks joined by signal names, and its simulation.
+
+Block diagram (signals by name; ``control.interconnect`` joins every input to the
+output of the same name)::
+
+                     V_des, V_des_dot                 V_ref, V_adj
+      +---------+  ------------------>  +-----------+ -------------+
+      | vfilter |                       | vgovernor |<-- Phi_com,  |
+      +---------+          +----------->+-----------+    Phi,      |
+                           |  V_des                     thetaphi_psi
+                           |                                       v
+      +---------+  h_ref,  |   +--------------+ gamma_ref   +----------+ Phi_com
+      | hfilter |----------+-->| fpa_governor |------+      | velocity |---------+
+      +---------+  h_ref_dot   +--------------+      |      +----------+         |
+                                  ^ h, V             v          ^ V, gamma,      |
+                                  |            +----------+     | alpha, qbar,   |
+                                  |            | altitude |-----+ Phi, delta_c,  |
+                                  |            +----------+       delta_e        |
+                                  |   gamma, alpha, Q ^ | delta_c, delta_e       |
+                                  |                   | v                        v
+                                  |                +---------------------------------+
+                                  +----------------|              plant              |
+                                                   +---------------------------------+
+                                                          ^ thrust_dist
+                                                   +-------------+
+                                                   | disturbance |
+                                                   +-------------+
+
+A user replaces one block by name (``replace={"altitude": my_block}``) and reruns;
+the replacement needs the same input and output names as the block it replaces
+(extra outputs are fine; missing diagnostic outputs simply drop out of the summary).
+"""
+
+import dataclasses
+import math
+import time
+
+import control as ct
+import numpy as np
+from tqdm.auto import tqdm
+
+from ahv_analysis.analysis.trim import find_trim
+from ahv_analysis.controllers import blocks
+from ahv_analysis.model.dynamics import STATES
+from ahv_analysis.model.parameters import load_parameters, perturb_parameters
+from ahv_analysis.model.plant import ahv_plant, plant_params
+from ahv_analysis.simulation.scenario import ScenarioError, controller_params
+
+__all__ = ["ClosedLoop", "RunResult", "build_closed_loop", "simulate", "run_scenario",
+           "NORMALIZED_ERRORS", "BOUND_THRESHOLD"]
+
+# (loop name, normalized-error output, error output, bound output, unit)
+NORMALIZED_ERRORS = (
+    ("velocity", "e_V_nor", "e_V", "beta_V", "ft/s"),
+    ("flight-path angle", "e_gamma_nor", "e_gamma", "beta_gamma", "rad"),
+    ("angle of attack", "e_alpha_nor", "e_alpha", "beta_alpha", "rad"),
+    ("pitch rate", "e_Q_nor", "e_Q", "beta_Q", "rad/s"),
+)
+# A run stops when a normalized error reaches this magnitude: the tangent transform
+# is then within 0.1 % of its pole, and the laws are no longer defined beyond it.
+BOUND_THRESHOLD = 0.999
+
+
+@dataclasses.dataclass
+class ClosedLoop:
+    """An assembled closed loop ready to simulate.
+
+    Attributes
+    ----------
+    system : control.InterconnectedSystem
+        The interconnection (no external inputs).
+    blocks : dict of str to control.NonlinearIOSystem
+        The blocks by name.
+    x0 : ndarray
+        Initial state, in the order of ``system.state_labels``.
+    scenario : Scenario
+    trim : TrimResult
+        The initial trim (nominal model).
+    nominal_set, plant_set : ParameterSet
+        The designer's nominal set and the (perturbed) set of the simulated plant.
+    counter : _Progress
+        Right-hand-side evaluation counter (and progress bar).
+    """
+
+    system: object
+    blocks: dict
+    x0: np.ndarray
+    scenario: object
+    trim: object
+    nominal_set: object
+    plant_set: object
+    counter: object
+
+
+@dataclasses.dataclass
+class RunResult:
+    """Outcome of one closed-loop run.
+
+    Attributes
+    ----------
+    response : control.TimeResponseData
+        Every signal by name; ends at the stop time when a run stopped early.
+    completed : bool
+        True when the run reached the scenario's duration.
+    diagnostic : dict or None
+        Why the run stopped early: ``time``, ``loop``, ``signal``, ``value``,
+        ``bound``, ``message``.
+    wall_time_s : float
+        Wall time of the integration.
+    nfev : int
+        Right-hand-side evaluations of the closed loop.
+    closed_loop : ClosedLoop
+    """
+
+    response: object
+    completed: bool
+    diagnostic: dict | None
+    wall_time_s: float
+    nfev: int
+    closed_loop: ClosedLoop
+
+
+def build_closed_loop(scenario, *, replace=None, progress=False):
+    """Assemble the closed loop of ``scenario``.
+
+    Parameters
+    ----------
+    scenario : Scenario
+    replace : dict of str to control.NonlinearIOSystem, optional
+        Blocks to use instead of the defaults, by block name (``plant``, ``vfilter``,
+        ``hfilter``, ``fpa_governor``, ``vgovernor``, ``velocity``, ``altitude``,
+        ``disturbance``).
+    progress : bool, optional
+        Show a progress bar over simulated time while it runs.
+
+    Returns
+    -------
+    ClosedLoop
+    """
+    s = scenario
+    nominal = load_parameters(s.params)
+    plant_set = nominal if s.nominal or s.uncertainty == 0.0 else perturb_parameters(
+        nominal, uncertainty=s.uncertainty, seed=s.seed, time_varying=s.time_varying)
+    choking = "rayleigh" if s.choking == "rayleigh" else float(s.choking)
+    trim = find_trim(s.V0, s.h0, math.radians(s.gamma0_deg),
+                     alpha=math.radians(s.alpha0_deg),
+                     params=plant_params(nominal, choking=choking))
+    ctl = controller_params(s, nominal)
+    counter = _Progress(s.duration, progress)
+    default = {
+        "plant": ahv_plant(plant_set, choking=choking, observer=counter),
+        "vfilter": blocks.command_filter("V_des", command=s.V_cmd, initial=s.V0,
+                                         zeta=s.filter_zeta, omega_n=s.filter_omega_n,
+                                         prefix="vfilt_", name="vfilter"),
+        "hfilter": blocks.command_filter("h_ref", command=s.h_cmd, initial=s.h0,
+                                         zeta=s.filter_zeta, omega_n=s.filter_omega_n,
+                                         prefix="hfilt_", name="hfilter"),
+        "fpa_governor": blocks.fpa_governor(k_h=s.k_h),
+        "vgovernor": blocks.velocity_governor(k_V=s.k_V_governor),
+        "velocity": blocks.velocity_controller(ctl["velocity"]),
+        "altitude": blocks.altitude_controller(ctl["altitude"]),
+        "disturbance": blocks.disturbance_source(amplitude=s.disturbance_amplitude,
+                                                 frequency=s.disturbance_frequency),
+    }
+    for key, block in (replace or {}).items():
+        if key not in default:
+            raise ValueError(f"replace: unknown block {key!r}; blocks are "
+                             f"{', '.join(default)}")
+        if not isinstance(block, ct.InputOutputSystem):
+            raise TypeError(f"replace[{key!r}] must be a control system, got "
+                            f"{type(block).__name__}")
+        default[key] = block
+    outputs = []
+    for block in default.values():
+        outputs.extend(name for name in block.output_labels if name not in outputs)
+    system = ct.interconnect(list(default.values()), inputs=[], outputs=outputs,
+                             name="closed_loop", warn_duplicate=False)
+    x0 = _initial_state(system, default, trim, ctl, s)
+    return ClosedLoop(system, default, x0, s, trim, nominal, plant_set, counter)
+
+
+def simulate(closed_loop, *, duration=None, n_points=None):
+    """Integrate a closed loop with ``control.input_output_response``.
+
+    The run stops early, keeping what it computed, when a normalized error reaches
+    ``BOUND_THRESHOLD`` (the laws are undefined at ``|e_nor| = 1``) or when the
+    integration fails; :attr:`RunResult.diagnostic` then says when, in which loop and
+    with which values.
+
+    Raises
+    ------
+    ScenarioError
+        Before integrating, when an initial error is outside its bound
+        (``|e(0)| >= beta(0)``) in any loop.
+    """
+    cl = closed_loop
+    s = cl.scenario
+    duration = s.duration if duration is None else float(duration)
+    n_points = s.n_points if n_points is None else int(n_points)
+    system = cl.system
+    labels = list(system.output_labels)
+    watched = [(loop, labels.index(nor), err, bnd, unit)
+               for loop, nor, err, bnd, unit in NORMALIZED_ERRORS if nor in labels]
+    y0 = system.output(0.0, cl.x0, np.zeros(0))
+    for loop, idx, err, bnd, unit in watched:
+        if not abs(y0[idx]) < 1.0:
+            raise ScenarioError(
+                f"{loop} loop: initial error |{err}(0)| = {abs(y0[labels.index(err)]):.6g} "
+                f"{unit} is not below its bound {bnd}(0) = {y0[labels.index(bnd)]:.6g} "
+                f"{unit}; the tangent transform needs |e(0)| < beta(0)")
+
+    def bound_event(t, x):
+        y = system.output(t, x, np.zeros(0))
+        return BOUND_THRESHOLD - max(abs(y[i]) for _, i, *_ in watched)
+    bound_event.terminal = True
+
+    timepts = np.linspace(0.0, duration, n_points)
+    cl.counter.reset(duration)
+    start = time.perf_counter()
+    diagnostic = None
+    try:
+        resp = ct.input_output_response(
+            system, timepts, 0.0, cl.x0, solve_ivp_method=s.method,
+            solve_ivp_kwargs={"rtol": s.rtol, "atol": s.atol, "events": [bound_event]})
+    except (ValueError, RuntimeError, ArithmeticError) as exc:
+        resp = None
+        diagnostic = {"time": cl.counter.last_t, "loop": None, "signal": None,
+                      "value": None, "bound": None,
+                      "message": f"integration failed at t = {cl.counter.last_t:.4f} s: {exc}"}
+    wall = time.perf_counter() - start
+    cl.counter.close()
+    if resp is None:
+        resp = _partial_response(cl, diagnostic["time"], n_points, duration)
+    completed = diagnostic is None and resp.time[-1] >= duration - 1e-9
+    if diagnostic is None and not completed:
+        y = resp.outputs[:, -1]
+        loop, idx, err, bnd, unit = max(watched, key=lambda w: abs(y[w[1]]))
+        diagnostic = {
+            "time": float(resp.time[-1]), "loop": loop, "signal": labels[idx],
+            "value": float(y[labels.index(err)]), "bound": float(y[labels.index(bnd)]),
+            "message": (f"{loop} loop: |{labels[idx]}| reached {abs(y[idx]):.4f} at "
+                        f"t = {resp.time[-1]:.4f} s ({err} = {y[labels.index(err)]:.6g} "
+                        f"{unit}, {bnd} = {y[labels.index(bnd)]:.6g} {unit}); run stopped, "
+                        "results kept up to this time"),
+        }
+    return RunResult(resp, completed, diagnostic, wall, cl.counter.nfev, cl)
+
+
+def run_scenario(scenario, *, replace=None, progress=False, duration=None):
+    """Build and simulate ``scenario`` (see :func:`build_closed_loop`, :func:`simulate`)."""
+    cl = build_closed_loop(scenario, replace=replace, progress=progress)
+    return simulate(cl, duration=duration)
+
+
+class _Progress:
+    """Counts right-hand-side evaluations and drives an optional progress bar."""
+
+    def __init__(self, duration, enabled):
+        self.enabled = enabled
+        self.bar = None
+        self.reset(duration)
+
+    def reset(self, duration):
+        self.nfev = 0
+        self.last_t = 0.0
+        self.duration = duration
+        if self.bar is not None:
+            self.bar.close()
+        self.bar = tqdm(total=duration, desc="simulating", leave=False,
+                        bar_format="{desc}: {percentage:3.0f}%|{bar}| {n:.1f}/{total:.0f} s "
+                                   "simulated [{elapsed}<{remaining}]") \
+            if self.enabled else None
+
+    def __call__(self, t):
+        self.nfev += 1
+        if t > self.last_t:
+            if self.bar is not None:
+                self.bar.update(t - self.last_t)
+            self.last_t = t
+
+    def close(self):
+        if self.bar is not None:
+            self.bar.close()
+            self.bar = None
+
+
+def _initial_state(system, blocks_by_name, trim, ctl, scenario):
+    values = {}
+    for name, value in zip(STATES, trim.states):
+        values[f"plant_{name}"] = value
+    values["vfilter_V_des"] = scenario.V0
+    values["vfilter_V_des_dot"] = 0.0
+    values["hfilter_h_ref"] = scenario.h0
+    values["hfilter_h_ref_dot"] = 0.0
+    values["vgovernor_V_adj"] = 0.0
+    values["velocity_theta_hat"] = scenario.theta_hat0
+    for label, v in zip(blocks.VELOCITY_STATES[1:], ctl["theta_phi0"]):
+        values[f"velocity_{label}"] = v
+    x0 = np.zeros(system.nstates)
+    for i, label in enumerate(system.state_labels):
+        x0[i] = values.get(label, 0.0)
+    return x0
+
+
+def _partial_response(cl, t_stop, n_points, duration):
+    """A response holding the initial point only, for a run that failed at once."""
+    system = cl.system
+    y0 = system.output(0.0, cl.x0, np.zeros(0))
+    return ct.TimeResponseData(
+        np.array([0.0]), y0[:, None], cl.x0[:, None], np.zeros((0, 1)),
+        output_labels=system.output_labels, state_labels=system.state_labels,
+        input_labels=[], sysname=system.name)

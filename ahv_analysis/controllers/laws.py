@@ -1,0 +1,229 @@
+"""The control laws of An et al. (2020): the one formulation, eqs. (14)-(56).
+
+Each function is a plain function of scalars, a parameter mapping ``p`` and an ``ops``
+namespace (:mod:`ahv_analysis.ops`).  The python-control blocks
+(:mod:`ahv_analysis.controllers.blocks`), the sympy expressions of the proofs and the
+compiled fast path all call these functions; nothing else writes the laws again.
+
+Parameter names carry the prefix of their block (``vfilt_``, ``hfilt_``, ``fpag_``,
+``vgov_``, ``vel_``, ``alt_``, ``dist_``), because ``control.interconnect`` merges the
+parameters of all blocks into one dictionary.
+
+Angles are in rad and rates in rad/s throughout; the gains act on radians
+(``delta_c = -k_gamma e_gamma_tan`` gives rad), as the paper's laws are written.
+"""
+
+from ahv_analysis.controllers.performance import bound, bound_rate
+from ahv_analysis.ops import NUMERIC
+
+__all__ = [
+    "command_filter_rates",
+    "fpa_governor_argument",
+    "fpa_reference",
+    "velocity_governor_rate",
+    "velocity_regressors",
+    "velocity_law",
+    "altitude_law",
+    "thrust_disturbance",
+    "THETA_PHI_STATES",
+]
+
+THETA_PHI_STATES = ("ThetaPhi_hat_3", "ThetaPhi_hat_2", "ThetaPhi_hat_1", "ThetaPhi_hat_0")
+
+
+def command_filter_rates(x, x_dot, command, zeta, omega_n):
+    """Second-order command filter: ``x'' = wn^2 (r - x) - 2 zeta wn x'``.
+
+    Returns ``(x_dot, x_ddot)``; the filter gives ``V_des, V_des_dot`` or
+    ``h_ref, h_ref_dot``.
+    """
+    return x_dot, omega_n * omega_n * (command - x) - 2.0 * zeta * omega_n * x_dot
+
+
+def fpa_governor_argument(h, h_ref, h_ref_dot, V, k_h):
+    """Argument of the arcsine of the FPA reference governor (15)."""
+    return (-k_h * (h - h_ref) + h_ref_dot) / V
+
+
+def fpa_reference(h, h_ref, h_ref_dot, V, k_h, ops=NUMERIC):
+    """FPA reference ``gamma_ref = asin((-k_h (h - h_ref) + h_ref_dot) / V)``, eq. (15).
+
+    Raises
+    ------
+    ValueError
+        (numeric evaluation) when the argument leaves [-1, 1], instead of a NaN.
+    """
+    arg = fpa_governor_argument(h, h_ref, h_ref_dot, V, k_h)
+    if ops is NUMERIC and not -1.0 <= arg <= 1.0:
+        raise ValueError(
+            f"FPA reference governor (15): arcsin argument (-k_h (h - h_ref) + "
+            f"h_ref_dot)/V = {arg:.6g} is outside [-1, 1] (h = {h:.6g} ft, h_ref = "
+            f"{h_ref:.6g} ft, h_ref_dot = {h_ref_dot:.6g} ft/s, V = {V:.6g} ft/s, "
+            f"k_h = {k_h:.6g} 1/s)")
+    return ops.asin(arg)
+
+
+def velocity_governor_rate(V_adj, Phi_com, Phi, thetaphi_psi, k_V):
+    """``V_adj_dot = Theta_Phi_hat^T Psi_Phi (Sat(Phi_com) - Phi_com) - k_V V_adj`` (14)."""
+    return thetaphi_psi * (Phi - Phi_com) - k_V * V_adj
+
+
+def velocity_regressors(alpha, delta_c, delta_e, qbar, mass, S, ops=NUMERIC):
+    """Regressors ``Psi_V`` (22) and ``Psi_Phi`` (24) of the velocity dynamics.
+
+    Returns
+    -------
+    tuple
+        ``(Psi_V, Psi_Phi)``: an 11-tuple and a 4-tuple [ft/s^2 per coefficient].
+    """
+    k = qbar * S / mass
+    ca = ops.cos(alpha)
+    a2 = alpha * alpha
+    a3 = a2 * alpha
+    psi_v = (k * a3 * ca, k * a2 * ca, k * alpha * ca, k * ca, -k * a2, -k * alpha, -k,
+             -k * delta_c * delta_c, -k * delta_c, -k * delta_e * delta_e, -k * delta_e)
+    kc = k * ca
+    psi_phi = (kc * a3, kc * a2, kc * alpha, kc)
+    return psi_v, psi_phi
+
+
+def velocity_law(t, V, V_ref, V_des_dot, V_adj, gamma, alpha, delta_c, delta_e, qbar,
+                 Phi, theta_hat, theta_phi_hat, p, ops=NUMERIC):
+    """Adaptive FER law (29) with the update laws (30), (31) and its projection.
+
+    Parameters
+    ----------
+    t : float
+        Time [s].
+    V, V_ref : float
+        Velocity and its (governed) reference [ft/s].
+    V_des_dot : float
+        Rate of the filtered command [ft/s^2].
+    V_adj : float
+        Governor state of eq. (14) [ft/s].
+    gamma, alpha, delta_c, delta_e : float
+        Flight-path angle, angle of attack, surface deflections [rad].
+    qbar : float
+        Dynamic pressure [lbf/ft^2].
+    Phi : float
+        Applied (saturated) FER [-].
+    theta_hat : float
+        Estimate of the norm bound ``Theta`` of ``Theta_V`` [-].
+    theta_phi_hat : sequence of 4 float
+        Estimate of ``Theta_Phi = (C_T,Phi^3, ^2, ^1, ^0)`` [-].
+    p : mapping
+        ``vel_*`` parameters (see :func:`ahv_analysis.controllers.blocks.velocity_controller`).
+
+    Returns
+    -------
+    dict
+        ``Phi_com``, ``theta_hat_dot``, ``theta_phi_hat_dot`` (4-tuple), ``e_V``,
+        ``beta_V``, ``e_V_nor``, ``e_V_tan``, ``Upsilon_V``, ``thetaphi_psi``,
+        ``norm_psi_V``.
+    """
+    beta = bound(t, p["vel_w0"], p["vel_winf"], p["vel_tau"], ops)
+    beta_dot = bound_rate(t, p["vel_w0"], p["vel_winf"], p["vel_tau"], ops)
+    e_V = V - V_ref
+    e_nor = e_V / beta
+    e_tan = ops.tan(0.5 * ops.pi * e_nor)                                   # (18)
+    upsilon = ops.pi * (1.0 + e_tan * e_tan) / (2.0 * beta)                  # (26)
+    psi_v, psi_phi = velocity_regressors(alpha, delta_c, delta_e, qbar, p["vel_mass"],
+                                         p["vel_S"], ops)
+    norm_psi_v = ops.sqrt(sum(v * v for v in psi_v))
+    thetaphi_psi = sum(a * b for a, b in zip(theta_phi_hat, psi_phi))
+    robust = norm_psi_v * theta_hat * ops.tanh(
+        p["vel_c"] * upsilon * e_tan * norm_psi_v * theta_hat / p["vel_eps"])
+    k_V = p["vel_k_V"]
+    Phi_com = (-k_V * e_tan / upsilon + beta_dot * e_V / beta
+               + p["vel_g"] * ops.sin(gamma) + V_des_dot - k_V * V_adj
+               - robust) / thetaphi_psi                                       # (29)
+    theta_hat_dot = (upsilon * ops.abs(e_tan) * norm_psi_v
+                     - p["vel_kappa1"] * theta_hat) / p["vel_rho1"]           # (30)
+    rates = []
+    for i, (est, reg) in enumerate(zip(theta_phi_hat, psi_phi)):
+        raw = (upsilon * e_tan * reg * Phi - p["vel_kappa2"] * est) / p["vel_rho2"]  # (31)
+        lo, hi = p[f"vel_box_lo_{i}"], p[f"vel_box_hi_{i}"]
+        outward = ops.or_(ops.and_(ops.le(est, lo), ops.lt(raw, 0.0)),
+                          ops.and_(ops.ge(est, hi), ops.gt(raw, 0.0)))
+        rates.append(ops.where(outward, 0.0, raw))                            # Proj
+    return {
+        "Phi_com": Phi_com, "theta_hat_dot": theta_hat_dot,
+        "theta_phi_hat_dot": tuple(rates), "e_V": e_V, "beta_V": beta,
+        "e_V_nor": e_nor, "e_V_tan": e_tan, "Upsilon_V": upsilon,
+        "thetaphi_psi": thetaphi_psi, "norm_psi_V": norm_psi_v,
+    }
+
+
+def alpha_nominal(t, p, ops=NUMERIC):
+    """Nominal AoA ``alpha_nom(t) = a exp(-r t) + b`` [rad] and its rate (Sect. 4)."""
+    a, b, r = p["alt_anom_a"], p["alt_anom_b"], p["alt_anom_rate"]
+    e = ops.exp(-r * t)
+    return a * e + b, -r * a * e
+
+
+def altitude_law(t, gamma, gamma_ref, alpha, Q, p, ops=NUMERIC):
+    """CDA law (41), virtual controls (35), (48) and the EDA law (56).
+
+    Parameters
+    ----------
+    t : float
+        Time [s].
+    gamma, gamma_ref : float
+        Flight-path angle and its reference [rad].
+    alpha : float
+        Angle of attack [rad].
+    Q : float
+        Pitch rate [rad/s].
+    p : mapping
+        ``alt_*`` parameters (see :func:`ahv_analysis.controllers.blocks.altitude_controller`).
+
+    Returns
+    -------
+    dict
+        ``delta_c``, ``delta_e`` [rad] and every intermediate: errors ``e_gamma``,
+        ``e_alpha``, ``e_Q``, their normalized and tangent forms, the bounds
+        ``beta_gamma``, ``beta_alpha``, ``beta_Q``, the virtual controls ``v_alpha``,
+        ``v_Q``, ``alpha_nom`` and the AoA band ``alpha_lo``, ``alpha_hi``.
+    """
+    b_g = bound(t, p["alt_bg_w0"], p["alt_bg_winf"], p["alt_bg_tau"], ops)
+    b_a = bound(t, p["alt_ba_w0"], p["alt_ba_winf"], p["alt_ba_tau"], ops)
+    b_q = bound(t, p["alt_bq_w0"], p["alt_bq_winf"], p["alt_bq_tau"], ops)
+    a_nom, _ = alpha_nominal(t, p, ops)
+    half_pi = 0.5 * ops.pi
+
+    e_g = gamma - gamma_ref                                                  # (34)
+    eg_nor = e_g / b_g                                                       # (38)
+    eg_tan = ops.tan(half_pi * eg_nor)                                       # (39)
+    delta_c = -p["alt_sign_g_gamma"] * p["alt_k_gamma"] * eg_tan             # (41)
+
+    v_alpha = a_nom - e_g                                                    # (35)
+    e_a = alpha - v_alpha
+    ea_nor = e_a / b_a
+    ea_tan = ops.tan(half_pi * ea_nor)
+    v_Q = -p["alt_k_alpha"] * ea_tan                                         # (48)
+
+    e_q = Q - v_Q
+    eq_nor = e_q / b_q
+    eq_tan = ops.tan(half_pi * eq_nor)
+    delta_e = -p["alt_sign_g_Q"] * p["alt_k_Q"] * eq_tan                     # (56)
+
+    limit_c, limit_e = p["alt_limit_dc"], p["alt_limit_de"]
+    if limit_c is not None:
+        delta_c = ops.clip(delta_c, -limit_c, limit_c)
+    if limit_e is not None:
+        delta_e = ops.clip(delta_e, -limit_e, limit_e)
+    band = b_g + b_a
+    return {
+        "delta_c": delta_c, "delta_e": delta_e,
+        "e_gamma": e_g, "e_gamma_nor": eg_nor, "e_gamma_tan": eg_tan,
+        "e_alpha": e_a, "e_alpha_nor": ea_nor, "e_alpha_tan": ea_tan,
+        "e_Q": e_q, "e_Q_nor": eq_nor, "e_Q_tan": eq_tan,
+        "beta_gamma": b_g, "beta_alpha": b_a, "beta_Q": b_q,
+        "v_alpha": v_alpha, "v_Q": v_Q, "alpha_nom": a_nom,
+        "alpha_lo": a_nom - band, "alpha_hi": a_nom + band,
+    }
+
+
+def thrust_disturbance(t, p, ops=NUMERIC):
+    """Relative thrust disturbance ``d(t) = amp sin(w t + phi)`` (Sect. 4: 5 %)."""
+    return p["dist_amp"] * ops.sin(p["dist_freq"] * t + p["dist_phase"])
