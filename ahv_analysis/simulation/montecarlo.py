@@ -1,0 +1,560 @@
+"""Monte Carlo robustness studies on dask.distributed: chunks, Parquet, resume.
+
+A study is ``runs`` closed-loop runs of one scenario, each with the aerodynamic
+coefficients drawn afresh (:func:`~ahv_analysis.model.parameters.perturb_parameters`,
+Assumption 1 of An et al. 2020).  Run ``i`` of a study with seed ``S`` draws its
+coefficients with the seed :func:`run_seeds` gives it, a function of ``(S, i)`` alone,
+so a run's result does not depend on the worker count, the chunking, or the order in
+which chunks finish.
+
+Execution (:func:`run_montecarlo`): the runs still missing are cut into chunks of many
+runs (coarse tasks); each task gets the scenario as a plain dictionary and builds its
+systems inside the worker (python-control systems are never pickled, see
+``PYTHON-CONTROL-NOTES.md``).  The client writes each finished chunk at once to
+``<out>/chunks/runs-<first>-<last>.parquet`` (written to a temporary name, then
+renamed, so a file present is a whole chunk), so an interrupted study loses only the
+chunks in flight, and ``resume=True`` runs only what is missing.
+
+Layout of a study folder::
+
+    <out>/study.json          what the study is (scenario, runs, seed, engine) and
+                              one entry per session (wall time, runs computed)
+    <out>/chunks/*.parquet    one row per run, columns of :func:`result_columns`
+
+Columns of a result row (stable; ``<c>`` is every perturbable coefficient of the
+parameter set, in table order):
+
+=============================  ===========================================================
+column                         meaning
+=============================  ===========================================================
+``run``                        run index ``0 .. runs-1``
+``seed``                       seed of that run's coefficient draw (:func:`run_seeds`)
+``status``                     ``completed``, ``stopped`` (a normalized error reached
+                               its bound or the solver failed) or ``error`` (the run
+                               could not start, e.g. an initial error outside its bound)
+``stop_time_s``                time the run stopped [s] (null when completed)
+``stop_loop``                  loop whose bound stopped it (null when none)
+``diagnostic``                 message saying why it stopped (null when completed)
+``d_<c>``                      relative constant deviation of ``<c>`` (``c/c_nom - 1``)
+``tv_amp_<c>``, ``tv_freq_<c>``  time variation ``a`` [-] and ``w`` [rad/s] of ``<c>``
+``tv_phase_<c>``               and its phase ``phi`` [rad] (zero for constant draws)
+metrics                        the keys of :func:`~ahv_analysis.reporting.summary.summarize_run`
+                               in :data:`METRIC_COLUMNS` (null for ``error`` runs)
+``engine``                     simulator used: ``fast`` or ``reference``
+``wall_time_s``                wall time of the integration [s]
+``worker_rss_mb``              resident memory of the worker process after the run [MB]
+=============================  ===========================================================
+
+The last two (:data:`TIMING_COLUMNS`) are measurements, not results: they differ from
+one execution to the next, everything else is identical for a seed.
+"""
+
+import dataclasses
+import datetime
+import json
+import logging
+import math
+import os
+import time
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import psutil
+import pyarrow as pa
+import pyarrow.parquet as pq
+from distributed import Client, LocalCluster, as_completed
+from tqdm.auto import tqdm
+
+from ahv_analysis.model.parameters import (PERTURBABLE_GROUPS, load_parameters,
+                                           perturb_parameters)
+from ahv_analysis.reporting.summary import summarize_run
+from ahv_analysis.simulation.scenario import Scenario
+
+__all__ = ["MonteCarloError", "SchedulerError", "StudyResult", "run_montecarlo",
+           "run_seeds", "read_results", "read_study", "resolve_engine", "simulator",
+           "result_columns", "METRIC_COLUMNS", "TIMING_COLUMNS", "ENGINES",
+           "STUDY_FILE", "CHUNK_DIR"]
+
+ENGINES = ("fast", "reference")
+STUDY_FILE = "study.json"
+CHUNK_DIR = "chunks"
+_FORMAT = 1
+
+# Metrics of summarize_run kept per run, with their Arrow types (None -> null).
+METRIC_COLUMNS = {
+    "t_precision_V_s": pa.float64(),
+    "final_abs_eV_ftps": pa.float64(),
+    "max_ratio_eV_betaV": pa.float64(),
+    "max_ratio_egamma_betagamma": pa.float64(),
+    "max_ratio_ealpha_betaalpha": pa.float64(),
+    "max_ratio_eQ_betaQ": pa.float64(),
+    "alpha_band_margin_deg": pa.float64(),
+    "fer_saturated": pa.bool_(),
+    "fer_saturation_end_s": pa.float64(),
+    "final_V_error_ftps": pa.float64(),
+    "final_h_error_ft": pa.float64(),
+    "max_abs_delta_c_deg": pa.float64(),
+    "max_abs_delta_e_deg": pa.float64(),
+    "surface_limit_deg": pa.float64(),
+    "surface_limit_exceeded": pa.bool_(),
+    "all_bounds_held": pa.bool_(),
+    "completed": pa.bool_(),
+    "duration_s": pa.float64(),
+    "nfev": pa.int64(),
+}
+TIMING_COLUMNS = ("wall_time_s", "worker_rss_mb")
+
+# Runs per chunk when not given: a few chunks per worker balance the load, and a
+# ceiling bounds what an interruption can lose.
+_CHUNKS_PER_WORKER = 4
+_MAX_CHUNK = 50
+
+
+class MonteCarloError(ValueError):
+    """A study that cannot be run as asked (bad size, folder, or resume mismatch)."""
+
+
+class SchedulerError(RuntimeError):
+    """The Dask scheduler cannot be reached, or the workers cannot run the study."""
+
+
+@dataclasses.dataclass(frozen=True)
+class StudyResult:
+    """Outcome of :func:`run_montecarlo`.
+
+    Attributes
+    ----------
+    table : pandas.DataFrame
+        Every run of the study, one row each, sorted by ``run``.
+    out_dir : pathlib.Path
+        The study folder.
+    study : dict
+        The content of ``study.json``.
+    runs_computed : int
+        Runs computed in this session (the others were read back).
+    wall_time_s : float
+        Wall time of this session [s], from connecting to the last chunk written.
+    engine : str
+        Simulator used (``fast`` or ``reference``).
+    """
+
+    table: pd.DataFrame
+    out_dir: Path
+    study: dict
+    runs_computed: int
+    wall_time_s: float
+    engine: str
+
+
+def run_seeds(seed, runs):
+    """Seeds of the coefficient draws of runs ``0 .. runs-1`` of a study.
+
+    Run ``i`` gets the first 32-bit word of ``numpy.random.SeedSequence(seed,
+    spawn_key=(i,))``, the ``i``-th child :meth:`~numpy.random.SeedSequence.spawn`
+    would give: independent streams, and a function of ``(seed, i)`` alone.
+
+    Parameters
+    ----------
+    seed : int
+        Seed of the study (>= 0).
+    runs : int
+        Number of runs (>= 1).
+
+    Returns
+    -------
+    ndarray of int64
+    """
+    _check_int("seed", seed, minimum=0)
+    _check_int("runs", runs, minimum=1)
+    return np.array([np.random.SeedSequence(seed, spawn_key=(i,)).generate_state(1)[0]
+                     for i in range(runs)], dtype=np.int64)
+
+
+def resolve_engine(engine="auto"):
+    """The simulator name for ``engine``.
+
+    Parameters
+    ----------
+    engine : {"auto", "fast", "reference"}
+        ``auto`` is ``fast`` when :mod:`ahv_analysis.simulation.fast` imports, else
+        ``reference`` (the python-control path).
+
+    Returns
+    -------
+    str
+        ``fast`` or ``reference``.
+    """
+    if engine not in ("auto",) + ENGINES:
+        raise MonteCarloError(f"engine = {engine!r} must be 'auto', 'fast' or 'reference'")
+    if engine == "reference":
+        return engine
+    try:
+        import ahv_analysis.simulation.fast  # noqa: F401
+    except ImportError as exc:
+        if engine == "fast":
+            raise MonteCarloError(f"engine = 'fast': ahv_analysis.simulation.fast does "
+                                  f"not import ({exc}); use engine 'reference'") from exc
+        return "reference"
+    return "fast"
+
+
+def simulator(engine):
+    """The function ``scenario -> RunResult`` of a resolved engine name."""
+    if engine == "fast":
+        from ahv_analysis.simulation.fast import simulate_fast
+        return simulate_fast
+    if engine == "reference":
+        from ahv_analysis.controllers.closedloop import run_scenario
+        return run_scenario
+    raise MonteCarloError(f"engine = {engine!r} must be 'fast' or 'reference'")
+
+
+def result_columns(params="an2020-substitute"):
+    """The Arrow schema of a result row for a parameter set (see the module table).
+
+    Parameters
+    ----------
+    params : str or path-like
+        Parameter set name or file, as in :attr:`Scenario.params`.
+
+    Returns
+    -------
+    pyarrow.Schema
+    """
+    fields = [("run", pa.int64()), ("seed", pa.int64()), ("status", pa.string()),
+              ("stop_time_s", pa.float64()), ("stop_loop", pa.string()),
+              ("diagnostic", pa.string())]
+    keys = _perturbed_keys(params)
+    fields += [(f"d_{k}", pa.float64()) for k in keys]
+    for prefix in ("tv_amp_", "tv_freq_", "tv_phase_"):
+        fields += [(f"{prefix}{k}", pa.float64()) for k in keys]
+    fields += list(METRIC_COLUMNS.items())
+    fields += [("engine", pa.string()), ("wall_time_s", pa.float64()),
+               ("worker_rss_mb", pa.float64())]
+    return pa.schema(fields)
+
+
+def run_montecarlo(scenario, *, runs, seed, out_dir, workers=2, scheduler=None,
+                   resume=False, engine="auto", chunk_size=None, progress=True,
+                   connect_timeout=5.0):
+    """Run (or finish) a Monte Carlo study of ``scenario`` on dask.distributed.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The scenario of every run; its ``uncertainty`` [fraction] and
+        ``time_varying`` set the draws, its ``seed`` is replaced per run.
+    runs : int
+        Number of runs (>= 1).
+    seed : int
+        Seed of the study (>= 0); run ``i`` uses ``run_seeds(seed, runs)[i]``.
+    out_dir : path-like
+        Study folder.  It must be absent or empty unless ``resume`` is set.
+    workers : int, optional
+        Worker processes of the ``LocalCluster`` (one thread each); ignored with
+        ``scheduler``.
+    scheduler : str, optional
+        Address of an existing Dask scheduler (``tcp://host:8786``); its workers need
+        ``ahv_analysis`` installed.  The client gives up after ``connect_timeout``.
+    resume : bool, optional
+        Read the runs already in ``out_dir`` and compute only the missing ones; the
+        scenario and seed must be those of the study there (``runs`` may grow).
+    engine : {"auto", "fast", "reference"}, optional
+        Simulator (see :func:`resolve_engine`); on resume, ``auto`` takes the study's.
+    chunk_size : int, optional
+        Runs per task (default: about four chunks per worker, at most 50).
+    progress : bool, optional
+        Show a progress bar over runs.
+    connect_timeout : float, optional
+        Seconds to wait for the scheduler [s].
+
+    Returns
+    -------
+    StudyResult
+
+    Raises
+    ------
+    MonteCarloError
+        Bad ``runs``, ``seed``, ``workers``, ``chunk_size``, ``engine`` or
+        uncertainty; a non-empty ``out_dir`` without ``resume``; a resume whose
+        scenario, seed or engine differ from the study's.
+    SchedulerError
+        The scheduler cannot be reached in ``connect_timeout`` seconds, or a task
+        failed on a worker (the chunks written so far stay; resume to finish).
+    """
+    if not isinstance(scenario, Scenario):
+        raise TypeError(f"scenario must be a Scenario, got {type(scenario).__name__}")
+    _check_int("runs", runs, minimum=1)
+    _check_int("seed", seed, minimum=0)
+    _check_int("workers", workers, minimum=1)
+    if chunk_size is not None:
+        _check_int("chunk_size", chunk_size, minimum=1)
+    if scenario.nominal or not scenario.uncertainty > 0.0:
+        raise MonteCarloError(
+            f"scenario uncertainty = {scenario.uncertainty!r} (nominal = "
+            f"{scenario.nominal!r}): a Monte Carlo study needs 0 < uncertainty < 1 and "
+            "nominal = False")
+    if not (isinstance(connect_timeout, (int, float)) and connect_timeout > 0):
+        raise MonteCarloError(f"connect_timeout = {connect_timeout!r} must be a number "
+                              "of seconds > 0")
+    out = Path(out_dir)
+    study = _open_study(out, scenario, runs=runs, seed=seed, resume=resume,
+                        engine=engine)
+    engine = study["engine"]
+    seeds = run_seeds(seed, runs)
+    done = set(read_results(out)["run"]) if resume else set()
+    missing = [i for i in range(runs) if i not in done]
+    chunk = chunk_size or _default_chunk(len(missing), workers)
+    chunks = [missing[k:k + chunk] for k in range(0, len(missing), chunk)]
+    payload = scenario.to_dict()
+
+    start = time.perf_counter()
+    computed = 0
+    if chunks:
+        computed = _execute(chunks, seeds, payload, engine, out, workers=workers,
+                            scheduler=scheduler, connect_timeout=connect_timeout,
+                            progress=progress, total=runs, initial=len(done))
+    wall = time.perf_counter() - start
+    study["sessions"].append({
+        "started_utc": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
+        "wall_time_s": wall, "runs_computed": computed,
+        "workers": None if scheduler else workers, "scheduler": scheduler,
+        "engine": engine})
+    _write_json(out / STUDY_FILE, study)
+    table = read_results(out)
+    return StudyResult(table, out, study, computed, wall, engine)
+
+
+def read_study(out_dir):
+    """The ``study.json`` of a study folder (``MonteCarloError`` if there is none)."""
+    path = Path(out_dir) / STUDY_FILE
+    if not path.is_file():
+        raise MonteCarloError(f"out_dir = {str(out_dir)!r} holds no {STUDY_FILE}: "
+                              "not a Monte Carlo study folder")
+    return json.loads(path.read_text())
+
+
+def read_results(out_dir):
+    """Every run written in a study folder, one row per run, sorted by ``run``.
+
+    A run found in more than one chunk file (possible only if files were copied in
+    by hand) is kept once, from the first file in name order.
+
+    Returns
+    -------
+    pandas.DataFrame
+        Columns of :func:`result_columns`; empty when nothing was written yet.
+    """
+    folder = Path(out_dir) / CHUNK_DIR
+    files = sorted(folder.glob("runs-*.parquet")) if folder.is_dir() else []
+    if not files:
+        study = Path(out_dir) / STUDY_FILE
+        params = json.loads(study.read_text())["scenario"]["params"] if study.is_file() \
+            else Scenario.params
+        return result_columns(params).empty_table().to_pandas()
+    frame = pd.concat([pq.read_table(f).to_pandas() for f in files], ignore_index=True)
+    frame = frame.drop_duplicates(subset="run", keep="first")
+    return frame.sort_values("run", kind="stable").reset_index(drop=True)
+
+
+def run_chunk(scenario_fields, runs, seeds, engine):
+    """Simulate runs of a study in one process (the task each worker executes).
+
+    Parameters
+    ----------
+    scenario_fields : dict
+        :meth:`Scenario.to_dict` of the study's scenario (plain data).
+    runs, seeds : list of int
+        Run indices and their draw seeds (:func:`run_seeds`).
+    engine : str
+        ``fast`` or ``reference``.
+
+    Returns
+    -------
+    list of dict
+        One row per run, keys of :func:`result_columns`.
+    """
+    base = Scenario(**scenario_fields)
+    simulate = simulator(engine)
+    keys = _perturbed_keys(base.params)
+    process = psutil.Process()
+    rows = []
+    for run, seed in zip(runs, seeds):
+        scenario = base.replace(seed=int(seed))
+        row = {"run": int(run), "seed": int(seed), "engine": engine}
+        try:
+            result = simulate(scenario)
+        except (ValueError, RuntimeError, ArithmeticError, np.linalg.LinAlgError) as exc:
+            # The run could not start (trim, an initial error outside its bound); its
+            # draw is still recorded so the study says which perturbation did this.
+            row.update(status="error", diagnostic=f"{type(exc).__name__}: {exc}",
+                       stop_time_s=0.0, wall_time_s=0.0)
+            row.update(_draw_columns(base, seed, keys))
+        else:
+            row.update(_result_row(result, keys))
+        row["worker_rss_mb"] = process.memory_info().rss / 2 ** 20
+        rows.append(row)
+    return rows
+
+
+def _result_row(result, keys):
+    summary = summarize_run(result)
+    diag = result.diagnostic
+    row = {
+        "status": "completed" if result.completed else "stopped",
+        "stop_time_s": None if diag is None else diag.get("time"),
+        "stop_loop": None if diag is None else diag.get("loop"),
+        "diagnostic": None if diag is None else diag.get("message"),
+        "wall_time_s": float(result.wall_time_s),
+    }
+    row.update({k: summary.get(k) for k in METRIC_COLUMNS})
+    row.update(_perturbation_columns(result.closed_loop.plant_set, keys))
+    return row
+
+
+def _draw_columns(scenario, seed, keys):
+    pset = perturb_parameters(load_parameters(scenario.params),
+                              uncertainty=scenario.uncertainty, seed=int(seed),
+                              time_varying=scenario.time_varying)
+    return _perturbation_columns(pset, keys)
+
+
+def _perturbation_columns(pset, keys):
+    row = {}
+    for k in keys:
+        amp, freq, phase = pset.variation.get(k, (0.0, 0.0, 0.0))
+        row[f"d_{k}"] = float(pset.perturbation.get(k, 0.0))
+        row[f"tv_amp_{k}"] = float(amp)
+        row[f"tv_freq_{k}"] = float(freq)
+        row[f"tv_phase_{k}"] = float(phase)
+    return row
+
+
+def _perturbed_keys(params):
+    pset = load_parameters(params)
+    return [k for k, c in pset.coefficients.items() if c.group in PERTURBABLE_GROUPS]
+
+
+def _execute(chunks, seeds, payload, engine, out, *, workers, scheduler,
+             connect_timeout, progress, total, initial):
+    """Submit the chunks, write each as it finishes; return the runs computed."""
+    schema = result_columns(payload["params"])
+    folder = out / CHUNK_DIR
+    folder.mkdir(parents=True, exist_ok=True)
+    for stale in folder.glob("*.tmp"):
+        stale.unlink()
+    cluster = None
+    if scheduler is None:
+        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                               dashboard_address=None, silence_logs=logging.ERROR)
+        address = cluster
+    else:
+        address = scheduler
+    try:
+        try:
+            client = Client(address, timeout=f"{connect_timeout}s")
+        except Exception as exc:
+            # Dask signals an unreachable scheduler as OSError (timeout), a malformed
+            # address as ValueError, and a listener that is not a Dask scheduler as
+            # whatever decoding its reply raised; all mean "cannot connect".
+            raise SchedulerError(
+                f"scheduler = {scheduler!r}: cannot connect within {connect_timeout} s "
+                f"({type(exc).__name__}: {exc}); give the address of a running Dask "
+                "scheduler, e.g. tcp://host:8786, or omit --scheduler for a "
+                "LocalCluster") from exc
+        with client:
+            futures = {client.submit(run_chunk, payload, c, [int(seeds[i]) for i in c],
+                                     engine, key=f"ahv-montecarlo-{c[0]}-{c[-1]}-"
+                                     f"{os.getpid()}-{time.time_ns()}", pure=False): c
+                       for c in chunks}
+            computed = 0
+            with tqdm(total=total, initial=initial, desc="montecarlo", unit="run",
+                      disable=not progress) as bar:
+                for future in as_completed(futures):
+                    c = futures[future]
+                    try:
+                        rows = future.result()
+                    except Exception as exc:
+                        # A task fails only outside a run (worker lost, package
+                        # missing on a remote worker): stop, keeping what is written.
+                        raise SchedulerError(
+                            f"chunk of runs {c[0]}-{c[-1]} failed on a worker "
+                            f"({type(exc).__name__}: {exc}); the finished chunks are in "
+                            f"{str(out)!r}: resume to finish") from exc
+                    _write_chunk(folder, rows, schema)
+                    computed += len(rows)
+                    bar.update(len(rows))
+    finally:
+        if cluster is not None:
+            cluster.close()
+    return computed
+
+
+def _write_chunk(folder, rows, schema):
+    table = pa.Table.from_pylist(rows, schema=schema)
+    first, last = rows[0]["run"], rows[-1]["run"]
+    final = folder / f"runs-{first:07d}-{last:07d}.parquet"
+    tmp = final.with_suffix(".parquet.tmp")
+    pq.write_table(table, tmp)
+    os.replace(tmp, final)
+
+
+def _open_study(out, scenario, *, runs, seed, resume, engine):
+    """Create or check ``study.json``; return the study dictionary to update."""
+    fields = scenario.to_dict()
+    exists = out.exists() and any(out.iterdir())
+    if exists and not resume:
+        raise MonteCarloError(f"out_dir = {str(out)!r} is not empty; pass resume=True "
+                              "(--resume) to finish the study there, or choose a new "
+                              "folder")
+    if exists:
+        study = read_study(out)
+        if study.get("format") != _FORMAT:
+            raise MonteCarloError(f"{out / STUDY_FILE}: format {study.get('format')!r} "
+                                  f"is not {_FORMAT}")
+        if study["seed"] != seed:
+            raise MonteCarloError(f"seed = {seed!r} differs from the study's seed "
+                                  f"{study['seed']!r} in {str(out)!r}")
+        changed = sorted(k for k in set(fields) | set(study["scenario"])
+                         if fields.get(k) != study["scenario"].get(k))
+        if changed:
+            detail = ", ".join(f"{k}: {study['scenario'].get(k)!r} -> {fields.get(k)!r}"
+                               for k in changed)
+            raise MonteCarloError(f"scenario differs from the study's in {str(out)!r} "
+                                  f"({detail}); resume needs the same scenario")
+        if runs < study["runs"]:
+            raise MonteCarloError(f"runs = {runs!r} is below the study's {study['runs']} "
+                                  f"runs in {str(out)!r}; resume can only add runs")
+        if engine == "auto":
+            engine = study["engine"]
+        elif engine != study["engine"]:
+            raise MonteCarloError(f"engine = {engine!r} differs from the study's engine "
+                                  f"{study['engine']!r} in {str(out)!r}; resume with the "
+                                  "same engine so every run comes from one simulator")
+        study["runs"] = runs
+        resolve_engine(engine)
+        return study
+    study = {"format": _FORMAT, "runs": runs, "seed": seed,
+             "seed_rule": "run i draws with SeedSequence(seed, spawn_key=(i,))"
+                          ".generate_state(1)[0]",
+             "engine": resolve_engine(engine), "scenario": fields, "sessions": []}
+    out.mkdir(parents=True, exist_ok=True)
+    _write_json(out / STUDY_FILE, study)
+    return study
+
+
+def _default_chunk(missing, workers):
+    return max(1, min(_MAX_CHUNK, math.ceil(missing / (_CHUNKS_PER_WORKER * workers))))
+
+
+def _write_json(path, data):
+    tmp = path.with_suffix(".json.tmp")
+    tmp.write_text(json.dumps(data, indent=2))
+    os.replace(tmp, path)
+
+
+def _check_int(name, value, *, minimum):
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) \
+            or value < minimum:
+        raise MonteCarloError(f"{name} = {value!r} must be an integer >= {minimum}")
