@@ -117,7 +117,8 @@ def find_trim(V, h, gamma=0.0, *, alpha=None, delta_c=None, params=None,
     choking : {"rayleigh"} or float or ChokingTable, optional
         Choking limit, when ``params`` is not already a plant dictionary.
     x0 : sequence of 3 float, optional
-        Initial guess of the unknowns (rad for angles).
+        Initial guess of the unknowns (rad for angles); by default a few fixed
+        starting points are tried in turn.
 
     Returns
     -------
@@ -143,7 +144,7 @@ def find_trim(V, h, gamma=0.0, *, alpha=None, delta_c=None, params=None,
 
         def unpack(z):
             return alpha, z[0], z[1], z[2]
-        guess = [0.3, 0.0, 0.2] if x0 is None else list(x0)
+        guesses = [[0.3, 0.0, 0.2], [0.3, -0.1, 0.2], [0.4, 0.1, 0.25], [0.5, -0.2, 0.1]]
     else:
         delta_c = 0.0 if delta_c is None else _check_angle(delta_c, "delta_c",
                                                            limit=math.radians(60.0))
@@ -151,7 +152,9 @@ def find_trim(V, h, gamma=0.0, *, alpha=None, delta_c=None, params=None,
 
         def unpack(z):
             return z[0], z[1], delta_c, z[2]
-        guess = [0.03, 0.3, 0.2] if x0 is None else list(x0)
+        guesses = [[0.03, 0.3, 0.2], [0.06, 0.3, 0.1], [0.01, 0.4, 0.3], [0.1, 0.5, 0.0]]
+    if x0 is not None:
+        guesses = [list(x0)]
 
     def point(z, coeffs):
         a, phi, dc, de = unpack(z)
@@ -171,7 +174,12 @@ def find_trim(V, h, gamma=0.0, *, alpha=None, delta_c=None, params=None,
         xdot, _ = plant_equations(0.0, x, u, free)
         return scaled(xdot)
 
-    sol = root(residual, guess, method="hybr", options={"xtol": 1e-13})
+    # The drag is quadratic in the deflections, so Powell's method can stall from a
+    # poor start; a few fixed starting points cover the envelope (deterministic).
+    for guess in guesses:
+        sol = root(residual, guess, method="hybr", options={"xtol": 1e-13})
+        if sol.success and np.all(np.isfinite(sol.x)):
+            break
     if not sol.success or not np.all(np.isfinite(sol.x)):
         raise TrimError(f"trim did not converge at V = {V} ft/s, h = {h} ft, "
                         f"gamma = {math.degrees(gamma):.4g} deg ({sol.message})")

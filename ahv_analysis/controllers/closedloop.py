@@ -209,9 +209,16 @@ def simulate(closed_loop, *, duration=None, n_points=None):
                 f"{unit} is not below its bound {bnd}(0) = {y0[labels.index(bnd)]:.6g} "
                 f"{unit}; the tangent transform needs |e(0)| < beta(0)")
 
+    crossing = {}
+
     def bound_event(t, x):
         y = system.output(t, x, np.zeros(0))
-        return BOUND_THRESHOLD - max(abs(y[i]) for _, i, *_ in watched)
+        value = BOUND_THRESHOLD - max(abs(y[i]) for _, i, *_ in watched)
+        # Remember the evaluation nearest the crossing: it becomes the run's last
+        # sample, so a stopped run keeps the state at which it stopped.
+        if value <= 1e-6 and abs(value) < crossing.get("distance", np.inf):
+            crossing.update(distance=abs(value), t=float(t), x=np.array(x), y=y)
+        return value
     bound_event.terminal = True
 
     timepts = np.linspace(0.0, duration, n_points)
@@ -233,6 +240,8 @@ def simulate(closed_loop, *, duration=None, n_points=None):
         resp = _partial_response(cl, diagnostic["time"], n_points, duration)
     completed = diagnostic is None and resp.time[-1] >= duration - 1e-9
     if diagnostic is None and not completed:
+        if crossing and crossing["t"] > resp.time[-1]:
+            resp = _append_sample(resp, crossing["t"], crossing["x"], crossing["y"])
         y = resp.outputs[:, -1]
         loop, idx, err, bnd, unit = max(watched, key=lambda w: abs(y[w[1]]))
         diagnostic = {
@@ -302,6 +311,15 @@ def _initial_state(system, blocks_by_name, trim, ctl, scenario):
     return x0
 
 
+def _append_sample(resp, t, x, y):
+    """``resp`` with one more sample (the state at which a run stopped)."""
+    return ct.TimeResponseData(
+        np.append(resp.time, t), np.column_stack([resp.outputs, y]),
+        np.column_stack([resp.states, x]), np.zeros((0, resp.time.size + 1)),
+        output_labels=resp.output_labels, state_labels=resp.state_labels,
+        input_labels=[], sysname=resp.sysname, issiso=False)
+
+
 def _partial_response(cl, t_stop, n_points, duration):
     """A response holding the initial point only, for a run that failed at once."""
     system = cl.system
@@ -309,4 +327,4 @@ def _partial_response(cl, t_stop, n_points, duration):
     return ct.TimeResponseData(
         np.array([0.0]), y0[:, None], cl.x0[:, None], np.zeros((0, 1)),
         output_labels=system.output_labels, state_labels=system.state_labels,
-        input_labels=[], sysname=system.name)
+        input_labels=[], sysname=system.name, issiso=False)
