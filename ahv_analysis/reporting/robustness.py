@@ -1,0 +1,378 @@
+"""Robustness report of a Monte Carlo study: counts, worst cases, distributions, plots.
+
+From the table of a study (:func:`~ahv_analysis.simulation.montecarlo.read_results`)
+:func:`summarize_study` counts the runs that kept every prescribed bound and the AoA
+band, and separates those that did so only with a surface deflection beyond the
+stated physical limit (the laws of An et al. 2020 assume unlimited deflection, so a
+run with -20 % lift and +20 % drag can ask for absurd angles).  It names the worst
+margins and the perturbations that produced them, and gives the distributions of the
+metrics and their rank correlation with each drawn coefficient.
+
+Keys of ``summary.json`` (stable):
+
+========================================  ====================================================
+key                                       meaning
+========================================  ====================================================
+``runs``                                  runs in the study
+``runs_completed``                        runs that reached the scenario's duration
+``runs_all_bounds_held``                  every ratio ``|e|/beta < 1`` and the AoA inside its
+                                          band, over the whole run (``all_bounds_held``)
+``runs_alpha_band_held``                  completed with a positive AoA band margin
+``runs_surface_limit_exceeded``           a surface went beyond ``surface_limit_deg``
+``runs_bounds_held_only_beyond_surface_limit``  held every bound, but only with a
+                                          deflection beyond the limit
+``runs_bounds_held_within_surface_limit`` held every bound within the limit
+``surface_limit_deg``                     the stated physical deflection limit [deg]
+``worst_ratio_eV_betaV``                  largest ``max |e_V| / beta_V`` over the runs
+``worst_ratio_egamma_betagamma``          largest ``max |e_gamma| / beta_gamma``
+``worst_ratio_ealpha_betaalpha``          largest ``max |e_alpha| / beta_alpha``
+``worst_ratio_eQ_betaQ``                  largest ``max |e_Q| / beta_Q``
+``worst_alpha_band_margin_deg``           smallest AoA band margin [deg] (< 0: left the band)
+``worst_max_abs_delta_c_deg``             largest canard deflection [deg]
+``worst_max_abs_delta_e_deg``             largest elevator deflection [deg]
+``worst_cases``                           per worst-case metric: ``run``, ``seed``, ``value``,
+                                          ``status`` and ``largest_deviations`` (the five
+                                          coefficients drawn farthest from nominal)
+``sensitivity``                           per metric: the five coefficients of largest
+                                          Spearman rank correlation with it
+``distributions``                         per metric: ``min``, ``p05``, ``p50``, ``p95``,
+                                          ``max``, ``mean``
+``failures``                              runs that stopped or could not start: ``run``,
+                                          ``seed``, ``status``, ``stop_time_s``,
+                                          ``stop_loop``, ``diagnostic``
+``wall_time_s``                           wall time of the sessions that computed the runs [s]
+``runs_per_second``                       runs computed / ``wall_time_s`` (null if none)
+``engine``                                simulator of the runs (``fast`` or ``reference``)
+``seed``, ``uncertainty``, ``time_varying``, ``duration_s``  what the study drew and ran
+``max_worker_rss_mb``                     largest worker resident memory seen [MB]
+========================================  ====================================================
+"""
+
+import json
+import math
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg", force=False)
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from ahv_analysis.reporting.summary import signal  # noqa: E402
+from ahv_analysis.simulation.montecarlo import (read_results, read_study,  # noqa: E402
+                                                simulator)
+from ahv_analysis.simulation.scenario import Scenario  # noqa: E402
+
+__all__ = ["summarize_study", "rerun_worst_cases", "figure_histograms",
+           "figure_sensitivity", "figure_worst_cases", "write_robustness_report",
+           "WORST_METRICS"]
+
+# metric -> "max" or "min": the direction in which it gets worse
+WORST_METRICS = {
+    "max_ratio_eV_betaV": "max",
+    "max_ratio_egamma_betagamma": "max",
+    "max_ratio_ealpha_betaalpha": "max",
+    "max_ratio_eQ_betaQ": "max",
+    "alpha_band_margin_deg": "min",
+    "max_abs_delta_c_deg": "max",
+    "max_abs_delta_e_deg": "max",
+}
+_DISTRIBUTED = tuple(WORST_METRICS) + ("t_precision_V_s", "final_abs_eV_ftps")
+_TOP = 5
+# histogram panels: (metric, label, reference line or None)
+_PANELS = (
+    ("max_ratio_eV_betaV", "max |e_V| / beta_V", 1.0),
+    ("max_ratio_egamma_betagamma", "max |e_gamma| / beta_gamma", 1.0),
+    ("max_ratio_ealpha_betaalpha", "max |e_alpha| / beta_alpha", 1.0),
+    ("max_ratio_eQ_betaQ", "max |e_Q| / beta_Q", 1.0),
+    ("alpha_band_margin_deg", "AoA band margin [deg]", 0.0),
+    ("t_precision_V_s", "time to |e_V| < 5 ft/s [s]", None),
+    ("max_abs_delta_c_deg", "peak |delta_c| [deg]", "limit"),
+    ("max_abs_delta_e_deg", "peak |delta_e| [deg]", "limit"),
+)
+
+
+def summarize_study(table, study):
+    """The robustness summary of a study (keys of the module table).
+
+    Parameters
+    ----------
+    table : pandas.DataFrame
+        One row per run (:func:`~ahv_analysis.simulation.montecarlo.read_results`).
+    study : dict
+        The study's ``study.json`` (:func:`~ahv_analysis.simulation.montecarlo.read_study`).
+
+    Returns
+    -------
+    dict
+        JSON-ready (no NaN).
+    """
+    scenario = study["scenario"]
+    held = _flag(table, "all_bounds_held")
+    beyond = _flag(table, "surface_limit_exceeded")
+    completed = table["status"] == "completed"
+    margin = table["alpha_band_margin_deg"].astype(float)
+    out = {
+        "runs": int(len(table)),
+        "runs_completed": int(completed.sum()),
+        "runs_all_bounds_held": int(held.sum()),
+        "runs_alpha_band_held": int((completed & (margin > 0.0)).sum()),
+        "runs_surface_limit_exceeded": int(beyond.sum()),
+        "runs_bounds_held_only_beyond_surface_limit": int((held & beyond).sum()),
+        "runs_bounds_held_within_surface_limit": int((held & ~beyond).sum()),
+        "surface_limit_deg": float(scenario["surface_limit_deg"]),
+    }
+    worst = {}
+    for metric, direction in WORST_METRICS.items():
+        values = table[metric].astype(float)
+        key = "worst_" + metric.removeprefix("max_") if metric.startswith("max_ratio") \
+            else f"worst_{metric}"
+        if values.notna().any():
+            idx = values.idxmax() if direction == "max" else values.idxmin()
+            out[key] = float(values[idx])
+            worst[metric] = _case(table.loc[idx], metric)
+        else:
+            out[key] = None
+    out["worst_cases"] = worst
+    out["sensitivity"] = _sensitivity(table)
+    out["distributions"] = {m: _quantiles(table[m].astype(float)) for m in _DISTRIBUTED}
+    failed = table[table["status"] != "completed"]
+    out["failures"] = [
+        {"run": int(r.run), "seed": int(r.seed), "status": r.status,
+         "stop_time_s": _num(r.stop_time_s), "stop_loop": r.stop_loop,
+         "diagnostic": r.diagnostic} for r in failed.itertuples()]
+    sessions = study.get("sessions", [])
+    wall = float(sum(s["wall_time_s"] for s in sessions))
+    computed = int(sum(s["runs_computed"] for s in sessions))
+    out["wall_time_s"] = wall
+    out["runs_per_second"] = computed / wall if computed and wall > 0 else None
+    out["engine"] = study["engine"]
+    out["seed"] = int(study["seed"])
+    out["uncertainty"] = float(scenario["uncertainty"])
+    out["time_varying"] = bool(scenario["time_varying"])
+    out["duration_s"] = float(scenario["duration"])
+    rss = table["worker_rss_mb"].astype(float)
+    out["max_worker_rss_mb"] = float(rss.max()) if rss.notna().any() else None
+    return out
+
+
+def rerun_worst_cases(summary, study, *, engine=None):
+    """Simulate again the runs that produced the worst margins, with full time series.
+
+    Parameters
+    ----------
+    summary : dict
+        From :func:`summarize_study` (its ``worst_cases``).
+    study : dict
+        The study's ``study.json``.
+    engine : {"fast", "reference"}, optional
+        Simulator (default: the study's).
+
+    Returns
+    -------
+    dict of str to RunResult
+        By label ``run <i>: worst <metric>``; a run worst in several metrics is
+        simulated once, under the label of its first metric.
+    """
+    simulate = simulator(engine or study["engine"])
+    base = Scenario(**study["scenario"])
+    results, seen = {}, set()
+    for metric, case in summary["worst_cases"].items():
+        if case["run"] in seen or case["status"] == "error":
+            continue
+        seen.add(case["run"])
+        results[f"run {case['run']}: worst {metric}"] = simulate(
+            base.replace(seed=int(case["seed"])))
+    return results
+
+
+def figure_histograms(table, *, surface_limit_deg):
+    """Histograms of the summary metrics, stacked by surface-limit status.
+
+    Parameters
+    ----------
+    table : pandas.DataFrame
+        One row per run.
+    surface_limit_deg : float
+        Stated physical deflection limit [deg], drawn on the deflection panels.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    fig, axes = plt.subplots(2, 4, figsize=(13.0, 5.6), layout="constrained")
+    beyond = _flag(table, "surface_limit_exceeded")
+    for ax, (metric, label, ref) in zip(axes.flat, _PANELS):
+        values = table[metric].astype(float)
+        within, over = values[~beyond].dropna(), values[beyond].dropna()
+        if len(within) + len(over):
+            ax.hist([within, over], bins=20, stacked=True, color=["C0", "C3"],
+                    label=["within surface limit", "beyond surface limit"])
+        line = surface_limit_deg if ref == "limit" else ref
+        if line is not None:
+            ax.axvline(line, color="k", ls="--", lw=0.8)
+        ax.set_xlabel(label)
+    axes[0, 0].set_ylabel("runs")
+    axes[1, 0].set_ylabel("runs")
+    axes[0, 0].legend(loc="upper right", fontsize="small")
+    fig.suptitle(f"Monte Carlo: {len(table)} runs (dashed: bound, band edge or "
+                 f"±{surface_limit_deg:g} deg limit)")
+    return fig
+
+
+def figure_sensitivity(summary):
+    """Rank correlation of each worst-case metric with its most influential draws.
+
+    Parameters
+    ----------
+    summary : dict
+        From :func:`summarize_study` (its ``sensitivity``).
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    metrics = [m for m in WORST_METRICS if summary["sensitivity"].get(m)]
+    fig, axes = plt.subplots(1, max(1, len(metrics)), figsize=(2.6 * max(1, len(metrics)),
+                             3.2), layout="constrained", squeeze=False)
+    for ax, metric in zip(axes[0], metrics):
+        entries = summary["sensitivity"][metric]
+        names = [e["coefficient"] for e in entries]
+        rho = [e["spearman"] for e in entries]
+        ax.barh(range(len(names)), rho, color=["C3" if r > 0 else "C0" for r in rho])
+        ax.set_yticks(range(len(names)), names, fontsize="small")
+        ax.invert_yaxis()
+        ax.set_xlim(-1.0, 1.0)
+        ax.axvline(0.0, color="k", lw=0.6)
+        ax.set_title(metric, fontsize="small")
+        ax.set_xlabel("Spearman rho")
+    fig.suptitle("Which drawn coefficients drive the worst margins")
+    return fig
+
+
+def figure_worst_cases(results, *, surface_limit_deg):
+    """The worst-case runs drawn: normalized errors, AoA band margin, deflections.
+
+    Parameters
+    ----------
+    results : dict of str to RunResult
+        From :func:`rerun_worst_cases`.
+    surface_limit_deg : float
+        Stated physical deflection limit [deg].
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    fig, axes = plt.subplots(5, 1, figsize=(8.0, 11.0), sharex=True, layout="constrained")
+    deg = 180.0 / math.pi
+    for k, (label, result) in enumerate(results.items()):
+        resp, color = result.response, f"C{k % 10}"
+        t = resp.time
+        for ax, name in zip(axes[:2], ("e_V_nor", "e_gamma_nor")):
+            y = signal(resp, name)
+            if y is not None:
+                ax.plot(t, y, color=color, label=label)
+        alpha, lo, hi = (signal(resp, n) for n in ("alpha", "alpha_lo", "alpha_hi"))
+        if alpha is not None and lo is not None and hi is not None:
+            axes[2].plot(t, np.minimum(alpha - lo, hi - alpha) * deg, color=color)
+        for ax, name in zip(axes[3:], ("delta_c", "delta_e")):
+            y = signal(resp, name)
+            if y is not None:
+                ax.plot(t, y * deg, color=color)
+    for ax in axes[:2]:
+        ax.axhline(1.0, color="k", ls="--", lw=0.8)
+        ax.axhline(-1.0, color="k", ls="--", lw=0.8)
+    axes[2].axhline(0.0, color="k", ls="--", lw=0.8)
+    for ax in axes[3:]:
+        ax.axhline(surface_limit_deg, color="r", ls=":", lw=0.8)
+        ax.axhline(-surface_limit_deg, color="r", ls=":", lw=0.8)
+    for ax, label in zip(axes, ("e_V / beta_V", "e_gamma / beta_gamma",
+                                "AoA band margin [deg]", "delta_c [deg]",
+                                "delta_e [deg]")):
+        ax.set_ylabel(label)
+    axes[-1].set_xlabel("time [s]")
+    if results:
+        axes[0].legend(loc="upper right", fontsize="small")
+    axes[0].set_title("Worst-case runs, simulated again")
+    return fig
+
+
+def write_robustness_report(out_dir, *, rerun_worst=True, engine=None):
+    """Write ``summary.json`` and the figures of a study folder.
+
+    Parameters
+    ----------
+    out_dir : path-like
+        A study folder (:func:`~ahv_analysis.simulation.montecarlo.run_montecarlo`).
+    rerun_worst : bool, optional
+        Simulate the worst cases again and draw them (``worst_cases.png``).
+    engine : {"fast", "reference"}, optional
+        Simulator of the reruns (default: the study's).
+
+    Returns
+    -------
+    dict
+        The summary written (keys of the module table).
+    """
+    out = Path(out_dir)
+    study = read_study(out)
+    table = read_results(out)
+    if table.empty:
+        raise ValueError(f"out_dir = {str(out)!r} holds no finished runs yet; run or "
+                         "resume the study first")
+    summary = summarize_study(table, study)
+    (out / "summary.json").write_text(json.dumps(summary, indent=2))
+    limit = summary["surface_limit_deg"]
+    figures = {"histograms": figure_histograms(table, surface_limit_deg=limit),
+               "sensitivity": figure_sensitivity(summary)}
+    if rerun_worst:
+        figures["worst_cases"] = figure_worst_cases(
+            rerun_worst_cases(summary, study, engine=engine), surface_limit_deg=limit)
+    for name, fig in figures.items():
+        fig.savefig(out / f"{name}.png", dpi=100)
+        plt.close(fig)
+    return summary
+
+
+def _flag(table, column):
+    """A boolean column with missing values (runs that could not start) as False."""
+    return table[column].map(lambda v: bool(v) if v is not None and v == v else False)
+
+
+def _case(row, metric):
+    deviations = {c[2:]: float(row[c]) for c in row.index if c.startswith("d_")}
+    top = sorted(deviations, key=lambda k: -abs(deviations[k]))[:_TOP]
+    return {"run": int(row["run"]), "seed": int(row["seed"]),
+            "value": float(row[metric]), "status": row["status"],
+            "largest_deviations": {k: deviations[k] for k in top}}
+
+
+def _sensitivity(table):
+    drawn = [c for c in table.columns if c.startswith(("d_", "tv_amp_"))
+             and table[c].astype(float).nunique() > 1]
+    out = {}
+    if len(table) < 3 or not drawn:
+        return out
+    for metric in WORST_METRICS:
+        values = table[metric].astype(float)
+        if values.nunique() < 2:
+            continue
+        rho = table[drawn].astype(float).corrwith(values, method="spearman").dropna()
+        top = rho.abs().sort_values(ascending=False).index[:_TOP]
+        out[metric] = [{"coefficient": name, "spearman": float(rho[name])}
+                       for name in top]
+    return out
+
+
+def _quantiles(values):
+    values = values.dropna()
+    if values.empty:
+        return None
+    q = np.quantile(values.to_numpy(), [0.0, 0.05, 0.5, 0.95, 1.0])
+    return {"min": float(q[0]), "p05": float(q[1]), "p50": float(q[2]),
+            "p95": float(q[3]), "max": float(q[4]), "mean": float(values.mean())}
+
+
+def _num(value):
+    return None if value is None or value != value else float(value)
