@@ -1,0 +1,1 @@
+"""Baseline controllers as drop-in ``velocity`` / ``altitude`` blocks (issue 6)."""

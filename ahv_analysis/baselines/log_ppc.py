@@ -1,0 +1,241 @@
+"""Prescribed-performance control with the logarithmic error transformation.
+
+The predecessor of the paper's tangent transform: Bechlioulis and Rovithakis (the
+paper's ref. [9]) keep ``|e| < beta`` through the transformed error
+
+``e_log = T^-1(e / beta) = (1/2) ln((1 + e_nor) / (1 - e_nor))``  (= ``artanh(e_nor)``),
+
+which, like ``e_tan = tan(pi e_nor / 2)`` of eq. (18), is odd, increasing and grows
+without bound as ``|e_nor| -> 1``, but only logarithmically.  Everything else is the
+paper's design with ``e_tan`` replaced by ``e_log``: the same performance functions
+(16), the same nominal AoA and band, the same loop structure (FER law (29) with the
+update laws (30), (31) and projection; CDA law (41) and the virtual controls (35),
+(48) and EDA law (56)), and ``Upsilon_V = d e_log / d e_V = 1 / (beta_V (1 - e_nor^2))``
+in place of (26).  With this ``Upsilon`` the FER law still gives
+``d e_log/dt = -k_V e_log + Upsilon_V (Theta_V^T Psi_V - robust term)``, as (29) gives for
+``e_tan``, so the velocity gains keep their meaning.
+
+In the altitude loop the laws are proportional in the transformed error
+(``delta_c = -k_gamma e_tan``).  Near zero ``e_tan ~ (pi/2) e_nor`` and
+``e_log ~ e_nor``, so with ``match_small_signal=True`` (default) the gains ``k_gamma``,
+``k_alpha``, ``k_Q`` are multiplied by ``pi/2``: the two designs then have the same
+linearisation at zero error and differ only in how hard they push near the bounds.
+
+The laws are written once, against an ``ops`` namespace (:mod:`ahv_analysis.ops`), and
+serve the python-control blocks (:func:`log_ppc_blocks`) and the complexity count
+(:func:`log_ppc_forms`).  Parameter names carry the prefixes ``lvel_`` and ``lalt_``
+(the paper's ``vel_`` / ``alt_`` names, renamed).
+"""
+
+import math
+
+from ahv_analysis.comparison.complexity import ControllerForm, block_from_form
+from ahv_analysis.controllers import laws
+from ahv_analysis.controllers.blocks import ALTITUDE_OUTPUTS, VELOCITY_INPUTS, \
+    VELOCITY_OUTPUTS, VELOCITY_STATES
+from ahv_analysis.controllers.performance import bound, bound_rate
+from ahv_analysis.model.parameters import load_parameters
+from ahv_analysis.ops import NUMERIC
+from ahv_analysis.simulation.scenario import controller_params
+
+__all__ = ["log_error", "log_error_gain", "log_velocity_law", "log_altitude_law",
+           "log_ppc_params", "log_ppc_forms", "log_ppc_blocks", "sample_point"]
+
+_ALTITUDE_INPUTS = ("gamma", "gamma_ref", "alpha", "Q")
+
+
+def log_error(e_nor, ops=NUMERIC):
+    """``e_log = (1/2) ln((1 + e_nor) / (1 - e_nor))``; defined for ``|e_nor| < 1``."""
+    return 0.5 * ops.log((1.0 + e_nor) / (1.0 - e_nor))
+
+
+def log_error_gain(e_nor, beta):
+    """``d e_log / d e = 1 / (beta (1 - e_nor^2))`` (the log counterpart of (26))."""
+    return 1.0 / (beta * (1.0 - e_nor * e_nor))
+
+
+def log_velocity_law(t, V, V_ref, V_des_dot, V_adj, gamma, alpha, delta_c, delta_e, qbar,
+                     Phi, theta_hat, theta_phi_hat, p, ops=NUMERIC):
+    """FER law (29) and update laws (30), (31) with the logarithmic transform.
+
+    Arguments as :func:`ahv_analysis.controllers.laws.velocity_law`, with ``lvel_*``
+    parameters.  Returns ``Phi_com``, ``theta_hat_dot``, ``theta_phi_hat_dot``
+    (4-tuple), ``e_V``, ``beta_V``, ``e_V_nor``, ``e_V_log``, ``Upsilon_V``,
+    ``thetaphi_psi``, ``norm_psi_V``.
+    """
+    beta = bound(t, p["lvel_w0"], p["lvel_winf"], p["lvel_tau"], ops)
+    beta_dot = bound_rate(t, p["lvel_w0"], p["lvel_winf"], p["lvel_tau"], ops)
+    e_V = V - V_ref
+    e_nor = e_V / beta
+    e_log = log_error(e_nor, ops)
+    upsilon = log_error_gain(e_nor, beta)
+    psi_v, psi_phi = laws.velocity_regressors(alpha, delta_c, delta_e, qbar,
+                                              p["lvel_mass"], p["lvel_S"], ops)
+    norm_psi_v = ops.sqrt(sum(v * v for v in psi_v))
+    thetaphi_psi = sum(a * b for a, b in zip(theta_phi_hat, psi_phi))
+    robust = norm_psi_v * theta_hat * ops.tanh(
+        p["lvel_c"] * upsilon * e_log * norm_psi_v * theta_hat / p["lvel_eps"])
+    k_V = p["lvel_k_V"]
+    Phi_com = (-k_V * e_log / upsilon + beta_dot * e_V / beta
+               + p["lvel_g"] * ops.sin(gamma) + V_des_dot - k_V * V_adj
+               - robust) / thetaphi_psi
+    theta_hat_dot = (upsilon * ops.abs(e_log) * norm_psi_v
+                     - p["lvel_kappa1"] * theta_hat) / p["lvel_rho1"]
+    rates = []
+    for i, (est, reg) in enumerate(zip(theta_phi_hat, psi_phi)):
+        raw = (upsilon * e_log * reg * Phi - p["lvel_kappa2"] * est) / p["lvel_rho2"]
+        lo, hi = p[f"lvel_box_lo_{i}"], p[f"lvel_box_hi_{i}"]
+        outward = ops.or_(ops.and_(ops.le(est, lo), ops.lt(raw, 0.0)),
+                          ops.and_(ops.ge(est, hi), ops.gt(raw, 0.0)))
+        rates.append(ops.where(outward, 0.0, raw))
+    return {
+        "Phi_com": Phi_com, "theta_hat_dot": theta_hat_dot,
+        "theta_phi_hat_dot": tuple(rates), "e_V": e_V, "beta_V": beta,
+        "e_V_nor": e_nor, "e_V_log": e_log, "Upsilon_V": upsilon,
+        "thetaphi_psi": thetaphi_psi, "norm_psi_V": norm_psi_v,
+    }
+
+
+def log_altitude_law(t, gamma, gamma_ref, alpha, Q, p, ops=NUMERIC):
+    """CDA law (41), virtual controls (35), (48) and EDA law (56), logarithmic transform.
+
+    Arguments as :func:`ahv_analysis.controllers.laws.altitude_law`, with ``lalt_*``
+    parameters.  Returns the keys of :data:`~ahv_analysis.controllers.blocks.ALTITUDE_OUTPUTS`
+    and ``e_gamma_log``, ``e_alpha_log``, ``e_Q_log``.
+    """
+    b_g = bound(t, p["lalt_bg_w0"], p["lalt_bg_winf"], p["lalt_bg_tau"], ops)
+    b_a = bound(t, p["lalt_ba_w0"], p["lalt_ba_winf"], p["lalt_ba_tau"], ops)
+    b_q = bound(t, p["lalt_bq_w0"], p["lalt_bq_winf"], p["lalt_bq_tau"], ops)
+    a_nom = p["lalt_anom_a"] * ops.exp(-p["lalt_anom_rate"] * t) + p["lalt_anom_b"]
+
+    e_g = gamma - gamma_ref
+    eg_nor = e_g / b_g
+    eg_log = log_error(eg_nor, ops)
+    delta_c = -p["lalt_sign_g_gamma"] * p["lalt_k_gamma"] * eg_log
+
+    v_alpha = a_nom - e_g
+    e_a = alpha - v_alpha
+    ea_nor = e_a / b_a
+    ea_log = log_error(ea_nor, ops)
+    v_Q = -p["lalt_k_alpha"] * ea_log
+
+    e_q = Q - v_Q
+    eq_nor = e_q / b_q
+    eq_log = log_error(eq_nor, ops)
+    delta_e = -p["lalt_sign_g_Q"] * p["lalt_k_Q"] * eq_log
+
+    limit_c, limit_e = p["lalt_limit_dc"], p["lalt_limit_de"]
+    if limit_c is not None:
+        delta_c = ops.clip(delta_c, -limit_c, limit_c)
+    if limit_e is not None:
+        delta_e = ops.clip(delta_e, -limit_e, limit_e)
+    band = b_g + b_a
+    return {
+        "delta_c": delta_c, "delta_e": delta_e,
+        "e_gamma": e_g, "e_gamma_nor": eg_nor, "e_gamma_log": eg_log,
+        "e_alpha": e_a, "e_alpha_nor": ea_nor, "e_alpha_log": ea_log,
+        "e_Q": e_q, "e_Q_nor": eq_nor, "e_Q_log": eq_log,
+        "beta_gamma": b_g, "beta_alpha": b_a, "beta_Q": b_q,
+        "v_alpha": v_alpha, "v_Q": v_Q, "alpha_nom": a_nom,
+        "alpha_lo": a_nom - band, "alpha_hi": a_nom + band,
+    }
+
+
+def log_ppc_params(scenario, *, match_small_signal=True):
+    """Parameters of the logarithmic-PPC blocks for ``scenario``.
+
+    The paper's ``vel_*`` / ``alt_*`` parameters
+    (:func:`ahv_analysis.simulation.scenario.controller_params`) renamed ``lvel_*`` /
+    ``lalt_*``; with ``match_small_signal`` the altitude gains times ``pi/2``.
+
+    Returns
+    -------
+    dict
+        ``{"velocity": {...}, "altitude": {...}, "theta_phi0": (4 floats)}``.
+    """
+    if not isinstance(match_small_signal, bool):
+        raise TypeError(f"match_small_signal = {match_small_signal!r} must be a bool")
+    ctl = controller_params(scenario, load_parameters(scenario.params))
+    vel = {"l" + k: v for k, v in ctl["velocity"].items()}
+    alt = {"l" + k: v for k, v in ctl["altitude"].items()}
+    if match_small_signal:
+        for key in ("lalt_k_gamma", "lalt_k_alpha", "lalt_k_Q"):
+            alt[key] = alt[key] * math.pi / 2.0
+    return {"velocity": vel, "altitude": alt, "theta_phi0": ctl["theta_phi0"]}
+
+
+def log_ppc_forms(scenario, *, match_small_signal=True):
+    """The two logarithmic-PPC blocks in ops-generic form.
+
+    Returns
+    -------
+    dict of str to ControllerForm
+        ``{"velocity": ..., "altitude": ...}`` with the paper's block signals.
+    """
+    params = log_ppc_params(scenario, match_small_signal=match_small_signal)
+    point = _sample_point(scenario, params)
+    velocity = ControllerForm(
+        name="velocity", inputs=VELOCITY_INPUTS, states=VELOCITY_STATES,
+        outputs=VELOCITY_OUTPUTS, control_outputs=("Phi_com", "thetaphi_psi"),
+        evaluate=_velocity_evaluate, params=params["velocity"],
+        estimates=VELOCITY_STATES, derivatives_needed=("V_des_dot",),
+        model_knowledge=("mass, S, g (regressors Psi_V, Psi_Phi)",
+                         "structure of the thrust and drag model (regressors)",
+                         "projection box of Theta_Phi"),
+        positive_inputs=("qbar",), sample_point=point)
+    altitude = ControllerForm(
+        name="altitude", inputs=_ALTITUDE_INPUTS, states=(), outputs=ALTITUDE_OUTPUTS,
+        control_outputs=("delta_c", "delta_e"), evaluate=_altitude_evaluate,
+        params=params["altitude"],
+        model_knowledge=("sign of C_L^dc and C_M^de",), sample_point=point)
+    return {"velocity": velocity, "altitude": altitude}
+
+
+def log_ppc_blocks(scenario, *, match_small_signal=True):
+    """The logarithmic-PPC ``velocity`` and ``altitude`` blocks for ``replace=``.
+
+    The velocity block's states are named as the paper's (``theta_hat``,
+    ``ThetaPhi_hat_*``), so the closed loop's initial state (``theta_hat0``, nominal
+    ``Theta_Phi``) applies to it unchanged.
+    """
+    forms = log_ppc_forms(scenario, match_small_signal=match_small_signal)
+    return {name: block_from_form(form) for name, form in forms.items()}
+
+
+def _velocity_evaluate(t, x, u, p, ops):
+    V, V_ref, V_des_dot, V_adj, gamma, alpha, dc, de, qbar, Phi = u
+    r = log_velocity_law(t, V, V_ref, V_des_dot, V_adj, gamma, alpha, dc, de, qbar, Phi,
+                         x[0], x[1:5], p, ops)
+    rates = (r["theta_hat_dot"],) + r["theta_phi_hat_dot"]
+    return rates, {"Phi_com": r["Phi_com"], "thetaphi_psi": r["thetaphi_psi"],
+                   "e_V": r["e_V"], "beta_V": r["beta_V"], "e_V_nor": r["e_V_nor"],
+                   "theta_hat": x[0]}
+
+
+def _altitude_evaluate(t, x, u, p, ops):
+    gamma, gamma_ref, alpha, Q = u
+    return (), log_altitude_law(t, gamma, gamma_ref, alpha, Q, p, ops)
+
+
+def _sample_point(scenario, params):
+    return sample_point(scenario, params["theta_phi0"])
+
+
+def sample_point(scenario, theta_phi0):
+    """A point inside every bound of ``scenario`` at ``t = 1 s``, for timing a law.
+
+    Velocity error 1 ft/s, FPA error and AoA error 1e-4 rad, pitch-rate error about
+    0.01 rad/s (``Q`` set from the linear part of (48)), the velocity estimates at
+    ``theta_hat = 0.1`` and the nominal ``Theta_Phi``.
+    """
+    t = 1.0
+    alpha_nom = scenario.alpha_nom(t)
+    e_gamma = 1e-4
+    e_alpha = 1e-4
+    alpha = alpha_nom - e_gamma + e_alpha
+    v_Q = -scenario.k_alpha * 0.5 * math.pi * e_alpha / scenario.beta_alpha.value(t)
+    return {"t": t, "V": scenario.V0, "V_ref": scenario.V0 - 1.0, "V_des_dot": 1.0,
+            "V_adj": 0.0, "gamma": e_gamma, "gamma_ref": 0.0, "alpha": alpha,
+            "delta_c": -0.08, "delta_e": 0.21, "qbar": 1500.0, "Phi": 0.32,
+            "Q": v_Q + 0.01, "theta_hat": 0.1,
+            **dict(zip(VELOCITY_STATES[1:], theta_phi0))}

@@ -1,0 +1,120 @@
+"""The controllers of the comparison, by name.
+
+==========  =================================================================  =========
+name        controller                                                         monitored
+==========  =================================================================  =========
+``tangent`` the paper's: tangent-error PPC, adaptive FER law (29)-(31), CDA     yes
+            (41) and EDA (56) laws (:mod:`ahv_analysis.controllers.blocks`)
+``log_ppc`` the same design with the logarithmic transform of Bechlioulis and   yes
+            Rovithakis (:mod:`ahv_analysis.baselines.log_ppc`)
+``lqr``     decentralised LQR with integral action at the initial trim          no
+            (:mod:`ahv_analysis.baselines.lqr`)
+==========  =================================================================  =========
+
+Each entry gives the replacement blocks for a scenario (``replace=`` of
+:func:`~ahv_analysis.controllers.closedloop.build_closed_loop`; the default blocks for
+``tangent``), the ops-generic forms its complexity is measured from, and whether its
+runs use the bound monitor (:mod:`ahv_analysis.comparison.runs`).  The paper's forms
+call :func:`ahv_analysis.controllers.laws.velocity_law` and
+:func:`~ahv_analysis.controllers.laws.altitude_law`, the functions its blocks run.
+"""
+
+import dataclasses
+
+from ahv_analysis.baselines.log_ppc import log_ppc_blocks, log_ppc_forms, sample_point
+from ahv_analysis.baselines.lqr import design_lqr, lqr_blocks, lqr_forms
+from ahv_analysis.comparison.complexity import ControllerForm
+from ahv_analysis.controllers import laws
+from ahv_analysis.controllers.blocks import ALTITUDE_OUTPUTS, VELOCITY_INPUTS, \
+    VELOCITY_OUTPUTS, VELOCITY_STATES
+from ahv_analysis.model.parameters import load_parameters
+from ahv_analysis.simulation.scenario import controller_params
+
+__all__ = ["ControllerSpec", "CONTROLLERS", "get_controller", "paper_forms"]
+
+
+@dataclasses.dataclass(frozen=True)
+class ControllerSpec:
+    """One controller of the comparison.
+
+    Attributes
+    ----------
+    name : str
+    description : str
+    blocks : callable
+        ``blocks(scenario) -> dict`` of replacement blocks (empty: the defaults).
+    forms : callable
+        ``forms(scenario) -> dict`` of :class:`ControllerForm` by block name.
+    monitored : bool
+        Runs use the bound monitor (the law is undefined beyond the bounds).
+    """
+
+    name: str
+    description: str
+    blocks: object
+    forms: object
+    monitored: bool
+
+
+def paper_forms(scenario):
+    """The paper's ``velocity`` and ``altitude`` blocks in ops-generic form."""
+    ctl = controller_params(scenario, load_parameters(scenario.params))
+    point = sample_point(scenario, ctl["theta_phi0"])
+    velocity = ControllerForm(
+        name="velocity", inputs=VELOCITY_INPUTS, states=VELOCITY_STATES,
+        outputs=VELOCITY_OUTPUTS, control_outputs=("Phi_com", "thetaphi_psi"),
+        evaluate=_paper_velocity, params=ctl["velocity"], estimates=VELOCITY_STATES,
+        derivatives_needed=("V_des_dot",),
+        model_knowledge=("mass, S, g (regressors Psi_V, Psi_Phi)",
+                         "structure of the thrust and drag model (regressors)",
+                         "projection box of Theta_Phi"),
+        positive_inputs=("qbar",), sample_point=point)
+    altitude = ControllerForm(
+        name="altitude", inputs=("gamma", "gamma_ref", "alpha", "Q"), states=(),
+        outputs=ALTITUDE_OUTPUTS, control_outputs=("delta_c", "delta_e"),
+        evaluate=_paper_altitude, params=ctl["altitude"],
+        model_knowledge=("sign of C_L^dc and C_M^de",), sample_point=point)
+    return {"velocity": velocity, "altitude": altitude}
+
+
+def _lqr_blocks(scenario):
+    return lqr_blocks(design_lqr(scenario), scenario)
+
+
+def _lqr_forms(scenario):
+    return lqr_forms(design_lqr(scenario), scenario)
+
+
+CONTROLLERS = {
+    "tangent": ControllerSpec(
+        "tangent", "An et al. (2020): tangent-error PPC, adaptive FER, CDA + EDA",
+        lambda scenario: {}, paper_forms, True),
+    "log_ppc": ControllerSpec(
+        "log_ppc", "Bechlioulis-Rovithakis logarithmic-error PPC, same design otherwise",
+        log_ppc_blocks, log_ppc_forms, True),
+    "lqr": ControllerSpec(
+        "lqr", "decentralised LQR with integral action at the initial trim",
+        _lqr_blocks, _lqr_forms, False),
+}
+
+
+def get_controller(name):
+    """The :class:`ControllerSpec` called ``name`` (one of :data:`CONTROLLERS`)."""
+    if name not in CONTROLLERS:
+        raise ValueError(f"controller {name!r} is unknown; known: {', '.join(CONTROLLERS)}")
+    return CONTROLLERS[name]
+
+
+def _paper_velocity(t, x, u, p, ops):
+    V, V_ref, V_des_dot, V_adj, gamma, alpha, dc, de, qbar, Phi = u
+    r = laws.velocity_law(t, V, V_ref, V_des_dot, V_adj, gamma, alpha, dc, de, qbar, Phi,
+                          x[0], x[1:5], p, ops)
+    rates = (r["theta_hat_dot"],) + r["theta_phi_hat_dot"]
+    return rates, {"Phi_com": r["Phi_com"], "thetaphi_psi": r["thetaphi_psi"],
+                   "e_V": r["e_V"], "beta_V": r["beta_V"], "e_V_nor": r["e_V_nor"],
+                   "theta_hat": x[0]}
+
+
+def _paper_altitude(t, x, u, p, ops):
+    gamma, gamma_ref, alpha, Q = u
+    return (), laws.altitude_law(t, gamma, gamma_ref, alpha, Q, p, ops)

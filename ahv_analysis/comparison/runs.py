@@ -1,0 +1,146 @@
+"""Closed-loop runs of the comparison: nominal and seeded perturbed plants.
+
+A run is :func:`ahv_analysis.controllers.closedloop.build_closed_loop` with the
+controller's blocks swapped in by ``replace=`` (the scenario is not touched), then one
+of two integrations:
+
+* ``monitored`` (prescribed-performance laws): the toolkit's
+  :func:`~ahv_analysis.controllers.closedloop.simulate`, whose bound monitor stops a
+  run when a normalized error reaches 0.999, where the laws stop being defined;
+* not monitored (laws defined everywhere, e.g. LQR): :func:`simulate_unmonitored`,
+  the same ``control.input_output_response`` call without the terminal event, so a
+  breach of a prescribed bound is measured over the whole run instead of ending it.
+
+The perturbed cases are the scenario with ``nominal=False`` and one seed per run
+(``perturb_parameters``: every aerodynamic coefficient drawn within ±``uncertainty``).
+:func:`run_cases` takes a ``runner`` so that a parallel or compiled Monte Carlo engine
+can replace the serial loop.
+"""
+
+import dataclasses
+import time
+
+import control as ct
+import numpy as np
+
+from ahv_analysis.controllers.closedloop import RunResult, build_closed_loop, simulate
+
+__all__ = ["Case", "case_list", "run_case", "run_cases", "simulate_unmonitored"]
+
+
+@dataclasses.dataclass(frozen=True)
+class Case:
+    """One run: ``label`` (``"nominal"`` or ``"seed <n>"``) and its scenario."""
+
+    label: str
+    scenario: object
+
+
+def case_list(scenario, *, runs=0, first_seed=None):
+    """The nominal case and ``runs`` perturbed cases of ``scenario``.
+
+    Parameters
+    ----------
+    scenario : Scenario
+    runs : int, optional
+        Number of perturbed runs (>= 0).
+    first_seed : int, optional
+        Seed of the first perturbed run (default ``scenario.seed``); the others
+        follow consecutively.
+
+    Returns
+    -------
+    list of Case
+    """
+    if isinstance(runs, bool) or not isinstance(runs, int) or runs < 0:
+        raise ValueError(f"runs = {runs!r} must be an integer >= 0")
+    seed0 = scenario.seed if first_seed is None else first_seed
+    if isinstance(seed0, bool) or not isinstance(seed0, int) or seed0 < 0:
+        raise ValueError(f"first_seed = {seed0!r} must be a non-negative integer")
+    cases = [Case("nominal", scenario.replace(nominal=True))]
+    cases += [Case(f"seed {seed0 + k}", scenario.replace(nominal=False, seed=seed0 + k))
+              for k in range(runs)]
+    return cases
+
+
+def simulate_unmonitored(closed_loop, *, duration=None, n_points=None):
+    """Integrate a closed loop without the bound monitor.
+
+    Same solver call as :func:`~ahv_analysis.controllers.closedloop.simulate` (method,
+    tolerances and output grid of the scenario); a failed integration returns the
+    partial-run convention of ``simulate`` (a response holding the initial point and a
+    ``diagnostic`` with the message).
+
+    Returns
+    -------
+    RunResult
+    """
+    cl = closed_loop
+    s = cl.scenario
+    duration = s.duration if duration is None else float(duration)
+    n_points = s.n_points if n_points is None else int(n_points)
+    timepts = np.linspace(0.0, duration, n_points)
+    cl.counter.reset(duration)
+    start = time.perf_counter()
+    diagnostic = None
+    try:
+        resp = ct.input_output_response(
+            cl.system, timepts, 0.0, cl.x0, solve_ivp_method=s.method,
+            solve_ivp_kwargs={"rtol": s.rtol, "atol": s.atol})
+    except (ValueError, RuntimeError, ArithmeticError) as exc:
+        resp = None
+        diagnostic = {"time": cl.counter.last_t, "loop": None, "signal": None,
+                      "value": None, "bound": None,
+                      "message": f"integration failed at t = {cl.counter.last_t:.4f} s: {exc}"}
+    wall = time.perf_counter() - start
+    cl.counter.close()
+    if resp is None:
+        y0 = cl.system.output(0.0, cl.x0, np.zeros(0))
+        resp = ct.TimeResponseData(
+            np.array([0.0]), y0[:, None], cl.x0[:, None], np.zeros((0, 1)),
+            output_labels=cl.system.output_labels, state_labels=cl.system.state_labels,
+            input_labels=[], sysname=cl.system.name)
+    completed = diagnostic is None and resp.time[-1] >= duration - 1e-9
+    return RunResult(resp, completed, diagnostic, wall, cl.counter.nfev, cl)
+
+
+def run_case(case, blocks_factory, *, monitored=True):
+    """One run of one controller.
+
+    Parameters
+    ----------
+    case : Case
+    blocks_factory : callable
+        ``blocks_factory(scenario) -> dict`` of replacement blocks (``replace=``).
+    monitored : bool, optional
+        Use the bound-monitored integration (see the module docstring).
+
+    Returns
+    -------
+    RunResult
+    """
+    cl = build_closed_loop(case.scenario, replace=blocks_factory(case.scenario))
+    return simulate(cl) if monitored else simulate_unmonitored(cl)
+
+
+def run_cases(cases, blocks_factory, *, monitored=True, runner=None):
+    """Every case for one controller, serially or through ``runner``.
+
+    Parameters
+    ----------
+    cases : sequence of Case
+    blocks_factory : callable
+        See :func:`run_case`.
+    monitored : bool, optional
+    runner : callable, optional
+        ``runner(cases, blocks_factory, monitored) -> list of RunResult`` (a Monte
+        Carlo engine); default: a serial loop over :func:`run_case`.
+
+    Returns
+    -------
+    list of RunResult
+        In the order of ``cases``.
+    """
+    if runner is not None:
+        return list(runner(cases, blocks_factory, monitored))
+    return [run_case(case, blocks_factory, monitored=monitored) for case in cases]
