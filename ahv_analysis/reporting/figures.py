@@ -7,13 +7,10 @@ degrees.
 
 import math
 
-import matplotlib
+import matplotlib.pyplot as plt
+import numpy as np
 
-matplotlib.use("Agg", force=False)
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-
-from ahv_analysis.reporting.summary import signal  # noqa: E402
+from ahv_analysis.reporting.summary import signal
 
 __all__ = ["paper_figures", "FIGURES"]
 

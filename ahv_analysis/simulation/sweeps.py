@@ -12,16 +12,13 @@ import csv
 import math
 from pathlib import Path
 
-import matplotlib
+import matplotlib.pyplot as plt
+import numpy as np
+import pandas as pd
+from tqdm.auto import tqdm
 
-matplotlib.use("Agg", force=False)
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-import pandas as pd  # noqa: E402
-from tqdm.auto import tqdm  # noqa: E402
-
-from ahv_analysis.controllers.closedloop import run_scenario  # noqa: E402
-from ahv_analysis.reporting.summary import signal, summarize_run  # noqa: E402
+from ahv_analysis.controllers.closedloop import run_scenario
+from ahv_analysis.reporting.summary import signal, summarize_run
 
 __all__ = ["gain_sweep", "plot_gain_tradeoff", "SWEEP_GAINS"]
 
