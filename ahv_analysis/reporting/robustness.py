@@ -139,8 +139,8 @@ def summarize_study(table, study):
     failed = table[table["status"] != "completed"]
     out["failures"] = [
         {"run": int(r.run), "seed": int(r.seed), "status": r.status,
-         "stop_time_s": _num(r.stop_time_s), "stop_loop": r.stop_loop,
-         "diagnostic": r.diagnostic} for r in failed.itertuples()]
+         "stop_time_s": _num(r.stop_time_s), "stop_loop": _text(r.stop_loop),
+         "diagnostic": _text(r.diagnostic)} for r in failed.itertuples()]
     sessions = study.get("sessions", [])
     wall = float(sum(s["wall_time_s"] for s in sessions))
     computed = int(sum(s["runs_computed"] for s in sessions))
@@ -376,3 +376,8 @@ def _quantiles(values):
 
 def _num(value):
     return None if value is None or value != value else float(value)
+
+
+def _text(value):
+    # pandas string columns hold a missing value as NaN
+    return None if value is None or value != value else str(value)

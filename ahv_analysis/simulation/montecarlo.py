@@ -299,31 +299,37 @@ def run_montecarlo(scenario, *, runs, seed, out_dir, workers=2, scheduler=None,
         raise MonteCarloError(f"connect_timeout = {connect_timeout!r} must be a number "
                               "of seconds > 0")
     out = Path(out_dir)
-    study = _open_study(out, scenario, runs=runs, seed=seed, resume=resume,
-                        engine=engine)
+    study = _check_study(out, scenario, runs=runs, seed=seed, resume=resume,
+                         engine=engine)
     engine = study["engine"]
     seeds = run_seeds(seed, runs)
     done = set(read_results(out)["run"]) if resume else set()
     missing = [i for i in range(runs) if i not in done]
     chunk = chunk_size or _default_chunk(len(missing), workers)
     chunks = [missing[k:k + chunk] for k in range(0, len(missing), chunk)]
-    payload = scenario.to_dict()
-
-    start = time.perf_counter()
-    computed = 0
-    if chunks:
-        computed = _execute(chunks, seeds, payload, engine, out, workers=workers,
-                            scheduler=scheduler, connect_timeout=connect_timeout,
-                            progress=progress, total=runs, initial=len(done))
-    wall = time.perf_counter() - start
-    study["sessions"].append({
+    session = {
         "started_utc": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
-        "wall_time_s": wall, "runs_computed": computed,
+        "wall_time_s": 0.0, "runs_computed": 0,
         "workers": None if scheduler else workers, "scheduler": scheduler,
-        "engine": engine})
-    _write_json(out / STUDY_FILE, study)
+        "engine": engine}
+    start = time.perf_counter()
+    try:
+        if chunks:
+            _execute(chunks, seeds, scenario.to_dict(), engine, out, study, session,
+                     workers=workers, scheduler=scheduler,
+                     connect_timeout=connect_timeout, progress=progress, total=runs,
+                     initial=len(done))
+    finally:
+        # Recorded even when interrupted, so that the runs this session wrote count
+        # with their wall time in runs_per_second; a session that wrote nothing
+        # (scheduler unreachable, nothing missing) is not a session of the study.
+        session["wall_time_s"] = time.perf_counter() - start
+        if session["runs_computed"]:
+            study["sessions"].append(session)
+            _write_json(out / STUDY_FILE, study)
     table = read_results(out)
-    return StudyResult(table, out, study, computed, wall, engine)
+    return StudyResult(table, out, study, session["runs_computed"],
+                       session["wall_time_s"], engine)
 
 
 def read_study(out_dir):
@@ -436,39 +442,29 @@ def _perturbed_keys(params):
     return [k for k, c in pset.coefficients.items() if c.group in PERTURBABLE_GROUPS]
 
 
-def _execute(chunks, seeds, payload, engine, out, *, workers, scheduler,
-             connect_timeout, progress, total, initial):
-    """Submit the chunks, write each as it finishes; return the runs computed."""
+def _execute(chunks, seeds, payload, engine, out, study, session, *, workers,
+             scheduler, connect_timeout, progress, total, initial):
+    """Connect, write ``study.json``, submit the chunks and write each as it finishes.
+
+    ``session["runs_computed"]`` counts the runs written, as they are written.
+    """
     schema = result_columns(payload["params"])
-    folder = out / CHUNK_DIR
-    folder.mkdir(parents=True, exist_ok=True)
-    for stale in folder.glob("*.tmp"):
-        stale.unlink()
     cluster = None
     if scheduler is None:
         cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
                                dashboard_address=None, silence_logs=logging.ERROR)
-        address = cluster
-    else:
-        address = scheduler
     try:
-        try:
-            client = Client(address, timeout=f"{connect_timeout}s")
-        except Exception as exc:
-            # Dask signals an unreachable scheduler as OSError (timeout), a malformed
-            # address as ValueError, and a listener that is not a Dask scheduler as
-            # whatever decoding its reply raised; all mean "cannot connect".
-            raise SchedulerError(
-                f"scheduler = {scheduler!r}: cannot connect within {connect_timeout} s "
-                f"({type(exc).__name__}: {exc}); give the address of a running Dask "
-                "scheduler, e.g. tcp://host:8786, or omit --scheduler for a "
-                "LocalCluster") from exc
+        client = _connect(cluster or scheduler, scheduler, connect_timeout)
         with client:
+            folder = out / CHUNK_DIR
+            folder.mkdir(parents=True, exist_ok=True)
+            _write_json(out / STUDY_FILE, study)
+            for stale in folder.glob("*.tmp"):
+                stale.unlink()
             futures = {client.submit(run_chunk, payload, c, [int(seeds[i]) for i in c],
                                      engine, key=f"ahv-montecarlo-{c[0]}-{c[-1]}-"
                                      f"{os.getpid()}-{time.time_ns()}", pure=False): c
                        for c in chunks}
-            computed = 0
             with tqdm(total=total, initial=initial, desc="montecarlo", unit="run",
                       disable=not progress) as bar:
                 for future in as_completed(futures):
@@ -483,12 +479,25 @@ def _execute(chunks, seeds, payload, engine, out, *, workers, scheduler,
                             f"({type(exc).__name__}: {exc}); the finished chunks are in "
                             f"{str(out)!r}: resume to finish") from exc
                     _write_chunk(folder, rows, schema)
-                    computed += len(rows)
+                    session["runs_computed"] += len(rows)
                     bar.update(len(rows))
     finally:
         if cluster is not None:
             cluster.close()
-    return computed
+
+
+def _connect(address, scheduler, timeout):
+    try:
+        return Client(address, timeout=f"{timeout}s")
+    except Exception as exc:
+        # Dask signals an unreachable scheduler as OSError (timeout), a malformed
+        # address as ValueError, and a listener that is not a Dask scheduler as
+        # whatever decoding its reply raised; all mean "cannot connect".
+        raise SchedulerError(
+            f"scheduler = {scheduler!r}: cannot connect within {timeout} s "
+            f"({type(exc).__name__}: {exc}); give the address of a running Dask "
+            "scheduler, e.g. tcp://host:8786, or omit --scheduler for a "
+            "LocalCluster") from exc
 
 
 def _write_chunk(folder, rows, schema):
@@ -500,8 +509,8 @@ def _write_chunk(folder, rows, schema):
     os.replace(tmp, final)
 
 
-def _open_study(out, scenario, *, runs, seed, resume, engine):
-    """Create or check ``study.json``; return the study dictionary to update."""
+def _check_study(out, scenario, *, runs, seed, resume, engine):
+    """The study dictionary to run: the one in ``out`` (checked) or a new one."""
     fields = scenario.to_dict()
     exists = out.exists() and any(out.iterdir())
     if exists and not resume:
@@ -535,13 +544,10 @@ def _open_study(out, scenario, *, runs, seed, resume, engine):
         study["runs"] = runs
         resolve_engine(engine)
         return study
-    study = {"format": _FORMAT, "runs": runs, "seed": seed,
-             "seed_rule": "run i draws with SeedSequence(seed, spawn_key=(i,))"
-                          ".generate_state(1)[0]",
-             "engine": resolve_engine(engine), "scenario": fields, "sessions": []}
-    out.mkdir(parents=True, exist_ok=True)
-    _write_json(out / STUDY_FILE, study)
-    return study
+    return {"format": _FORMAT, "runs": runs, "seed": seed,
+            "seed_rule": "run i draws with SeedSequence(seed, spawn_key=(i,))"
+                         ".generate_state(1)[0]",
+            "engine": resolve_engine(engine), "scenario": fields, "sessions": []}
 
 
 def _default_chunk(missing, workers):
@@ -549,6 +555,7 @@ def _default_chunk(missing, workers):
 
 
 def _write_json(path, data):
+    path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_suffix(".json.tmp")
     tmp.write_text(json.dumps(data, indent=2))
     os.replace(tmp, path)

@@ -1,0 +1,146 @@
+"""``ahv-analysis montecarlo``: a Monte Carlo robustness study on Dask, and its report.
+
+Runs ``--runs`` closed-loop runs of the paper's scenario (or ``--scenario`` /
+``--set``), each with the aerodynamic coefficients drawn within ``±--uncertainty``
+percent, on a ``LocalCluster`` of ``--workers`` processes or on the scheduler at
+``--scheduler``; writes the runs to ``<out>/chunks/*.parquet`` as they finish, then the
+robustness report (``summary.json``, ``histograms.png``, ``sensitivity.png``,
+``worst_cases.png``).  ``--resume`` finishes an interrupted study in the same folder:
+without scenario flags it takes the study's own scenario, seed and size.
+"""
+
+import argparse
+import json
+
+from ahv_analysis.commands.reproduce import scenario_from_args
+from ahv_analysis.reporting.robustness import write_robustness_report
+from ahv_analysis.simulation.montecarlo import read_study, run_montecarlo
+from ahv_analysis.simulation.scenario import Scenario
+
+__all__ = ["add_arguments", "run", "DEFAULT_RUNS", "DEFAULT_UNCERTAINTY_PCT",
+           "DEFAULT_SEED", "QUICK_RUNS", "QUICK_DURATION_S"]
+
+DEFAULT_RUNS = 1000
+DEFAULT_UNCERTAINTY_PCT = 20.0
+DEFAULT_SEED = 2020
+QUICK_RUNS = 8
+QUICK_DURATION_S = 5.0
+
+_HUMAN_KEYS = ("runs", "runs_completed", "runs_all_bounds_held", "runs_alpha_band_held",
+               "runs_surface_limit_exceeded", "runs_bounds_held_only_beyond_surface_limit",
+               "worst_ratio_eV_betaV", "worst_ratio_egamma_betagamma",
+               "worst_alpha_band_margin_deg", "worst_max_abs_delta_e_deg", "wall_time_s",
+               "runs_per_second", "engine", "max_worker_rss_mb")
+
+
+def add_arguments(parser):
+    study = parser.add_argument_group("study")
+    study.add_argument("--runs", type=int, metavar="N",
+                       help=f"number of runs (default {DEFAULT_RUNS}; {QUICK_RUNS} with "
+                            "--quick; the study's own with --resume)")
+    study.add_argument("--seed", type=int, metavar="S",
+                       help=f"seed of the study (default {DEFAULT_SEED}); run i draws "
+                            "with SeedSequence(S, spawn_key=(i,))")
+    study.add_argument("--uncertainty", type=float, metavar="PCT",
+                       help="largest relative deviation of the aerodynamic coefficients "
+                            f"[percent] (default {DEFAULT_UNCERTAINTY_PCT:g})")
+    study.add_argument("--time-varying", action="store_true",
+                       help="time-varying coefficients (Assumption 1) instead of constant")
+    study.add_argument("--quick", action="store_true",
+                       help=f"a small study: {QUICK_RUNS} runs of {QUICK_DURATION_S:g} s "
+                            "(unless --runs / --duration say otherwise)")
+    study.add_argument("--engine", choices=("auto", "fast", "reference"), default="auto",
+                       help="simulator: the compiled fast path, the python-control "
+                            "reference, or auto (fast when available; default)")
+    study.add_argument("--out", default="out/montecarlo", metavar="DIR",
+                       help="study folder (default out/montecarlo); must be empty "
+                            "unless --resume")
+    study.add_argument("--resume", action="store_true",
+                       help="finish the study in --out, computing only missing runs")
+    scenario = parser.add_argument_group("scenario")
+    scenario.add_argument("--scenario", metavar="FILE",
+                          help="TOML or JSON file of scenario fields (others default)")
+    scenario.add_argument("--params", metavar="NAME|FILE",
+                          help="parameter set name or TOML file (default "
+                               "an2020-substitute)")
+    scenario.add_argument("--duration", type=float, metavar="S",
+                          help="simulated time per run [s] (default 250)")
+    scenario.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
+                          help="override any scenario field, e.g. --set k_Q=30")
+    dask = parser.add_argument_group("execution")
+    dask.add_argument("--workers", type=int, default=2, metavar="K",
+                      help="worker processes of the LocalCluster, one thread each "
+                           "(default 2)")
+    dask.add_argument("--scheduler", metavar="ADDRESS",
+                      help="use the Dask scheduler at ADDRESS (tcp://host:8786) instead "
+                           "of a LocalCluster; its workers need ahv_analysis installed")
+    dask.add_argument("--connect-timeout", type=float, default=5.0, metavar="S",
+                      help="seconds to wait for --scheduler (default 5)")
+    dask.add_argument("--chunk-size", type=int, metavar="N",
+                      help="runs per task (default: about 4 tasks per worker, at most 50)")
+    out = parser.add_argument_group("output")
+    out.add_argument("--no-rerun", action="store_true",
+                     help="do not simulate and draw the worst cases again")
+    out.add_argument("--no-progress", action="store_true", help="no progress bar")
+    out.add_argument("--json", action="store_true", help="print summary.json")
+
+
+def run(args):
+    study = _existing_study(args.out) if args.resume else None
+    scenario = _scenario(args, study)
+    if args.runs is not None:
+        runs = args.runs
+    elif study is not None:
+        runs = study["runs"]
+    else:
+        runs = QUICK_RUNS if args.quick else DEFAULT_RUNS
+    if args.seed is not None:
+        seed = args.seed
+    else:
+        seed = study["seed"] if study is not None else DEFAULT_SEED
+    result = run_montecarlo(scenario, runs=runs, seed=seed, out_dir=args.out,
+                            workers=args.workers, scheduler=args.scheduler,
+                            resume=args.resume, engine=args.engine,
+                            chunk_size=args.chunk_size, progress=not args.no_progress,
+                            connect_timeout=args.connect_timeout)
+    summary = write_robustness_report(args.out, rerun_worst=not args.no_rerun)
+    if args.json:
+        print(json.dumps(summary, indent=2))
+    else:
+        print(f"{result.runs_computed} runs computed, {len(result.table)} in the study")
+        for key in _HUMAN_KEYS:
+            value = summary[key]
+            print(f"{key:44s} {value:.6g}" if isinstance(value, float)
+                  else f"{key:44s} {value}")
+        for failure in summary["failures"][:10]:
+            print(f"run {failure['run']} {failure['status']}: {failure['diagnostic']}")
+        print(f"results, summary.json and figures in {args.out}")
+    return 0
+
+
+def _existing_study(out):
+    try:
+        return read_study(out)
+    except ValueError:
+        # No study there yet: --resume then starts one (so a script may always pass it).
+        return None
+
+
+def _scenario(args, study):
+    """The scenario the flags describe; with --resume and no scenario flag, the study's."""
+    shaping = bool(args.scenario or args.params or args.set or args.time_varying
+                   or args.quick or args.duration is not None
+                   or args.uncertainty is not None)
+    if study is not None and not shaping:
+        return Scenario(**study["scenario"])
+    pct = DEFAULT_UNCERTAINTY_PCT if args.uncertainty is None else args.uncertainty
+    if not 0.0 < pct < 100.0:
+        raise ValueError(f"--uncertainty = {pct!r}: the percentage must be in (0, 100)")
+    duration = args.duration
+    if duration is None and args.quick:
+        duration = QUICK_DURATION_S
+    flags = argparse.Namespace(scenario=args.scenario, params=args.params, set=args.set,
+                               duration=duration, seed=None, nominal=False)
+    return scenario_from_args(flags).replace(uncertainty=pct / 100.0,
+                                             time_varying=args.time_varying)
+

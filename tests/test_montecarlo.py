@@ -1,0 +1,270 @@
+"""Monte Carlo on dask.distributed: seeds, determinism, resume, refusals, report.
+
+The studies here are tiny (a few runs of 0.5 s on the python-control reference path)
+so that the file stays near a minute on two cores; what they check does not depend
+on the horizon.
+"""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pandas as pd
+import pyarrow as pa
+import pyarrow.parquet as pq
+import pytest
+
+from ahv_analysis.cli import main
+from ahv_analysis.reporting.robustness import summarize_study, write_robustness_report
+from ahv_analysis.simulation.montecarlo import (TIMING_COLUMNS, MonteCarloError,
+                                                SchedulerError, read_results, read_study,
+                                                result_columns, run_chunk, run_montecarlo,
+                                                run_seeds)
+from ahv_analysis.simulation.scenario import paper_scenario
+
+SCENARIO = paper_scenario(duration=0.5, n_points=6)
+RUNS = 4
+SEED = 31
+
+
+def _study(out, **kw):
+    options = dict(runs=RUNS, seed=SEED, out_dir=out, workers=2, engine="reference",
+                   chunk_size=1, progress=False)
+    options.update(kw)
+    return run_montecarlo(SCENARIO, **options)
+
+
+def _results(table):
+    """The columns that are results (identical for a seed), not measurements."""
+    return table.drop(columns=list(TIMING_COLUMNS))
+
+
+@pytest.fixture(scope="module")
+def two_worker_study(tmp_path_factory):
+    out = tmp_path_factory.mktemp("mc2")
+    return _study(out)
+
+
+def test_run_seeds_follow_seedsequence_spawn_and_do_not_depend_on_runs():
+    seeds = run_seeds(SEED, 6)
+    # definition: the first word of the i-th spawned child of SeedSequence(SEED)
+    children = np.random.SeedSequence(SEED).spawn(6)
+    np.testing.assert_array_equal(seeds, [c.generate_state(1)[0] for c in children])
+    np.testing.assert_array_equal(run_seeds(SEED, 3), seeds[:3])
+    assert len(set(seeds.tolist())) == 6
+
+
+def test_two_worker_local_cluster_writes_every_run_once(two_worker_study):
+    result = two_worker_study
+    assert result.engine == "reference"
+    assert result.runs_computed == RUNS
+    assert list(result.table["run"]) == list(range(RUNS))
+    assert (result.table["status"] == "completed").all()
+    np.testing.assert_array_equal(result.table["seed"], run_seeds(SEED, RUNS))
+    files = sorted((result.out_dir / "chunks").glob("*.parquet"))
+    assert len(files) == RUNS  # chunk_size 1: one file per run
+    schema = result_columns(SCENARIO.params)
+    for f in files:
+        assert pq.read_schema(f).names == schema.names
+    # the draw is recorded: constant aerodynamic deviations within ±20 %
+    drawn = result.table[[c for c in result.table if c.startswith("d_CL")]]
+    assert (drawn.abs().to_numpy() <= SCENARIO.uncertainty).all()
+    assert (drawn.abs().to_numpy() > 0).any()
+    assert (result.table["worker_rss_mb"] < 500.0).all()
+    study = read_study(result.out_dir)
+    assert study["engine"] == "reference" and len(study["sessions"]) == 1
+
+
+def test_results_identical_for_a_seed_whatever_the_worker_count(two_worker_study,
+                                                                 tmp_path):
+    one = _study(tmp_path / "mc1", workers=1, chunk_size=3)
+    pd.testing.assert_frame_equal(_results(one.table), _results(two_worker_study.table))
+    # and equal to the same run simulated in this process, outside Dask
+    rows = run_chunk(SCENARIO.to_dict(), [2], [int(run_seeds(SEED, RUNS)[2])],
+                     "reference")
+    here = pa.Table.from_pylist(rows, schema=result_columns(SCENARIO.params)).to_pandas()
+    pd.testing.assert_frame_equal(
+        _results(here), _results(two_worker_study.table).iloc[[2]].reset_index(drop=True))
+
+
+def test_interrupted_study_resumed_has_every_run_once(tmp_path):
+    out = tmp_path / "interrupted"
+    cmd = [sys.executable, "-m", "ahv_analysis.cli", "montecarlo", "--runs", str(RUNS),
+           "--seed", str(SEED), "--duration", "0.5", "--workers", "1",
+           "--chunk-size", "1", "--engine", "reference", "--no-progress", "--no-rerun",
+           "--out", str(out)]
+    proc = subprocess.Popen(cmd, start_new_session=True, stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL)
+    chunks = out / "chunks"
+    deadline = time.monotonic() + 60.0
+    try:
+        while not list(chunks.glob("*.parquet")) and time.monotonic() < deadline:
+            time.sleep(0.1)
+    finally:
+        # Ctrl-C on the whole process group: client and its workers, mid-study.
+        os.killpg(proc.pid, signal.SIGINT)
+        proc.wait(timeout=30)
+    before = {f.name: pq.read_table(f) for f in chunks.glob("*.parquet")}
+    assert 1 <= len(before) < RUNS, "the interruption should leave a partial study"
+
+    code = main(["montecarlo", "--out", str(out), "--resume", "--workers", "2",
+                 "--no-progress", "--no-rerun", "--json"])
+    assert code == 0
+    seen = []
+    for f in sorted(chunks.glob("*.parquet")):
+        seen += pq.read_table(f).column("run").to_pylist()
+    assert sorted(seen) == list(range(RUNS))  # every run exactly once, across files
+    for name, table in before.items():  # finished chunks were not recomputed
+        assert pq.read_table(chunks / name).equals(table)
+    study = read_study(out)
+    assert sum(s["runs_computed"] for s in study["sessions"]) == RUNS
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["runs"] == RUNS and summary["engine"] == "reference"
+
+
+def test_resume_of_a_finished_study_computes_nothing(two_worker_study):
+    again = _study(two_worker_study.out_dir, resume=True)
+    assert again.runs_computed == 0
+    pd.testing.assert_frame_equal(again.table, two_worker_study.table)
+
+
+@pytest.mark.parametrize("change, match", [
+    ({"runs": 0}, r"runs = 0 must be an integer >= 1"),
+    ({"runs": -3}, r"runs = -3 must be an integer >= 1"),
+    ({"runs": 2.0}, r"runs = 2.0 must be an integer >= 1"),
+    ({"seed": -1}, r"seed = -1 must be an integer >= 0"),
+    ({"workers": 0}, r"workers = 0 must be an integer >= 1"),
+    ({"chunk_size": 0}, r"chunk_size = 0 must be an integer >= 1"),
+    ({"engine": "warp"}, r"engine = 'warp' must be 'auto', 'fast' or 'reference'"),
+    ({"connect_timeout": 0}, r"connect_timeout = 0 must be a number of seconds > 0"),
+])
+def test_refused_arguments(tmp_path, change, match):
+    with pytest.raises(MonteCarloError, match=match):
+        _study(tmp_path / "x", **change)
+    assert not (tmp_path / "x").exists()
+
+
+def test_refused_nominal_or_zero_uncertainty(tmp_path):
+    for scenario in (SCENARIO.replace(uncertainty=0.0), SCENARIO.replace(nominal=True)):
+        with pytest.raises(MonteCarloError, match=r"needs 0 < uncertainty < 1"):
+            run_montecarlo(scenario, runs=1, seed=0, out_dir=tmp_path / "x")
+
+
+def test_refused_non_empty_folder_without_resume(tmp_path):
+    (tmp_path / "notes.txt").write_text("x")
+    with pytest.raises(MonteCarloError, match=r"is not empty; pass resume=True"):
+        _study(tmp_path)
+    with pytest.raises(MonteCarloError, match=r"holds no study.json"):
+        _study(tmp_path, resume=True)
+
+
+@pytest.mark.parametrize("change, match", [
+    ({"seed": SEED + 1}, r"seed = 32 differs from the study's seed 31"),
+    ({"runs": RUNS - 1}, r"runs = 3 is below the study's 4 runs"),
+])
+def test_refused_resume_of_another_study(two_worker_study, change, match):
+    with pytest.raises(MonteCarloError, match=match):
+        _study(two_worker_study.out_dir, resume=True, **change)
+
+
+def test_refused_resume_with_another_scenario(two_worker_study):
+    with pytest.raises(MonteCarloError, match=r"scenario differs .*k_Q: 25.0 -> 30.0"):
+        run_montecarlo(SCENARIO.replace(k_Q=30.0), runs=RUNS, seed=SEED, resume=True,
+                       out_dir=two_worker_study.out_dir, engine="reference")
+
+
+def test_unreachable_scheduler_fails_in_seconds(tmp_path):
+    start = time.monotonic()
+    with pytest.raises(SchedulerError, match=r"scheduler = 'tcp://127.0.0.1:1': cannot "
+                                             r"connect within 1.0 s"):
+        _study(tmp_path / "x", scheduler="tcp://127.0.0.1:1", connect_timeout=1.0)
+    assert time.monotonic() - start < 10.0
+    assert not (tmp_path / "x").exists()  # nothing written for a study never started
+
+
+def test_cli_refusals_name_the_flag(tmp_path, capsys):
+    assert main(["montecarlo", "--uncertainty", "150", "--out", str(tmp_path / "a")]) == 2
+    assert "--uncertainty = 150.0: the percentage must be in (0, 100)" in \
+        capsys.readouterr().err
+    assert main(["montecarlo", "--runs", "0", "--out", str(tmp_path / "b")]) == 2
+    assert "runs = 0 must be an integer >= 1" in capsys.readouterr().err
+
+
+def test_report_of_a_study_with_reruns(two_worker_study):
+    summary = write_robustness_report(two_worker_study.out_dir)
+    for name in ("summary.json", "histograms.png", "sensitivity.png", "worst_cases.png"):
+        assert (two_worker_study.out_dir / name).is_file()
+    assert summary == json.loads((two_worker_study.out_dir / "summary.json").read_text())
+    assert summary["runs"] == RUNS and summary["runs_completed"] == RUNS
+    table = two_worker_study.table
+    assert summary["worst_ratio_eV_betaV"] == table["max_ratio_eV_betaV"].max()
+    case = summary["worst_cases"]["alpha_band_margin_deg"]
+    assert case["value"] == table["alpha_band_margin_deg"].min()
+    assert case["seed"] == int(table.loc[case["run"], "seed"])
+
+
+SUMMARY_KEYS = {
+    "runs", "runs_completed", "runs_all_bounds_held", "runs_alpha_band_held",
+    "runs_surface_limit_exceeded", "runs_bounds_held_only_beyond_surface_limit",
+    "runs_bounds_held_within_surface_limit", "surface_limit_deg",
+    "worst_ratio_eV_betaV", "worst_ratio_egamma_betagamma",
+    "worst_ratio_ealpha_betaalpha", "worst_ratio_eQ_betaQ",
+    "worst_alpha_band_margin_deg", "worst_max_abs_delta_c_deg",
+    "worst_max_abs_delta_e_deg", "worst_cases", "sensitivity", "distributions",
+    "failures", "wall_time_s", "runs_per_second", "engine", "seed", "uncertainty",
+    "time_varying", "duration_s", "max_worker_rss_mb",
+}
+
+
+def _synthetic_table():
+    """Five runs with hand-set outcomes (every count below follows from them)."""
+    schema = result_columns(SCENARIO.params)
+    rows = []
+    outcomes = [  # (status, all_bounds_held, surface_limit_exceeded, ratio_eV, margin)
+        ("completed", True, False, 0.2, 0.5),
+        ("completed", True, True, 0.9, 0.1),
+        ("completed", False, True, 0.3, -0.2),
+        ("stopped", False, False, 0.999, 0.3),
+        ("error", None, None, None, None),
+    ]
+    rng = np.random.default_rng(5)
+    for i, (status, held, beyond, ratio, margin) in enumerate(outcomes):
+        row = {name: None for name in schema.names}
+        row.update(run=i, seed=100 + i, status=status, engine="reference",
+                   all_bounds_held=held, surface_limit_exceeded=beyond,
+                   completed=status == "completed", max_ratio_eV_betaV=ratio,
+                   alpha_band_margin_deg=margin, worker_rss_mb=200.0 + i,
+                   diagnostic=None if status == "completed" else f"why {i}")
+        for name in schema.names:
+            if name.startswith("d_"):
+                row[name] = float(rng.uniform(-0.2, 0.2))
+        rows.append(row)
+    return pa.Table.from_pylist(rows, schema=schema).to_pandas()
+
+
+def test_summary_counts_and_keys_from_hand_set_outcomes():
+    study = {"scenario": SCENARIO.to_dict(), "engine": "reference", "seed": 7,
+             "sessions": [{"wall_time_s": 10.0, "runs_computed": 3},
+                          {"wall_time_s": 5.0, "runs_computed": 2}]}
+    summary = summarize_study(_synthetic_table(), study)
+    assert set(summary) == SUMMARY_KEYS
+    assert summary["runs"] == 5
+    assert summary["runs_completed"] == 3
+    assert summary["runs_all_bounds_held"] == 2
+    assert summary["runs_surface_limit_exceeded"] == 2
+    assert summary["runs_bounds_held_only_beyond_surface_limit"] == 1
+    assert summary["runs_bounds_held_within_surface_limit"] == 1
+    assert summary["runs_alpha_band_held"] == 2  # completed with margin > 0
+    assert summary["worst_ratio_eV_betaV"] == 0.999
+    assert summary["worst_alpha_band_margin_deg"] == -0.2
+    assert summary["worst_cases"]["alpha_band_margin_deg"]["run"] == 2
+    assert [f["run"] for f in summary["failures"]] == [3, 4]
+    assert summary["failures"][0]["diagnostic"] == "why 3"
+    assert summary["wall_time_s"] == 15.0
+    assert summary["runs_per_second"] == pytest.approx(5 / 15.0, rel=1e-12)
+    assert summary["max_worker_rss_mb"] == 204.0
+    json.dumps(summary, allow_nan=False)  # JSON-ready: no NaN anywhere
