@@ -1,0 +1,683 @@
+"""Linearisation of the flexible AHV at a trim, and its reading.
+
+:func:`linearize_at_trim` differentiates the model's one formulation
+(:func:`ahv_analysis.model.dynamics.plant_equations`) at a :class:`TrimResult` and
+returns a :class:`Linearization`: a named ``control.StateSpace``, its poles with the
+mode each belongs to, the transmission zeros of the channels a designer asks about,
+the MIMO zeros of a square input/output choice, and a non-minimum-phase report.
+
+Two Jacobians are offered:
+
+``method="central"`` (default)
+    A central difference whose step is relative to each variable's scale
+    (``rel_step * max(|z_j|, floor_j)``, floors in :data:`SCALES`).
+    ``control.linearize`` is not used: its one-sided difference with one absolute
+    step for every variable is poor on a model whose states span ``gamma ~ 1e-2`` to
+    ``h ~ 1e5`` (see ``PYTHON-CONTROL-NOTES.md``).
+``method="symbolic"``
+    The exact Jacobian: ``plant_equations`` evaluated with sympy symbols for ``x`` and
+    ``u`` (numeric coefficients), ``sympy.Matrix.jacobian`` and ``lambdify``.  The
+    branch operations of :data:`ahv_analysis.ops.SYMBOLIC` (``where``, ``clip``) are
+    resolved to the branch active at the trim while the expressions are built; this is
+    exact at any point that is not on a branch boundary (an atmosphere layer boundary,
+    or an FER exactly at a limit), and keeps the expressions small enough to
+    differentiate in well under a second.  It serves to validate the central
+    difference (the test suite holds the two together).
+
+Modes: each pole is assigned to a group of states by its participation factors
+``p_kj = |w_kj v_kj|`` (left and right eigenvectors of the state matrix scaled by
+:data:`SCALES`; participation factors do not depend on the scaling, which only
+conditions the eigenproblem), so that the total participation is largest with each
+group receiving as many poles as it has states (see :func:`identify_modes`):
+
+============  =====================
+mode          states
+============  =====================
+short_period  alpha, Q
+phugoid       V, gamma
+altitude      h
+elastic_1     eta1, eta1_dot
+elastic_2     eta2, eta2_dot
+============  =====================
+
+The altitude pole is the integrator ``h_dot = V sin gamma``: at ``gamma = 0`` it is
+exactly 0 (a change of ``V`` and ``h`` at constant dynamic pressure changes no force),
+otherwise small.
+
+Zeros (:func:`transmission_zeros`, :class:`ZeroSet`) are computed on the scaled
+realisation (zeros do not depend on state, input or output scaling, but the
+generalized eigenproblem behind them is better conditioned).  Decoupling zeros (a pole
+that the channel cannot move or see, such as the altitude pole seen from ``gamma``)
+are set apart, not reported as transmission zeros.  Zeros at infinity show up
+numerically as finite but huge values: every zero with ``|z| > ZERO_MAGNITUDE_LIMIT``
+(1e6 rad/s, far beyond the elastic modes) is dropped and counted in
+:attr:`ZeroSet.infinite`.  A right-half-plane zero is one with
+``Re z > RHP_TOL * max(1, |z|)``.
+
+Without slycot, only square channels have zeros (python-control's QZ fallback);
+with slycot (optional) non-square choices work too.
+"""
+
+import dataclasses
+import itertools
+
+import control as ct
+import numpy as np
+import sympy as sp
+from scipy.optimize import linear_sum_assignment
+
+from ahv_analysis.analysis.trim import TrimResult
+from ahv_analysis.model.dynamics import CHOKE_TABLE, INPUTS, OUTPUTS, STATES, plant_equations
+from ahv_analysis.ops import NUMERIC, SymbolicOps
+
+__all__ = [
+    "CHANNELS",
+    "MIMO_INPUTS",
+    "MIMO_OUTPUTS",
+    "MODE_GROUPS",
+    "RHP_TOL",
+    "SCALES",
+    "ZERO_MAGNITUDE_LIMIT",
+    "Linearization",
+    "Mode",
+    "ZeroSet",
+    "has_slycot",
+    "identify_modes",
+    "linearize_at_trim",
+    "transmission_zeros",
+]
+
+#: Channels whose transmission zeros are reported: name -> (input, output).
+CHANNELS = {
+    "delta_e->h": ("delta_e", "h"),
+    "delta_e->gamma": ("delta_e", "gamma"),
+    "delta_c->gamma": ("delta_c", "gamma"),
+    "Phi->V": ("Phi_com", "V"),
+}
+#: The square MIMO choice whose zeros are reported (the regulated V and h, and the
+#: constrained alpha; V, h, gamma is rank-deficient since h_dot = V sin gamma).
+MIMO_INPUTS = ("Phi_com", "delta_c", "delta_e")
+MIMO_OUTPUTS = ("V", "h", "alpha")
+MODE_GROUPS = {
+    "short_period": ("alpha", "Q"),
+    "phugoid": ("V", "gamma"),
+    "altitude": ("h",),
+    "elastic_1": ("eta1", "eta1_dot"),
+    "elastic_2": ("eta2", "eta2_dot"),
+}
+#: Characteristic magnitude of every state, input and output [native units]: the floor
+#: of the finite-difference step scale and the scaling of the realisation.
+SCALES = {
+    "V": 100.0, "h": 1000.0, "gamma": 0.01, "alpha": 0.01, "Q": 0.01,
+    "eta1": 0.01, "eta1_dot": 0.1, "eta2": 0.01, "eta2_dot": 0.1,
+    "Phi_com": 0.1, "delta_c": 0.01, "delta_e": 0.01, "thrust_dist": 0.01,
+    "Phi": 0.1, "Phi_choke": 0.1, "Mach": 0.1, "qbar": 100.0,
+    "T": 1000.0, "L": 1000.0, "D": 1000.0, "M": 1000.0,
+}
+ZERO_MAGNITUDE_LIMIT = 1e6
+RHP_TOL = 1e-6
+DECOUPLING_TOL = 1e-8
+_METHODS = ("central", "symbolic")
+
+
+@dataclasses.dataclass(frozen=True)
+class Mode:
+    """One pole and the mode it belongs to.
+
+    Attributes
+    ----------
+    pole : complex
+        The eigenvalue [1/s].
+    name : str
+        One of the keys of :data:`MODE_GROUPS`.
+    participation : dict of str to float
+        Participation of each mode group (sums to 1).
+    natural_frequency : float
+        ``|pole|`` [rad/s].
+    damping : float
+        ``-Re(pole)/|pole|`` (negative for an unstable pole; 1 for a pole at 0).
+    """
+
+    pole: complex
+    name: str
+    participation: dict
+    natural_frequency: float
+    damping: float
+
+    def to_dict(self):
+        """JSON-ready form (``pole`` as ``[re, im]``)."""
+        return {"pole": _pair(self.pole), "mode": self.name,
+                "participation": {k: float(v) for k, v in self.participation.items()},
+                "natural_frequency": float(self.natural_frequency),
+                "damping": float(self.damping)}
+
+
+@dataclasses.dataclass(frozen=True)
+class ZeroSet:
+    """Transmission zeros of one channel or MIMO choice.
+
+    Attributes
+    ----------
+    inputs, outputs : tuple of str
+        The sub-system.
+    zeros : ndarray of complex
+        Finite transmission zeros, ``|z| <= ZERO_MAGNITUDE_LIMIT``, sorted by real part,
+        largest first [1/s].
+    infinite : int
+        Numerically infinite zeros (``|z| > ZERO_MAGNITUDE_LIMIT``) that were dropped.
+    decoupling : ndarray of complex
+        Invariant zeros removed because they are decoupling zeros (poles the channel
+        cannot move or cannot see) [1/s].
+    degenerate : bool
+        The transfer matrix is rank-deficient at every ``s`` (e.g. an input with no
+        effect, such as the canard of ``parker2007-rigid``): zeros are undefined and
+        ``zeros`` is empty.
+    """
+
+    inputs: tuple
+    outputs: tuple
+    zeros: np.ndarray
+    infinite: int
+    decoupling: np.ndarray
+    degenerate: bool
+
+    @property
+    def rhp(self):
+        """The right-half-plane zeros."""
+        return self.zeros[_is_rhp(self.zeros)]
+
+
+@dataclasses.dataclass(frozen=True)
+class Linearization:
+    """The linear model at a trim and what it says.
+
+    Attributes
+    ----------
+    sys : control.StateSpace
+        Named linear system: states :data:`STATES`, inputs :data:`INPUTS`, the chosen
+        outputs; deviations from the trim in native units.
+    trim : TrimResult
+        The operating point.
+    method : str
+        ``"central"`` or ``"symbolic"``.
+    modes : tuple of Mode
+        One entry per pole, sorted by real part, largest first, conjugates adjacent.
+    channels : dict of str to ZeroSet
+        Zeros of each requested channel (default keys of :data:`CHANNELS`).
+    mimo : ZeroSet
+        Zeros of the MIMO choice (default ``Phi_com, delta_c, delta_e -> V, h,
+        alpha``).
+    full_scaled : control.StateSpace
+        The realisation in scaled variables (:data:`SCALES`) with every output the
+        analysis needed; used for further zero computations
+        (:meth:`blended_zeros`).
+    """
+
+    sys: ct.StateSpace
+    trim: TrimResult
+    method: str
+    modes: tuple
+    channels: dict
+    mimo: ZeroSet
+    full_scaled: ct.StateSpace = dataclasses.field(repr=False)
+
+    @property
+    def A(self):
+        """State matrix."""
+        return self.sys.A
+
+    @property
+    def B(self):
+        """Input matrix."""
+        return self.sys.B
+
+    @property
+    def C(self):
+        """Output matrix."""
+        return self.sys.C
+
+    @property
+    def D(self):
+        """Feedthrough matrix."""
+        return self.sys.D
+
+    @property
+    def poles(self):
+        """Eigenvalues of ``A`` in the order of :attr:`modes` [1/s]."""
+        return np.array([m.pole for m in self.modes], dtype=complex)
+
+    @property
+    def unstable_poles(self):
+        """Poles in the right half-plane [1/s]."""
+        return self.poles[_is_rhp(self.poles)]
+
+    @property
+    def zeros(self):
+        """Transmission zeros of each channel (dict of str to ndarray) [1/s]."""
+        return {name: zs.zeros for name, zs in self.channels.items()}
+
+    @property
+    def rhp_zeros(self):
+        """Right-half-plane zeros of each channel (dict of str to ndarray) [1/s]."""
+        return {name: zs.rhp for name, zs in self.channels.items()}
+
+    @property
+    def nonminimum_phase(self):
+        """Names of the channels with a right-half-plane zero."""
+        return [name for name, zs in self.channels.items() if zs.rhp.size]
+
+    def blended_zeros(self, weights, output):
+        """Zeros from a blended input ``sum_i w_i u_i`` to one output.
+
+        Parameters
+        ----------
+        weights : dict of str to float
+            Input name (of :data:`INPUTS`) -> weight; e.g. ``{"delta_e": 1.0,
+            "delta_c": -0.5}`` moves the canard by -0.5 rad per rad of elevator.
+        output : str
+            An output of :attr:`full_scaled` (the states, at least).
+
+        Returns
+        -------
+        ZeroSet
+        """
+        if not isinstance(weights, dict) or not weights:
+            raise TypeError(f"weights must be a non-empty dict of input -> weight, "
+                            f"got {weights!r}")
+        unknown = [k for k in weights if k not in INPUTS]
+        if unknown:
+            raise ValueError(f"weights has unknown input(s) {unknown}; known: "
+                             f"{', '.join(INPUTS)}")
+        full = self.full_scaled
+        scale = np.array([SCALES[i] for i in INPUTS])
+        w = np.array([float(weights.get(i, 0.0)) for i in INPUTS]) / scale
+        blend = ct.ss(full.A, full.B @ w[:, None], full.C, full.D @ w[:, None],
+                      states=full.state_labels, inputs=["blend"],
+                      outputs=full.output_labels)
+        return transmission_zeros(blend, ["blend"], [output])
+
+    def to_dict(self):
+        """JSON-ready summary with the stable keys of ``ahv-analysis linearize --json``.
+
+        Keys: ``states inputs outputs A B C D poles modes zeros rhp_zeros
+        nonminimum_phase``; poles and zeros are lists of ``[re, im]``.
+        """
+        return {
+            "states": list(self.sys.state_labels),
+            "inputs": list(self.sys.input_labels),
+            "outputs": list(self.sys.output_labels),
+            "A": self.A.tolist(), "B": self.B.tolist(),
+            "C": self.C.tolist(), "D": self.D.tolist(),
+            "poles": [_pair(p) for p in self.poles],
+            "modes": [m.to_dict() for m in self.modes],
+            "zeros": {k: [_pair(z) for z in v] for k, v in self.zeros.items()},
+            "rhp_zeros": {k: [_pair(z) for z in v] for k, v in self.rhp_zeros.items()},
+            "nonminimum_phase": self.nonminimum_phase,
+        }
+
+
+def linearize_at_trim(trim, *, method="central", outputs=None, channels=None,
+                      mimo_inputs=MIMO_INPUTS, mimo_outputs=MIMO_OUTPUTS,
+                      rel_step=1e-5, name="ahv_lin"):
+    """Linearise the plant at a trim point.
+
+    Parameters
+    ----------
+    trim : TrimResult
+        Operating point from :func:`ahv_analysis.analysis.trim.find_trim`.
+    method : {"central", "symbolic"}, optional
+        Scaled central difference (default) or the exact sympy Jacobian.
+    outputs : sequence of str, optional
+        Outputs of the linear system, any of :data:`OUTPUTS` (default: the nine
+        states, ``C = I``, ``D = 0``).
+    channels : dict of str to (str, str), optional
+        Channels whose zeros are reported, name -> ``(input, output)`` with the input
+        in :data:`INPUTS` and the output in :data:`OUTPUTS` (default :data:`CHANNELS`).
+    mimo_inputs, mimo_outputs : sequence of str, optional
+        The MIMO choice whose zeros are reported (default ``Phi_com, delta_c,
+        delta_e`` -> ``V, h, alpha``; ``V, h, gamma`` would be degenerate, since
+        ``h_dot = V sin gamma`` ties the ``h`` row to the ``V`` and ``gamma`` rows).
+        A non-square choice needs slycot.
+    rel_step : float, optional
+        Relative step of the central difference (ignored by ``"symbolic"``); the
+        default ~ eps^(1/3) balances truncation against round-off.
+    name : str, optional
+        Name of the ``StateSpace``.
+
+    Returns
+    -------
+    Linearization
+
+    Raises
+    ------
+    TypeError
+        ``trim`` is not a :class:`TrimResult`.
+    ValueError
+        Unknown method, output, channel signal or step; ``"symbolic"`` with a
+        choking table; a non-square MIMO choice without slycot.
+    """
+    if not isinstance(trim, TrimResult):
+        raise TypeError(f"trim must be a TrimResult (from find_trim), got "
+                        f"{type(trim).__name__}")
+    if method not in _METHODS:
+        raise ValueError(f"method = {method!r} is not one of {', '.join(_METHODS)}")
+    outputs = tuple(STATES) if outputs is None else _check_names(outputs, OUTPUTS, "outputs")
+    channels = dict(CHANNELS if channels is None else _check_channels(channels))
+    mimo_inputs = _check_names(mimo_inputs, INPUTS, "mimo_inputs")
+    mimo_outputs = _check_names(mimo_outputs, OUTPUTS, "mimo_outputs")
+    if len(mimo_inputs) != len(mimo_outputs) and not has_slycot():
+        raise ValueError(
+            f"mimo_inputs = {list(mimo_inputs)} and mimo_outputs = {list(mimo_outputs)} "
+            "are not square; non-square zeros need slycot (pip install slycot)")
+    if not (isinstance(rel_step, float) and 1e-12 < rel_step < 1e-2):
+        raise ValueError(f"rel_step = {rel_step!r} must be a float in (1e-12, 1e-2)")
+
+    # One Jacobian of every output the analysis needs (the states for the channels
+    # and the MIMO choice, plus the requested outputs).
+    needed = tuple(dict.fromkeys(STATES + outputs + tuple(mimo_outputs)
+                                 + tuple(o for _, o in channels.values())))
+    if method == "central":
+        jac = _central_jacobian(trim, needed, rel_step)
+    else:
+        jac = _symbolic_jacobian(trim, needed)
+    n = len(STATES)
+    for k, label in enumerate(needed):
+        if label in STATES:            # a state output: exactly a unit row
+            jac[n + k] = 0.0
+            jac[n + k, STATES.index(label)] = 1.0
+    A, B = jac[:n, :n], jac[:n, n:]
+    rows = [n + needed.index(o) for o in outputs]
+    C, D = jac[rows, :n], jac[rows, n:]
+    sys = ct.ss(A, B, C, D, states=list(STATES), inputs=list(INPUTS),
+                outputs=list(outputs), name=name)
+
+    full = _scaled_system(A, B, jac[n:, :n], jac[n:, n:], needed)
+    zero_sets = {label: transmission_zeros(full, [inp], [out])
+                 for label, (inp, out) in channels.items()}
+    return Linearization(sys=sys, trim=trim, method=method, modes=identify_modes(A),
+                         channels=zero_sets,
+                         mimo=transmission_zeros(full, mimo_inputs, mimo_outputs),
+                         full_scaled=full)
+
+
+def identify_modes(A):
+    """Poles of ``A`` with the mode each belongs to.
+
+    Each pole goes to a mode group of :data:`MODE_GROUPS` so that the total
+    participation is largest, with every group receiving as many poles as it has
+    states and a complex-conjugate pair kept in one group.  (Reading each pole's
+    largest participation alone is ambiguous here: at ``gamma = 0`` the altitude pole
+    is exactly 0 with the eigenvector ``(dV, dh)`` at constant dynamic pressure, and
+    the phugoid pair is strongly coupled to the altitude through the density.)
+
+    Parameters
+    ----------
+    A : (9, 9) array_like
+        State matrix in the state order of :data:`STATES` [native units].
+
+    Returns
+    -------
+    tuple of Mode
+        One per eigenvalue, sorted by real part, largest first, conjugates adjacent.
+    """
+    A = np.asarray(A, dtype=float)
+    if A.shape != (len(STATES), len(STATES)):
+        raise ValueError(f"A has shape {A.shape}; expected {(len(STATES),) * 2}")
+    scale = np.array([SCALES[s] for s in STATES])
+    lam, right = np.linalg.eig(A * scale[None, :] / scale[:, None])
+    left = np.linalg.inv(right).T            # columns: left eigenvectors, w_k^T v_k = 1
+    order = np.lexsort((-lam.imag, -np.round(lam.real, 9)))
+    lam, right, left = lam[order], right[:, order], left[:, order]
+    groups = list(MODE_GROUPS)
+    share = np.empty((lam.size, len(groups)))
+    for k in range(lam.size):
+        p = np.abs(left[:, k] * right[:, k])
+        p = p / p.sum()
+        share[k] = [sum(p[STATES.index(s)] for s in MODE_GROUPS[g]) for g in groups]
+    assigned = _assign_modes(lam, share, [len(MODE_GROUPS[g]) for g in groups])
+    modes = []
+    for k, g in enumerate(assigned):
+        wn = float(abs(lam[k]))
+        modes.append(Mode(pole=complex(lam[k]), name=groups[g],
+                          participation=dict(zip(groups, map(float, share[k]))),
+                          natural_frequency=wn,
+                          damping=float(-lam[k].real / wn) if wn > 0 else 1.0))
+    return tuple(modes)
+
+
+def transmission_zeros(sys, inputs, outputs):
+    """Transmission zeros of the sub-system ``inputs -> outputs``.
+
+    The invariant zeros of the system pencil are computed (python-control's
+    ``zeros()``: QZ without slycot, ``ab08nd`` with it); those that are input- or
+    output-decoupling zeros (``[A - zI, B]`` or ``[A - zI; C]`` loses rank) are not
+    transmission zeros and are set apart.  A pencil that is singular at every ``s``
+    (a transfer matrix of deficient normal rank, such as an input with no effect)
+    has no defined zeros: the result is flagged ``degenerate``.
+
+    Parameters
+    ----------
+    sys : control.StateSpace
+        A named state-space system, best in scaled variables.
+    inputs, outputs : sequence of str
+        Signal names of ``sys``.  A non-square choice needs slycot.
+
+    Returns
+    -------
+    ZeroSet
+    """
+    inputs, outputs = tuple(inputs), tuple(outputs)
+    if len(inputs) != len(outputs) and not has_slycot():
+        raise ValueError(f"inputs {list(inputs)} -> outputs {list(outputs)} is not "
+                         "square; non-square zeros need slycot (pip install slycot)")
+    for label, names, known in (("inputs", inputs, sys.input_labels),
+                                ("outputs", outputs, sys.output_labels)):
+        unknown = [s for s in names if s not in known]
+        if unknown or not names:
+            raise ValueError(f"{label} = {list(names)}: unknown or empty; known: "
+                             f"{', '.join(known)}")
+    rows = [sys.output_labels.index(o) for o in outputs]
+    cols = [sys.input_labels.index(i) for i in inputs]
+    a, b = sys.A, sys.B[:, cols]
+    c, d = sys.C[rows, :], sys.D[np.ix_(rows, cols)]
+    empty = np.array([], dtype=complex)
+    if _pencil_is_singular(a, b, c, d):
+        return ZeroSet(inputs, outputs, empty, 0, empty, True)
+    z = np.asarray(ct.ss(a, b, c, d).zeros(), dtype=complex)
+    finite = np.isfinite(z) & (np.abs(z) <= ZERO_MAGNITUDE_LIMIT)
+    z = z[finite]
+    decoupled = np.array([_rank_drops(np.hstack([a - zk * np.eye(len(a)), b]))
+                          or _rank_drops(np.vstack([a - zk * np.eye(len(a)), c]))
+                          for zk in z], dtype=bool)
+    return ZeroSet(inputs, outputs, _sorted(z[~decoupled]), int((~finite).sum()),
+                   _sorted(z[decoupled]), False)
+
+
+def has_slycot():
+    """True when the optional slycot package (non-square zeros) is importable."""
+    try:
+        import slycot  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+class _LocalSymbolicOps(SymbolicOps):
+    """Sympy operations with every branch resolved at one numeric point.
+
+    ``where`` and ``clip`` return the branch that is active at ``point`` (a dict of
+    symbol to value), so the expressions carry no ``Piecewise``/``Min``/``Max`` and
+    their derivatives at ``point`` are exact unless it lies on a branch boundary.
+    """
+
+    name = "symbolic-local"
+
+    def __init__(self, point):
+        self._point = point
+
+    def _value(self, expr):
+        return float(sp.sympify(expr).xreplace(self._point))
+
+    def lt(self, a, b):
+        return self._value(a) < self._value(b)
+
+    def gt(self, a, b):
+        return self._value(a) > self._value(b)
+
+    def and_(self, *conds):
+        return all(conds)
+
+    def where(self, cond, a, b):
+        return a if cond else b
+
+    def clip(self, x, lo, hi):
+        value = self._value(x)
+        if value < self._value(lo):
+            return lo
+        if value > self._value(hi):
+            return hi
+        return x
+
+
+def _assign_modes(lam, share, capacity):
+    """Group index per pole: largest total participation under the capacities.
+
+    Complex pairs (at most four, each needing a whole group of capacity 2) are
+    placed by enumeration; the real poles then fill the remaining slots by a linear
+    sum assignment.
+    """
+    tol = 1e-9 * max(1.0, float(np.max(np.abs(lam))))
+    pairs = [k for k in range(lam.size) if lam[k].imag > tol]
+    mates = {k: int(np.argmin(np.abs(lam - lam[k].conjugate()))) for k in pairs}
+    reals = [k for k in range(lam.size) if abs(lam[k].imag) <= tol]
+    roomy = [g for g, cap in enumerate(capacity) if cap >= 2]
+    best, best_score = None, -np.inf
+    for homes in itertools.permutations(roomy, len(pairs)):
+        left_cap = list(capacity)
+        choice = {}
+        score = 0.0
+        for k, g in zip(pairs, homes):
+            left_cap[g] -= 2
+            choice[k] = choice[mates[k]] = g
+            score += 2.0 * share[k, g]
+        slots = [g for g, cap in enumerate(left_cap) for _ in range(cap)]
+        if len(slots) < len(reals):
+            continue
+        if reals:
+            rows, cols = linear_sum_assignment(-share[np.ix_(reals, slots)])
+            for r, col in zip(rows, cols):
+                choice[reals[r]] = slots[col]
+                score += share[reals[r], slots[col]]
+        if score > best_score:
+            best, best_score = choice, score
+    return [best[k] for k in range(lam.size)]
+
+
+def _model_outputs(trim, x, u, needed, ops):
+    c = trim.params
+    xdot, sig = plant_equations(0.0, x, u, c, ops, choke_mode=c["choke_mode"],
+                                choke_const=c["choke_const"],
+                                choke_table=c["choke_table"])
+    named = dict(zip(STATES, x))
+    named.update(sig)
+    return list(xdot) + [named[o] for o in needed]
+
+
+def _central_jacobian(trim, needed, rel_step):
+    z0 = np.concatenate([trim.states, trim.inputs])
+    names = STATES + INPUTS
+    n = len(STATES)
+    jac = np.empty((n + len(needed), z0.size))
+    for j, label in enumerate(names):
+        step = rel_step * max(abs(z0[j]), SCALES[label])
+        hi, lo = z0.copy(), z0.copy()
+        hi[j] += step
+        lo[j] -= step
+        f_hi = _model_outputs(trim, hi[:n], hi[n:], needed, NUMERIC)
+        f_lo = _model_outputs(trim, lo[:n], lo[n:], needed, NUMERIC)
+        jac[:, j] = (np.array(f_hi, dtype=float) - np.array(f_lo, dtype=float)) / (2 * step)
+    return jac
+
+
+def _symbolic_jacobian(trim, needed):
+    if trim.params["choke_mode"] == CHOKE_TABLE:
+        raise ValueError("method = 'symbolic' needs an analytic choking limit "
+                         "('rayleigh' or a constant); a ChokingTable is numeric only")
+    symbols = sp.symbols(STATES + INPUTS)
+    n = len(STATES)
+    z0 = [float(v) for v in np.concatenate([trim.states, trim.inputs])]
+    ops = _LocalSymbolicOps(dict(zip(symbols, z0)))
+    exprs = _model_outputs(trim, symbols[:n], symbols[n:], needed, ops)
+    jac = sp.Matrix([sp.sympify(e) for e in exprs]).jacobian(sp.Matrix(symbols))
+    return np.array(sp.lambdify([symbols], jac, modules="numpy")(z0), dtype=float)
+
+
+def _scaled_system(A, B, C, D, outputs):
+    """The realisation in scaled variables (``x = Sx xs``, ``u = Su us``, ``y = Sy ys``)."""
+    sx = np.array([SCALES[s] for s in STATES])
+    su = np.array([SCALES[s] for s in INPUTS])
+    sy = np.array([SCALES[s] for s in outputs])
+    return ct.ss(A * sx[None, :] / sx[:, None], B * su[None, :] / sx[:, None],
+                 C * sx[None, :] / sy[:, None], D * su[None, :] / sy[:, None],
+                 states=list(STATES), inputs=list(INPUTS), outputs=list(outputs))
+
+
+def _check_names(names, known, label):
+    if isinstance(names, str) or not all(isinstance(s, str) for s in names):
+        raise TypeError(f"{label} must be a sequence of signal names, got {names!r}")
+    names = tuple(names)
+    unknown = [s for s in names if s not in known]
+    if unknown or not names:
+        raise ValueError(f"{label} = {list(names)}: unknown or empty (unknown: {unknown}); "
+                         f"known: {', '.join(known)}")
+    if len(set(names)) != len(names):
+        raise ValueError(f"{label} = {list(names)} repeats a signal")
+    return names
+
+
+def _check_channels(channels):
+    if not isinstance(channels, dict):
+        raise TypeError(f"channels must be a dict of name -> (input, output), got "
+                        f"{type(channels).__name__}")
+    for label, pair in channels.items():
+        if not (isinstance(pair, (tuple, list)) and len(pair) == 2
+                and pair[0] in INPUTS and pair[1] in OUTPUTS):
+            raise ValueError(f"channels[{label!r}] = {pair!r} must be (input, output) "
+                             f"with input in {INPUTS} and output in {OUTPUTS}")
+    return {label: tuple(pair) for label, pair in channels.items()}
+
+
+def _rank_drops(matrix):
+    """True when ``matrix`` (wide or tall) has lost full rank, relative to its norm."""
+    sv = np.linalg.svd(matrix, compute_uv=False)
+    return bool(sv[-1] <= DECOUPLING_TOL * max(1.0, sv[0]))
+
+
+def _pencil_is_singular(a, b, c, d):
+    """True when the system pencil has deficient normal rank.
+
+    Tested at three fixed complex points spread over the frequencies of the model
+    (a genuine zero at all three has probability zero).
+    """
+    n = len(a)
+    for s in (0.37 + 1.91j, -2.3 + 0.61j, 7.9 - 13.7j):
+        pencil = np.block([[a - s * np.eye(n), b], [c, d]])
+        if not _rank_drops(pencil):
+            return False
+    return True
+
+
+def _sorted(values):
+    values = np.asarray(values, dtype=complex)
+    return values[np.lexsort((-values.imag, -np.round(values.real, 9)))]
+
+
+def _is_rhp(values):
+    values = np.asarray(values, dtype=complex)
+    return values.real > RHP_TOL * np.maximum(1.0, np.abs(values))
+
+
+def _pair(value):
+    value = complex(value)
+    return [float(value.real), float(value.imag)]
+
