@@ -158,7 +158,7 @@ def test_mimo_zeros_square_and_degenerate(trim_initial, lin_initial):
     # (regression: only the elastic anti-resonance pairs).
     assert not lin_initial.mimo.degenerate
     assert lin_initial.mimo.rhp.size == 0
-    np.testing.assert_allclose(np.sort_complex(lin_initial.mimo.zeros),
+    np.testing.assert_allclose(np.sort_complex(np.round(lin_initial.mimo.zeros, 6)),
                                np.sort_complex(MIMO_ZEROS), atol=1e-3)
     # V, h, gamma is rank-deficient: h_dot = V sin gamma ties the rows (analytic).
     lin = linearize_at_trim(trim_initial, mimo_outputs=("V", "h", "gamma"))
@@ -203,7 +203,7 @@ def test_nonsquare_mimo_with_slycot(trim_initial):
     assert lin.mimo.zeros.size == 0
     # ab08nd on the square default gives the same zeros as the QZ fallback
     # (regression values of test_mimo_zeros_square_and_degenerate).
-    np.testing.assert_allclose(np.sort_complex(linearize_at_trim(trim_initial).mimo.zeros),
+    np.testing.assert_allclose(np.sort_complex(np.round(linearize_at_trim(trim_initial).mimo.zeros, 6)),
                                np.sort_complex(MIMO_ZEROS), atol=1e-3)
 
 
