@@ -203,7 +203,8 @@ def test_nonsquare_mimo_with_slycot(trim_initial):
     assert lin.mimo.zeros.size == 0
     # ab08nd on the square default gives the same zeros as the QZ fallback
     # (regression values of test_mimo_zeros_square_and_degenerate).
-    np.testing.assert_allclose(np.sort_complex(np.round(linearize_at_trim(trim_initial).mimo.zeros, 6)),
+    square = linearize_at_trim(trim_initial).mimo.zeros
+    np.testing.assert_allclose(np.sort_complex(np.round(square, 6)),
                                np.sort_complex(MIMO_ZEROS), atol=1e-3)
 
 
