@@ -42,15 +42,22 @@ __all__ = ["log_error", "log_error_gain", "log_velocity_law", "log_altitude_law"
            "log_ppc_params", "log_ppc_forms", "log_ppc_blocks", "sample_point"]
 
 _ALTITUDE_INPUTS = ("gamma", "gamma_ref", "alpha", "Q")
+DOMAIN_LIMIT = 1.0 - 1e-9
 
 
 def log_error(e_nor, ops=NUMERIC):
-    """``e_log = (1/2) ln((1 + e_nor) / (1 - e_nor))``; defined for ``|e_nor| < 1``."""
+    """``e_log = (1/2) ln((1 + e_nor) / (1 - e_nor))``; defined for ``|e_nor| < 1``.
+
+    Numeric evaluation outside the domain holds ``e_nor`` at ``±DOMAIN_LIMIT``
+    (see :func:`_inside`).
+    """
+    e_nor = _inside(e_nor, ops)
     return 0.5 * ops.log((1.0 + e_nor) / (1.0 - e_nor))
 
 
-def log_error_gain(e_nor, beta):
+def log_error_gain(e_nor, beta, ops=NUMERIC):
     """``d e_log / d e = 1 / (beta (1 - e_nor^2))`` (the log counterpart of (26))."""
+    e_nor = _inside(e_nor, ops)
     return 1.0 / (beta * (1.0 - e_nor * e_nor))
 
 
@@ -68,7 +75,7 @@ def log_velocity_law(t, V, V_ref, V_des_dot, V_adj, gamma, alpha, delta_c, delta
     e_V = V - V_ref
     e_nor = e_V / beta
     e_log = log_error(e_nor, ops)
-    upsilon = log_error_gain(e_nor, beta)
+    upsilon = log_error_gain(e_nor, beta, ops)
     psi_v, psi_phi = laws.velocity_regressors(alpha, delta_c, delta_e, qbar,
                                               p["lvel_mass"], p["lvel_S"], ops)
     norm_psi_v = ops.sqrt(sum(v * v for v in psi_v))
@@ -215,6 +222,20 @@ def _velocity_evaluate(t, x, u, p, ops):
 def _altitude_evaluate(t, x, u, p, ops):
     gamma, gamma_ref, alpha, Q = u
     return (), log_altitude_law(t, gamma, gamma_ref, alpha, Q, p, ops)
+
+
+def _inside(e_nor, ops):
+    """``e_nor`` itself, or ``±DOMAIN_LIMIT`` in a numeric evaluation beyond it.
+
+    Real evaluations never leave the domain (the closed loop's bound monitor stops a
+    run at ``|e_nor| = 0.999``); the unresolved passes of ``control.interconnect``
+    do (e.g. ``V_ref = 0`` while ``V`` is known), and their values are discarded, so
+    they get a finite number instead of a math domain error.  The symbolic form is
+    the law itself.
+    """
+    if ops is NUMERIC and not -DOMAIN_LIMIT < e_nor < DOMAIN_LIMIT:
+        return DOMAIN_LIMIT if e_nor > 0.0 else -DOMAIN_LIMIT
+    return e_nor
 
 
 def _sample_point(scenario, params):

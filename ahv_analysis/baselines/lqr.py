@@ -32,9 +32,8 @@ when a normalized error reaches 0.999, a run of these blocks ends at its first b
 of a prescribed bound; the comparison (:mod:`ahv_analysis.comparison.runs`) integrates
 them without the monitor, since a linear law stays defined beyond the bounds.
 
-The design model comes from central differences of
-:func:`ahv_analysis.model.dynamics.plant_equations` at the trim, with a step of
-``1e-6 max(1, |x_i|)`` per variable (``linearize_at_trim`` is not yet in the toolkit).
+The design model is the toolkit's trim linearisation
+(:func:`ahv_analysis.analysis.linearize.linearize_at_trim`, scaled central difference).
 """
 
 import dataclasses
@@ -43,12 +42,13 @@ import math
 import control as ct
 import numpy as np
 
+from ahv_analysis.analysis.linearize import linearize_at_trim
 from ahv_analysis.analysis.trim import find_trim
 from ahv_analysis.comparison.complexity import ControllerForm, block_from_form
 from ahv_analysis.controllers import laws
 from ahv_analysis.controllers.blocks import VELOCITY_INPUTS
 from ahv_analysis.controllers.performance import bound
-from ahv_analysis.model.dynamics import CHOKE_CONSTANT, STATES, plant_equations
+from ahv_analysis.model.dynamics import INPUTS, STATES
 from ahv_analysis.model.parameters import load_parameters
 from ahv_analysis.model.plant import plant_params
 from ahv_analysis.simulation.scenario import controller_params
@@ -61,6 +61,7 @@ LQR_VELOCITY_OUTPUTS = ("Phi_com", "thetaphi_psi", "e_V", "beta_V", "e_V_nor")
 LQR_ALTITUDE_OUTPUTS = ("delta_c", "delta_e", "e_gamma", "e_gamma_nor", "beta_gamma",
                         "alpha_nom", "alpha_lo", "alpha_hi")
 _ALTITUDE_INPUTS = ("gamma", "gamma_ref", "alpha", "Q")
+_CONTROLS = ("Phi_com", "delta_c", "delta_e")
 _RIGID = ("gamma", "alpha", "Q")
 _ELASTIC = ("eta1", "eta1_dot", "eta2", "eta2_dot")
 
@@ -118,7 +119,7 @@ class LQRDesign:
         Design point (nominal model).
     A, B : ndarray
         Plant linearisation, states :data:`~ahv_analysis.model.dynamics.STATES`,
-        inputs ``(Phi_com, delta_c, delta_e)`` (FER unsaturated).
+        inputs ``(Phi_com, delta_c, delta_e)``.
     velocity_model, altitude_model : control.StateSpace
         The augmented design models (states ``e_V, z_V`` and
         ``e_gamma, alpha, Q, z_gamma``).
@@ -198,7 +199,9 @@ def design_lqr(scenario, *, weights=None, V=None, h=None):
     h = scenario.h0 if h is None else float(h)
     trim = find_trim(V, h, math.radians(scenario.gamma0_deg),
                      alpha=math.radians(scenario.alpha0_deg), params=c)
-    A, B = _plant_jacobians(trim, c)
+    lin = linearize_at_trim(trim)
+    A = np.asarray(lin.A, dtype=float)
+    B = np.asarray(lin.B, dtype=float)[:, [INPUTS.index(k) for k in _CONTROLS]]
 
     iv = STATES.index("V")
     av = np.array([[A[iv, iv], 0.0], [1.0, 0.0]])
@@ -353,31 +356,3 @@ def _altitude_evaluate(t, x, u, p, ops):
                     "e_gamma_nor": e_g / b_g, "beta_gamma": b_g, "alpha_nom": a_nom,
                     "alpha_lo": a_nom - b_g - b_a,
                     "alpha_hi": a_nom + b_g + b_a}
-
-
-def _plant_jacobians(trim, c):
-    """``(A, B)`` of the plant at ``trim`` by central differences, FER unsaturated."""
-    free = dict(c, Phi_cool=-1e9, choke_mode=CHOKE_CONSTANT, choke_const=1e9)
-    x0 = np.asarray(trim.states, dtype=float)
-    u0 = np.asarray(trim.inputs, dtype=float)
-
-    def rates(x, u):
-        xdot, _ = plant_equations(0.0, x, u, free, choke_mode=CHOKE_CONSTANT,
-                                  choke_const=1e9)
-        return np.array(xdot, dtype=float)
-
-    A = np.zeros((x0.size, x0.size))
-    B = np.zeros((x0.size, 3))
-    for i in range(x0.size):
-        step = 1e-6 * max(1.0, abs(x0[i]))
-        xp, xm = x0.copy(), x0.copy()
-        xp[i] += step
-        xm[i] -= step
-        A[:, i] = (rates(xp, u0) - rates(xm, u0)) / (2.0 * step)
-    for j in range(3):
-        step = 1e-6 * max(1.0, abs(u0[j]))
-        up, um = u0.copy(), u0.copy()
-        up[j] += step
-        um[j] -= step
-        B[:, j] = (rates(x0, up) - rates(x0, um)) / (2.0 * step)
-    return A, B

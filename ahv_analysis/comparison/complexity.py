@@ -82,8 +82,10 @@ class ControllerForm:
         Model coefficients or relations the law uses (free text, one per item).
     positive_inputs : tuple of str, optional
         Inputs that are > 0 in any real evaluation (``qbar``, ``V``).  The first,
-        unresolved pass of ``control.interconnect`` evaluates every block with zero
-        inputs; the block then returns zeros instead of dividing by zero.
+        unresolved pass of ``control.interconnect`` evaluates every block with all
+        inputs zero, and the next passes may still carry zeros for signals not yet
+        resolved; the block returns zeros for such a pass (all inputs zero, or one of
+        these not positive) instead of dividing by zero or leaving a transform's domain.
     sample_point : mapping of str to float, optional
         A valid evaluation point (``t`` and every state and input) for timing.
     """
@@ -121,7 +123,8 @@ class ControllerForm:
     def evaluate_numeric(self, t, x, u, p=None):
         """``(rates, outputs)`` in floats, zeros on the first unresolved pass."""
         p = self.params if p is None else p
-        if any(not u[self.inputs.index(k)] > 0.0 for k in self.positive_inputs):
+        if (self.inputs and not any(u)) or any(
+                not u[self.inputs.index(k)] > 0.0 for k in self.positive_inputs):
             return (0.0,) * len(self.states), dict.fromkeys(self.outputs, 0.0)
         return self.evaluate(t, x, u, p, NUMERIC)
 
@@ -179,7 +182,7 @@ def block_from_form(form, *, name=None):
         return np.array([outs[k] for k in names], dtype=float)
 
     return ct.nlsys(update if form.states else None, output, inputs=list(form.inputs),
-                    outputs=list(names), states=list(form.states),
+                    outputs=list(names), states=list(form.states) or None,
                     name=form.name if name is None else name, params=dict(form.params))
 
 

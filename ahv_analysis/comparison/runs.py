@@ -12,7 +12,8 @@ of two integrations:
   breach of a prescribed bound is measured over the whole run instead of ending it.
 
 The perturbed cases are the scenario with ``nominal=False`` and one seed per run
-(``perturb_parameters``: every aerodynamic coefficient drawn within ±``uncertainty``).
+(``perturb_parameters``: every aerodynamic coefficient drawn within ±``uncertainty``),
+the seeds of the Monte Carlo study (:func:`case_list`).
 :func:`run_cases` takes a ``runner`` so that a parallel or compiled Monte Carlo engine
 can replace the serial loop.
 """
@@ -36,7 +37,7 @@ class Case:
     scenario: object
 
 
-def case_list(scenario, *, runs=0, first_seed=None):
+def case_list(scenario, *, runs=0, seed=None):
     """The nominal case and ``runs`` perturbed cases of ``scenario``.
 
     Parameters
@@ -44,9 +45,11 @@ def case_list(scenario, *, runs=0, first_seed=None):
     scenario : Scenario
     runs : int, optional
         Number of perturbed runs (>= 0).
-    first_seed : int, optional
-        Seed of the first perturbed run (default ``scenario.seed``); the others
-        follow consecutively.
+    seed : int, optional
+        Seed of the study (default ``scenario.seed``).  Perturbed run ``i`` draws its
+        coefficients with ``run_seeds(seed, runs)[i]`` of
+        :mod:`ahv_analysis.simulation.montecarlo`, so it is run ``i`` of the Monte
+        Carlo study with the same seed.
 
     Returns
     -------
@@ -54,12 +57,15 @@ def case_list(scenario, *, runs=0, first_seed=None):
     """
     if isinstance(runs, bool) or not isinstance(runs, int) or runs < 0:
         raise ValueError(f"runs = {runs!r} must be an integer >= 0")
-    seed0 = scenario.seed if first_seed is None else first_seed
-    if isinstance(seed0, bool) or not isinstance(seed0, int) or seed0 < 0:
-        raise ValueError(f"first_seed = {seed0!r} must be a non-negative integer")
+    seed = scenario.seed if seed is None else seed
+    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        raise ValueError(f"seed = {seed!r} must be a non-negative integer")
     cases = [Case("nominal", scenario.replace(nominal=True))]
-    cases += [Case(f"seed {seed0 + k}", scenario.replace(nominal=False, seed=seed0 + k))
-              for k in range(runs)]
+    if runs:
+        from ahv_analysis.simulation.montecarlo import run_seeds
+
+        cases += [Case(f"seed {int(s)}", scenario.replace(nominal=False, seed=int(s)))
+                  for s in run_seeds(seed, runs)]
     return cases
 
 

@@ -1,0 +1,65 @@
+"""``ahv-analysis compare``: the paper's controller beside its baselines.
+
+Runs every controller of ``--controllers`` (default: all of
+:data:`~ahv_analysis.comparison.controllers.CONTROLLERS`) on the scenario's nominal
+plant and on ``--runs`` seeded perturbed plants, and writes ``compare.json``,
+``compare.csv``, ``compare.md`` and the figures to ``--out``
+(:func:`ahv_analysis.comparison.study.write_comparison`).  Exit status 0 when every
+run of every controller reached the scenario's duration, 1 otherwise (the results are
+written either way: a run stopped at a bound is a result).  ``--nominal`` means the
+nominal runs only (``--runs 0``); the other scenario flags are those of ``reproduce``.
+"""
+
+import sys
+
+from ahv_analysis.commands.reproduce import add_scenario_arguments, scenario_from_args
+
+__all__ = ["add_arguments", "run", "DEFAULT_RUNS"]
+
+DEFAULT_RUNS = 4
+
+
+def add_arguments(parser):
+    parser.add_argument("--out", default="out/compare", metavar="DIR",
+                        help="output folder (default out/compare)")
+    parser.add_argument("--controllers", metavar="NAMES",
+                        help="comma-separated controllers (default: tangent,log_ppc,lqr)")
+    parser.add_argument("--runs", type=int, default=DEFAULT_RUNS, metavar="N",
+                        help=f"perturbed runs per controller (default {DEFAULT_RUNS}; "
+                             "0 for the nominal run only); seeds as the Monte Carlo "
+                             "study's with --seed")
+    parser.add_argument("--no-timing", action="store_true",
+                        help="skip the compiled (numba) and Python evaluation timings")
+    parser.add_argument("--no-figures", action="store_true", help="tables and JSON only")
+    parser.add_argument("--json", action="store_true", help="print compare.json")
+    add_scenario_arguments(parser)
+
+
+def run(args):
+    from ahv_analysis.comparison.controllers import CONTROLLERS
+    from ahv_analysis.comparison.study import markdown_tables, run_comparison, \
+        write_comparison
+
+    scenario = scenario_from_args(args)
+    names = list(CONTROLLERS) if args.controllers is None else \
+        [n.strip() for n in args.controllers.split(",") if n.strip()]
+    unknown = [n for n in names if n not in CONTROLLERS]
+    if unknown or not names:
+        raise ValueError(f"--controllers {args.controllers!r}: unknown {unknown}; known: "
+                         f"{', '.join(CONTROLLERS)}")
+    if args.runs < 0:
+        raise ValueError(f"--runs {args.runs}: must be >= 0")
+    runs = 0 if args.nominal else args.runs
+    result = run_comparison(scenario, controllers=names, runs=runs,
+                            timing=not args.no_timing,
+                            progress=lambda msg: print(msg, file=sys.stderr))
+    files = write_comparison(result, args.out, figures=not args.no_figures)
+    if args.json:
+        print(files["json"].read_text())
+    else:
+        print(markdown_tables(result))
+        print(f"compare.json, compare.csv, compare.md and figures in {args.out}")
+    data = result.to_dict()
+    completed = all(c["nominal"]["completed"] for c in data["controllers"]) and all(
+        m["completed"] for c in data["controllers"] for m in c["perturbed_runs"])
+    return 0 if completed else 1

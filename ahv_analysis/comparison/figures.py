@@ -1,0 +1,104 @@
+"""Figures of the controller comparison; each takes a ComparisonResult, returns a figure.
+
+None calls ``plt.show()``; they render headless (Agg) in tests and CI.
+"""
+
+import math
+
+import matplotlib.pyplot as plt
+import numpy as np
+
+__all__ = ["trajectories_figure", "complexity_figure", "perturbed_figure"]
+
+
+def trajectories_figure(result):
+    """Nominal runs overlaid: normalized errors, AoA in its band, FER, surfaces, altitude.
+
+    Parameters
+    ----------
+    result : ComparisonResult
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    s = result.scenario
+    fig, axes = plt.subplots(4, 2, figsize=(11, 11), sharex=True)
+    ax = axes.ravel()
+    t_end = 0.0
+    for c in result.controllers:
+        resp = c.nominal.response
+        labels = list(resp.output_labels)
+
+        def y(name, resp=resp, labels=labels):
+            return np.asarray(resp.outputs[labels.index(name)], dtype=float)
+        t = np.asarray(resp.time, dtype=float)
+        t_end = max(t_end, t[-1])
+        beta_V = (s.beta_V.w0 - s.beta_V.winf) * np.exp(-s.beta_V.tau * t) + s.beta_V.winf
+        bg = s.beta_gamma
+        beta_g = (bg.w0 - bg.winf) * np.exp(-bg.tau * t) + bg.winf
+        name = c.spec.name
+        ax[0].plot(t, y("V"), label=name)
+        ax[1].plot(t, y("h") - y("h_ref"), label=name)
+        ax[2].plot(t, (y("V") - y("V_ref")) / beta_V, label=name)
+        ax[3].plot(t, (y("gamma") - y("gamma_ref")) / beta_g, label=name)
+        ax[4].plot(t, np.degrees(y("alpha")), label=name)
+        ax[5].plot(t, y("Phi"), label=name)
+        ax[6].plot(t, np.degrees(y("delta_c")), label=name)
+        ax[7].plot(t, np.degrees(y("delta_e")), label=name)
+    tb = np.linspace(0.0, t_end, 400)
+    nom = np.array([math.degrees(s.alpha_nom(ti)) for ti in tb])
+    band = np.degrees([s.beta_gamma.value(ti) + s.beta_alpha.value(ti) for ti in tb])
+    ax[4].fill_between(tb, nom - band, nom + band, color="0.85", label="AoA band")
+    for k in (2, 3):
+        ax[k].axhline(1.0, color="k", lw=0.8, ls="--")
+        ax[k].axhline(-1.0, color="k", lw=0.8, ls="--")
+        ax[k].set_ylim(-1.5, 1.5)
+    titles = ("V [ft/s]", "h - h_ref [ft]", "e_V / beta_V [-] (bound at ±1)",
+              "e_gamma / beta_gamma [-] (bound at ±1)", "alpha [deg] and its band",
+              "applied FER Phi [-]", "delta_c [deg]", "delta_e [deg]")
+    for a, title in zip(ax, titles):
+        a.set_title(title, fontsize=9)
+        a.grid(True, alpha=0.3)
+    ax[0].legend(fontsize=8)
+    ax[6].set_xlabel("t [s]")
+    ax[7].set_xlabel("t [s]")
+    fig.suptitle(f"Nominal runs of the scenario ({s.duration:g} s)")
+    fig.tight_layout()
+    return fig
+
+
+def complexity_figure(result):
+    """Operations per control evaluation, dynamic order and update laws per controller."""
+    names = [c.spec.name for c in result.controllers]
+    fig, axes = plt.subplots(1, 3, figsize=(11, 3.5))
+    for a, key, title in zip(axes, ("operations", "dynamic_order", "update_laws"),
+                             ("operations per evaluation (count_ops after cse)",
+                              "controller states", "parameter update laws")):
+        a.bar(names, [c.complexity[key] for c in result.controllers], color="C0")
+        a.set_title(title, fontsize=9)
+        a.grid(True, axis="y", alpha=0.3)
+    fig.tight_layout()
+    return fig
+
+
+def perturbed_figure(result):
+    """Worst normalized errors and AoA margin of every perturbed run, by controller."""
+    fig, axes = plt.subplots(1, 3, figsize=(11, 3.5))
+    keys = (("max_ratio_eV_betaV", "max |e_V| / beta_V"),
+            ("max_ratio_egamma_betagamma", "max |e_gamma| / beta_gamma"),
+            ("alpha_band_margin_deg", "AoA band margin [deg] (< 0: left)"))
+    for i, c in enumerate(result.controllers):
+        for a, (key, _) in zip(axes, keys):
+            values = [m[key] for m in c.perturbed_metrics if m[key] is not None]
+            a.scatter(np.full(len(values), i), values, label=c.spec.name)
+    for a, (key, title) in zip(axes, keys):
+        a.axhline(0.0 if key == "alpha_band_margin_deg" else 1.0, color="k", lw=0.8,
+                  ls="--")
+        a.set_xticks(range(len(result.controllers)),
+                     [c.spec.name for c in result.controllers])
+        a.set_title(title, fontsize=9)
+        a.grid(True, alpha=0.3)
+    fig.suptitle(f"{len(result.seeds)} perturbed runs (±{result.scenario.uncertainty:.0%})")
+    fig.tight_layout()
+    return fig
