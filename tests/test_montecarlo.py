@@ -118,6 +118,7 @@ def test_interrupted_study_resumed_has_every_run_once(tmp_path):
     for f in sorted(chunks.glob("*.parquet")):
         seen += pq.read_table(f).column("run").to_pylist()
     assert sorted(seen) == list(range(RUNS))  # every run exactly once, across files
+    assert list(read_results(out)["run"]) == list(range(RUNS))
     for name, table in before.items():  # finished chunks were not recomputed
         assert pq.read_table(chunks / name).equals(table)
     study = read_study(out)
