@@ -1,0 +1,411 @@
+"""Brackets ``[found, certified]`` for ``|f|max`` and ``|g|min`` over an envelope.
+
+Every ``f_x`` and ``g_x`` of :mod:`ahv_analysis.symbolic.expressions` is affine in the
+uncertain coefficients at fixed states, ``f = a(x)^T c + b(x)``.  Two sides:
+
+*found* (a value the expression really takes, so a lower bound of ``|f|max``, an
+upper bound of ``|g|min``)
+    Over the coefficient box at fixed states the worst case is a linear program,
+    ``max_c |a^T c + b| = |a^T c_mid + b| + |a|^T r``; the state search samples the
+    vertices and seeded random points of the state box, polishes the best ones by
+    bounded local optimisation (L-BFGS-B), and solves the LP at the witness with
+    cvxpy (HiGHS, named) to confirm the coefficient worst case and record its status.
+
+*certified* (a sound bound)
+    Interval branch-and-bound over the state box: each box is evaluated with
+    python-flint ``arb`` ball arithmetic (outward rounding) with the coefficients as
+    balls, which encloses the expression over box and coefficient box together;
+    boxes that cannot beat the found value are discarded; the box with the worst
+    enclosure is bisected along the variable whose split lowers the children's worst
+    enclosure most.  Refinement stops when ``certified - found <= tolerance * |found|``.
+
+The split tree is kept (pre-order list of split variables, ``-1`` for a leaf), so a
+saved certificate can be re-checked by replaying it (:func:`replay_tree`).
+"""
+
+import dataclasses
+import heapq
+import itertools
+import math
+
+import cvxpy as cp
+import numpy as np
+import scipy.optimize
+import sympy as sp
+from flint import arb
+from tqdm.auto import tqdm
+
+from ahv_analysis.certify.interval import (compile_arb, compile_numpy, interval,
+                                           lower_float, upper_float)
+
+__all__ = ["Objective", "Bracket", "bracket", "search", "branch_and_bound", "replay_tree",
+           "coefficient_worst_case_lp", "LP_SOLVER"]
+
+LP_SOLVER = cp.HIGHS
+
+
+@dataclasses.dataclass(frozen=True)
+class Bracket:
+    """``[found, certified]`` for one quantity.
+
+    Attributes
+    ----------
+    quantity : str
+        ``"f_max"`` (``max |f|``) or ``"g_min"`` (``min |g|``).
+    found : float
+        A value the expression takes inside the envelope.
+    certified : float
+        Sound bound: ``>= max |f|`` or ``<= min |g|``.
+    gap : float
+        ``|certified - found| / |found|`` (``inf`` when ``found`` is 0).
+    witness : dict
+        The variables and coefficients at which ``found`` is attained.
+    boxes : int
+        Boxes evaluated with ball arithmetic.
+    leaves : int
+        Boxes of the final partition.
+    converged : bool
+        Whether the gap reached the tolerance within the box budget.
+    tolerance : float
+    tree : list of int
+        Split tree (pre-order; index of the split variable, ``-1`` for a leaf).
+    variables : tuple of str
+        Variable order of ``tree`` and of the box.
+    history : list of (int, float, float)
+        ``(boxes, found, certified)`` as refinement went on.
+    lp_status : str
+        Status of the cvxpy LP at the witness (``"optimal"``; ``"none"`` without
+        coefficients).
+    lp_value : float or None
+        Its optimum (equals ``found`` up to the solver's tolerance).
+    """
+
+    quantity: str
+    found: float
+    certified: float
+    gap: float
+    witness: dict
+    boxes: int
+    leaves: int
+    converged: bool
+    tolerance: float
+    tree: list
+    variables: tuple
+    history: list
+    lp_status: str
+    lp_value: float | None
+
+    def to_dict(self):
+        return dataclasses.asdict(self)
+
+
+class Objective:
+    """``max |expr|`` or ``min |expr|`` over a state box and a coefficient box.
+
+    Parameters
+    ----------
+    expr : sympy.Expr
+        Affine in the coefficient symbols.
+    sense : {"max_abs", "min_abs"}
+    box : mapping of str to (float, float)
+        Every non-coefficient variable of ``expr`` [native units].
+    coefficients : mapping of str to (float, float, float)
+        ``(nominal, lower, upper)`` of each coefficient symbol in ``expr``; the
+        ball of each is computed in ``arb`` from ``nominal`` and the fraction.
+    fractions : mapping of str to float
+        Relative half-width per coefficient (to build the rigorous ball).
+    """
+
+    def __init__(self, expr, sense, box, coefficients, fractions):
+        if sense not in ("max_abs", "min_abs"):
+            raise ValueError(f"sense = {sense!r} must be 'max_abs' or 'min_abs'")
+        free = {s.name: s for s in expr.free_symbols}
+        self.sense = sense
+        self.coef_names = tuple(sorted(n for n in free if n in coefficients))
+        self.var_names = tuple(sorted(n for n in free if n not in coefficients))
+        missing = [n for n in self.var_names if n not in box]
+        if missing:
+            raise ValueError(f"no box for variable(s) {', '.join(missing)} of the expression")
+        self.lo = np.array([box[n][0] for n in self.var_names], dtype=float)
+        self.hi = np.array([box[n][1] for n in self.var_names], dtype=float)
+        cs = [free[n] for n in self.coef_names]
+        vs = [free[n] for n in self.var_names]
+        a = [sp.diff(expr, c) for c in cs]
+        for name, ai in zip(self.coef_names, a):
+            if set(cs) & ai.free_symbols:
+                raise ValueError(f"expression is not affine in coefficient {name}")
+        b = expr.subs({c: 0 for c in cs})
+        self._affine = compile_numpy([b] + a, vs)
+        self.c_mid = np.array([coefficients[n][0] for n in self.coef_names], dtype=float)
+        self.c_lo = np.array([coefficients[n][1] for n in self.coef_names], dtype=float)
+        self.c_hi = np.array([coefficients[n][2] for n in self.coef_names], dtype=float)
+        self.c_mid = 0.5 * (self.c_lo + self.c_hi)
+        self.c_rad = 0.5 * (self.c_hi - self.c_lo)
+        self._arb = compile_arb([expr], vs + cs)
+        self._coef_balls = []
+        for n in self.coef_names:
+            nom, frac = arb(float(coefficients[n][0])), arb(float(fractions[n]))
+            self._coef_balls.append((nom * (1 - frac)).union(nom * (1 + frac)))
+
+    @property
+    def dim(self):
+        return len(self.var_names)
+
+    # --- found side --------------------------------------------------------------
+    def values(self, points):
+        """Worst case over the coefficient box at each row of ``points`` (N x dim).
+
+        Returns ``|f|max`` per point (``max_abs``) or ``|g|min`` (``min_abs``).
+        """
+        points = np.atleast_2d(np.asarray(points, dtype=float))
+        cols = [points[:, i] for i in range(self.dim)]
+        out = self._affine(*cols) if cols else [np.atleast_1d(v) for v in self._affine()]
+        b = np.asarray(out[0], dtype=float).reshape(-1)
+        if self.coef_names:
+            A = np.stack([np.asarray(v, dtype=float).reshape(-1) for v in out[1:]], axis=1)
+            nominal = A @ self.c_mid + b
+            spread = np.abs(A) @ self.c_rad
+        else:
+            nominal, spread = b, np.zeros_like(b)
+        if self.sense == "max_abs":
+            return np.abs(nominal) + spread
+        return np.maximum(np.abs(nominal) - spread, 0.0)
+
+    def score(self, points):
+        """Objective to maximise: ``|f|max`` or ``-|g|min``."""
+        v = self.values(points)
+        return v if self.sense == "max_abs" else -v
+
+    def affine_parts(self, point):
+        """``(a, b)`` of ``f = a^T c + b`` at one point."""
+        cols = [np.atleast_1d(float(v)) for v in point]
+        out = self._affine(*cols)
+        b = float(np.asarray(out[0]).reshape(-1)[0])
+        a = np.array([float(np.asarray(v).reshape(-1)[0]) for v in out[1:]])
+        return a, b
+
+    # --- certified side ----------------------------------------------------------
+    def enclosure_score(self, lo, hi):
+        """Sound upper bound of the score over the box ``[lo, hi]`` (and every coefficient)."""
+        balls = [interval(a, b) for a, b in zip(lo, hi)]
+        (value,) = self._arb(*balls, *self._coef_balls)
+        if not value.is_finite():
+            return math.inf
+        if self.sense == "max_abs":
+            return upper_float(value.abs_upper())
+        return -lower_float(value.abs_lower())
+
+
+def coefficient_worst_case_lp(objective, point):
+    """The LP of the coefficient worst case at fixed states, solved with cvxpy/HiGHS.
+
+    Returns
+    -------
+    tuple
+        ``(value, coefficients, status)``: ``max |a^T c + b|`` (or ``min``) over the
+        box, the maximising coefficient vector, and the solver status.
+    """
+    a, b = objective.affine_parts(point)
+    if not objective.coef_names:
+        return abs(b), {}, "none"
+    c = cp.Variable(len(a))
+    cons = [c >= objective.c_lo, c <= objective.c_hi]
+    expr = a @ c + b
+    if objective.sense == "max_abs":
+        best = None
+        for sign in (1.0, -1.0):
+            prob = cp.Problem(cp.Maximize(sign * expr), cons)
+            prob.solve(solver=LP_SOLVER)
+            if best is None or prob.value > best[0]:
+                best = (float(prob.value), np.array(c.value, dtype=float), prob.status)
+    else:
+        # min |a^T c + b| = min s.t. -s <= a^T c + b <= s
+        s = cp.Variable()
+        prob = cp.Problem(cp.Minimize(s), cons + [expr <= s, -expr <= s])
+        prob.solve(solver=LP_SOLVER)
+        best = (float(prob.value), np.array(c.value, dtype=float), prob.status)
+    value, vec, status = best
+    return value, dict(zip(objective.coef_names, map(float, vec))), status
+
+
+def search(objective, *, seed=0, n_random=4000, n_polish=6):
+    """Found side: vertices, seeded random points and local polishing.
+
+    Returns
+    -------
+    tuple
+        ``(score, point)`` of the best point found (score as :meth:`Objective.score`).
+    """
+    rng = np.random.default_rng(seed)
+    lo, hi = objective.lo, objective.hi
+    d = objective.dim
+    if d == 0:
+        return float(objective.score(np.zeros((1, 0)))[0]), np.zeros(0)
+    pts = [lo + (hi - lo) * rng.random((n_random, d)), 0.5 * (lo + hi)[None, :]]
+    if d <= 12:
+        corners = np.array(list(itertools.product((0.0, 1.0), repeat=d)))
+        pts.append(lo + (hi - lo) * corners)
+    pts = np.vstack(pts)
+    scores = objective.score(pts)
+    order = np.argsort(scores)[::-1][:n_polish]
+    best_score, best_point = float(scores[order[0]]), pts[order[0]]
+    bounds = list(zip(lo, hi))
+    for idx in order:
+        res = scipy.optimize.minimize(lambda x: -float(objective.score(x[None, :])[0]),
+                                      pts[idx], method="L-BFGS-B", bounds=bounds)
+        x = np.clip(res.x, lo, hi)
+        val = float(objective.score(x[None, :])[0])
+        if val > best_score:
+            best_score, best_point = val, x
+    return best_score, best_point
+
+
+def branch_and_bound(objective, found_score, found_point, *, tolerance=0.01,
+                     max_boxes=20000, progress=False, label=""):
+    """Certified side by interval branch-and-bound (see the module docstring).
+
+    Returns
+    -------
+    dict
+        ``certified_score``, ``found_score``, ``found_point``, ``boxes``, ``leaves``,
+        ``converged``, ``tree`` (pre-order), ``history``.
+    """
+    lo0, hi0 = objective.lo.copy(), objective.hi.copy()
+    d = objective.dim
+    counter = itertools.count()
+    boxes = 1
+    root_score = objective.enclosure_score(lo0, hi0)
+    splits = {}
+    heap = [(-root_score, next(counter), 0, lo0, hi0)]
+    history = [(boxes, found_score, root_score)]
+    bar = tqdm(total=None, desc=f"refining {label}", leave=False, disable=not progress,
+               unit="box")
+
+    def done(top):
+        return top - found_score <= tolerance * abs(found_score)
+
+    converged = d == 0 or done(root_score)
+    while heap and not converged and boxes < max_boxes:
+        neg, _, node, lo, hi = heapq.heappop(heap)
+        top = -neg
+        if done(top):
+            heapq.heappush(heap, (neg, next(counter), node, lo, hi))
+            converged = True
+            break
+        best = None
+        for k in range(d):
+            if hi[k] <= lo[k]:
+                continue
+            mid = 0.5 * (lo[k] + hi[k])
+            if not lo[k] < mid < hi[k]:
+                continue
+            hi_a, lo_b = hi.copy(), lo.copy()
+            hi_a[k], lo_b[k] = mid, mid
+            s_a = objective.enclosure_score(lo, hi_a)
+            s_b = objective.enclosure_score(lo_b, hi)
+            boxes += 2
+            key = max(s_a, s_b)
+            if best is None or key < best[0]:
+                best = (key, k, (lo, hi_a, s_a), (lo_b, hi, s_b))
+        if best is None:
+            # a box too small to split: its enclosure is final
+            heapq.heappush(heap, (neg, next(counter), node, lo, hi))
+            break
+        _, k, child_a, child_b = best
+        splits[node] = k
+        for j, (clo, chi, cs) in ((2 * node + 1, child_a), (2 * node + 2, child_b)):
+            mid_point = 0.5 * (clo + chi)
+            value = float(objective.score(mid_point[None, :])[0])
+            if value > found_score:
+                found_score, found_point = value, mid_point
+            if cs > found_score:
+                heapq.heappush(heap, (-cs, next(counter), j, clo, chi))
+        top_now = -heap[0][0] if heap else found_score
+        history.append((boxes, found_score, max(top_now, found_score)))
+        bar.update(2 * d)
+        bar.set_postfix_str(f"gap {_gap(found_score, top_now):.2%}")
+        if not heap:
+            converged = True
+    bar.close()
+    certified = max(-heap[0][0], found_score) if heap else found_score
+    if heap and done(certified):
+        converged = True
+    history.append((boxes, found_score, certified))
+    return {"certified_score": certified, "found_score": found_score,
+            "found_point": found_point, "boxes": boxes, "leaves": _count_leaves(splits),
+            "converged": bool(converged), "tree": _preorder(splits), "history": history}
+
+
+def replay_tree(objective, tree):
+    """Re-evaluate every leaf of a saved split tree; returns the worst leaf score.
+
+    The boxes are rebuilt by the same float bisections, so the leaves cover the
+    state box exactly; the maximum of their ball enclosures is a sound bound.
+    """
+    it = iter(tree)
+    worst = -math.inf
+    stack = [(objective.lo.copy(), objective.hi.copy())]
+    count = 0
+    while stack:
+        lo, hi = stack.pop()
+        try:
+            k = next(it)
+        except StopIteration:
+            raise ValueError("split tree ends before every box is a leaf") from None
+        if k < 0:
+            worst = max(worst, objective.enclosure_score(lo, hi))
+            count += 1
+            continue
+        if k >= objective.dim:
+            raise ValueError(f"split tree names variable {k}; the box has {objective.dim}")
+        mid = 0.5 * (lo[k] + hi[k])
+        hi_a, lo_b = hi.copy(), lo.copy()
+        hi_a[k], lo_b[k] = mid, mid
+        stack.append((lo_b, hi))
+        stack.append((lo, hi_a))
+    if next(it, None) is not None:
+        raise ValueError("split tree has entries after its last leaf")
+    return worst, count
+
+
+def bracket(objective, *, tolerance=0.01, max_boxes=20000, seed=0, progress=False,
+            label=""):
+    """Search, then branch-and-bound, then the LP at the witness: a :class:`Bracket`."""
+    score, point = search(objective, seed=seed)
+    bb = branch_and_bound(objective, score, point, tolerance=tolerance, max_boxes=max_boxes,
+                          progress=progress, label=label)
+    point = bb["found_point"]
+    lp_value, coef, status = coefficient_worst_case_lp(objective, point)
+    sign = 1.0 if objective.sense == "max_abs" else -1.0
+    found, certified = sign * bb["found_score"], sign * bb["certified_score"]
+    witness = {n: float(v) for n, v in zip(objective.var_names, point)}
+    witness.update(coef)
+    history = [(b, sign * f, sign * c) for b, f, c in bb["history"]]
+    return Bracket(
+        quantity="f_max" if objective.sense == "max_abs" else "g_min", found=found,
+        certified=certified, gap=_gap(found, certified), witness=witness,
+        boxes=bb["boxes"], leaves=bb["leaves"], converged=bb["converged"],
+        tolerance=tolerance, tree=bb["tree"], variables=objective.var_names,
+        history=history, lp_status=status, lp_value=lp_value)
+
+
+def _gap(found, certified):
+    if found == 0.0:
+        return 0.0 if certified == 0.0 else math.inf
+    return abs(certified - found) / abs(found)
+
+
+def _preorder(splits):
+    out, stack = [], [0]
+    while stack:
+        node = stack.pop()
+        k = splits.get(node, -1)
+        out.append(k)
+        if k >= 0:
+            stack.append(2 * node + 2)
+            stack.append(2 * node + 1)
+    return out
+
+
+def _count_leaves(splits):
+    return len(splits) + 1
