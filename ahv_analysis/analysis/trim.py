@@ -182,7 +182,7 @@ def find_trim(V, h, gamma=0.0, *, alpha=None, delta_c=None, params=None,
             break
     if not sol.success or not np.all(np.isfinite(sol.x)):
         raise TrimError(f"trim did not converge at V = {V} ft/s, h = {h} ft, "
-                        f"gamma = {math.degrees(gamma):.4g} deg ({sol.message})")
+                        f"gamma = {math.degrees(gamma):.4g} deg ({" ".join(str(sol.message).split())})")
     x, u = point(sol.x, c)
     xdot, sig = plant_equations(0.0, x, u, c, choke_mode=c["choke_mode"],
                                 choke_const=c["choke_const"],
