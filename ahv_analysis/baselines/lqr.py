@@ -22,7 +22,9 @@ ignores.
 The velocity block also outputs ``thetaphi_psi``, the nominal model's ``dV_dot/dPhi``
 at the current ``alpha`` and ``qbar``, because the paper's velocity governor (14), which
 stays in the loop, needs it to lower ``V_ref`` while the FER is saturated (it then acts
-as the anti-windup of ``z_V``).  The LQR blocks output the errors, their prescribed bounds and normalized errors
+as the anti-windup of ``z_V``).
+
+The LQR blocks output the errors, their prescribed bounds and normalized errors
 (``e_V``, ``beta_V``, ``e_V_nor``, ``e_gamma``, ``beta_gamma``, ``e_gamma_nor``,
 ``alpha_nom``, ``alpha_lo``, ``alpha_hi``) under the paper's names; the diagnostics of
 the paper's back-stepping (``e_alpha``, ``e_Q``, ``v_alpha``, ``v_Q``, their bounds) and

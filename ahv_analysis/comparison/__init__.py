@@ -1,1 +1,1 @@
-"""Controller comparison: complexity measured from the one formulation, runs, tables and figures (issue 6)."""
+"""Controller comparison: complexity from the one formulation, runs, tables, figures."""
