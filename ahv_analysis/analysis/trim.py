@@ -181,8 +181,9 @@ def find_trim(V, h, gamma=0.0, *, alpha=None, delta_c=None, params=None,
         if sol.success and np.all(np.isfinite(sol.x)):
             break
     if not sol.success or not np.all(np.isfinite(sol.x)):
+        message = " ".join(str(sol.message).split())   # scipy's text has newlines
         raise TrimError(f"trim did not converge at V = {V} ft/s, h = {h} ft, "
-                        f"gamma = {math.degrees(gamma):.4g} deg ({" ".join(str(sol.message).split())})")
+                        f"gamma = {math.degrees(gamma):.4g} deg ({message})")
     x, u = point(sol.x, c)
     xdot, sig = plant_equations(0.0, x, u, c, choke_mode=c["choke_mode"],
                                 choke_const=c["choke_const"],
