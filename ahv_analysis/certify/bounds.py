@@ -9,7 +9,8 @@ upper bound of ``|g|min``)
     ``max_c |a^T c + b| = |a^T c_mid + b| + |a|^T r``; the state search samples the
     vertices and seeded random points of the state box, polishes the best ones by
     bounded local optimisation (L-BFGS-B), and solves the LP at the witness with
-    cvxpy (HiGHS, named) to confirm the coefficient worst case and record its status.
+    cvxpy (Clarabel, named; HiGHS would print a banner on stdout, which corrupts
+    ``--json`` output) to confirm the coefficient worst case and record its status.
 
 *certified* (a sound bound)
     Interval branch-and-bound over the state box: each box is evaluated with
@@ -41,7 +42,7 @@ from ahv_analysis.certify.interval import (compile_arb, compile_numpy, interval,
 __all__ = ["Objective", "Bracket", "bracket", "search", "branch_and_bound", "replay_tree",
            "coefficient_worst_case_lp", "LP_SOLVER"]
 
-LP_SOLVER = cp.HIGHS
+LP_SOLVER = cp.CLARABEL
 
 
 @dataclasses.dataclass(frozen=True)
@@ -197,7 +198,7 @@ class Objective:
 
 
 def coefficient_worst_case_lp(objective, point):
-    """The LP of the coefficient worst case at fixed states, solved with cvxpy/HiGHS.
+    """The LP of the coefficient worst case at fixed states, solved with cvxpy and Clarabel.
 
     Returns
     -------
@@ -314,6 +315,9 @@ def branch_and_bound(objective, found_score, found_point, *, tolerance=0.01,
         _, k, child_a, child_b = best
         splits[node] = k
         for j, (clo, chi, cs) in ((2 * node + 1, child_a), (2 * node + 2, child_b)):
+            # a child lies inside its parent, so the parent's bound holds for it too;
+            # ball arithmetic is not inclusion-monotone, and this keeps refinement so
+            cs = min(cs, top)
             mid_point = 0.5 * (clo + chi)
             value = float(objective.score(mid_point[None, :])[0])
             if value > found_score:
@@ -337,23 +341,26 @@ def branch_and_bound(objective, found_score, found_point, *, tolerance=0.01,
 
 
 def replay_tree(objective, tree):
-    """Re-evaluate every leaf of a saved split tree; returns the worst leaf score.
+    """Re-evaluate a saved split tree; returns ``(worst leaf score, number of leaves)``.
 
     The boxes are rebuilt by the same float bisections, so the leaves cover the
-    state box exactly; the maximum of their ball enclosures is a sound bound.
+    state box exactly.  Each node's bound is its own ball enclosure or its parent's,
+    whichever is lower (a child lies inside its parent), as in
+    :func:`branch_and_bound`; the worst leaf bound is a sound bound of the score.
     """
     it = iter(tree)
     worst = -math.inf
-    stack = [(objective.lo.copy(), objective.hi.copy())]
+    stack = [(objective.lo.copy(), objective.hi.copy(), math.inf)]
     count = 0
     while stack:
-        lo, hi = stack.pop()
+        lo, hi, parent = stack.pop()
         try:
             k = next(it)
         except StopIteration:
             raise ValueError("split tree ends before every box is a leaf") from None
+        score = min(objective.enclosure_score(lo, hi), parent)
         if k < 0:
-            worst = max(worst, objective.enclosure_score(lo, hi))
+            worst = max(worst, score)
             count += 1
             continue
         if k >= objective.dim:
@@ -361,8 +368,8 @@ def replay_tree(objective, tree):
         mid = 0.5 * (lo[k] + hi[k])
         hi_a, lo_b = hi.copy(), lo.copy()
         hi_a[k], lo_b[k] = mid, mid
-        stack.append((lo_b, hi))
-        stack.append((lo, hi_a))
+        stack.append((lo_b, hi, score))
+        stack.append((lo, hi_a, score))
     if next(it, None) is not None:
         raise ValueError("split tree has entries after its last leaf")
     return worst, count

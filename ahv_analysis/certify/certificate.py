@@ -49,7 +49,7 @@ __all__ = ["Certificate", "certify", "recheck_certificate", "compare_with_run",
 LOOPS = ("gamma", "alpha", "Q")
 _UNITS = {"gamma": "rad", "alpha": "rad", "Q": "rad/s", "V": "ft/s"}
 METHOD = ("found: vertices + seeded random sampling + L-BFGS-B over the states, "
-          "coefficient worst case by LP (cvxpy, HiGHS); certified: interval branch-and-"
+          "coefficient worst case by LP (cvxpy, Clarabel); certified: interval branch-and-"
           "bound with python-flint arb balls (outward rounding), coefficients as balls, "
           "look-ahead bisection")
 

@@ -1,0 +1,107 @@
+"""``ahv-analysis certify``: certified ``|f|max``, ``|g|min`` and the lambda chain.
+
+JSON output (``--json``), stable keys:
+
+``lambda_gamma``, ``lambda_alpha``, ``lambda_Q``, ``lambda_V``
+    Certified lambdas of (44), (52), (59), (33).
+``f_max``, ``g_min``
+    Per loop (``gamma``, ``alpha``, ``Q``): ``{"found": x, "certified": y}``.
+``bound_e_nor``
+    Per loop (and ``V``): the guaranteed ``max |e_x_nor| = 2 arctan(lambda_x) / pi``.
+``bound_e``
+    Per loop: ``{"max", "final", "unit"}``, the implied bound on ``|e_x|`` at the
+    envelope's first time and as ``t -> inf``.
+``gap``, ``boxes``, ``v_Q_dot_max``
+    Relative gap per bracket, boxes evaluated in total, the ``|v_Q_dot|`` bound used.
+``observed_e_nor``, ``dominates_observed``, ``ratio`` (only with ``--from-run``)
+    ``max |e_x_nor|`` of the run, whether the certified bound is above it, and
+    bound / observed.
+``assumptions``
+    Conditions of validity and consistency checks; with ``--from-run`` also ``run``:
+    ``{"respected": bool, "broken": [...]}``.
+``wall_time_s``
+    Wall time of the command [s].
+"""
+
+import json
+import time
+
+__all__ = ["add_arguments", "run"]
+
+
+def add_arguments(parser):
+    parser.add_argument("--envelope", metavar="FILE",
+                        help="envelope TOML/JSON file (default: the paper's scenario)")
+    parser.add_argument("--from-run", metavar="DIR",
+                        help="a `reproduce` output folder to hold the bounds against")
+    parser.add_argument("--tolerance", type=float, default=0.01,
+                        help="relative gap at which refinement stops (default 0.01)")
+    parser.add_argument("--max-boxes", type=int, default=20000, metavar="N",
+                        help="ball evaluations per bracket at most (default 20000)")
+    parser.add_argument("--out", metavar="FILE",
+                        help="write the full certificate (JSON) to FILE")
+    parser.add_argument("--recheck", metavar="FILE",
+                        help="re-check a saved certificate instead of computing one")
+    parser.add_argument("--json", action="store_true", help="print the JSON summary")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
+def run(args):
+    from ahv_analysis.certify.certificate import (
+        certify, compare_with_run, recheck_certificate)
+    from ahv_analysis.certify.envelope import default_envelope, load_envelope
+
+    start = time.perf_counter()
+    if args.recheck:
+        result = recheck_certificate(args.recheck)
+        if args.json:
+            print(json.dumps({"ok": result.ok, "checks": result.checks}, indent=2))
+        else:
+            for name, check in result.checks.items():
+                print(f"{'ok  ' if check['ok'] else 'FAIL'} {name:14s} {check['detail']}")
+        return 0 if result.ok else 1
+    if not 0.0 < args.tolerance < 1.0:
+        raise ValueError(f"--tolerance {args.tolerance!r}: must be in (0, 1)")
+    envelope = load_envelope(args.envelope) if args.envelope else default_envelope()
+    cert = certify(envelope, tolerance=args.tolerance, max_boxes=args.max_boxes,
+                   progress=not args.no_progress)
+    if args.out:
+        cert.to_json(args.out)
+    summary = cert.summary()
+    status = 0
+    if args.from_run:
+        comparison = compare_with_run(cert, args.from_run)
+        summary["observed_e_nor"] = comparison["observed_e_nor"]
+        summary["dominates_observed"] = comparison["dominates_observed"]
+        summary["ratio"] = comparison["ratio"]
+        summary["assumptions"]["run"] = {"respected": comparison["assumptions_respected"],
+                                         "broken": comparison["broken"]}
+        if not all(comparison["dominates_observed"].values()):
+            status = 1
+    summary["wall_time_s"] = time.perf_counter() - start
+    if args.json:
+        print(json.dumps(summary, indent=2))
+    else:
+        _print_human(summary, args.out)
+    return status
+
+
+def _print_human(summary, out):
+    print(f"{'loop':6s} {'|f|max found':>14s} {'certified':>12s} {'|g|min found':>14s} "
+          f"{'certified':>12s} {'lambda':>10s} {'|e_nor| <=':>10s}")
+    for loop in ("gamma", "alpha", "Q"):
+        f, g = summary["f_max"][loop], summary["g_min"][loop]
+        print(f"{loop:6s} {f['found']:14.6g} {f['certified']:12.6g} {g['found']:14.6g} "
+              f"{g['certified']:12.6g} {summary[f'lambda_{loop}']:10.4g} "
+              f"{summary['bound_e_nor'][loop]:10.6f}")
+    print(f"{'V':6s} {'':14s} {'':12s} {'':14s} {'':12s} {summary['lambda_V']:10.4g} "
+          f"{summary['bound_e_nor']['V']:10.6f}")
+    if "observed_e_nor" in summary:
+        print("observed max |e_nor| (run):  " + ", ".join(
+            f"{k} {v:.4g} ({'dominated' if summary['dominates_observed'][k] else 'NOT dominated'})"
+            for k, v in summary["observed_e_nor"].items()))
+        run_ok = summary["assumptions"]["run"]
+        print(f"run inside the envelope: {run_ok['respected']}"
+              + (f" (broken: {', '.join(run_ok['broken'])})" if run_ok["broken"] else ""))
+    print(f"{summary['boxes']} boxes, {summary['wall_time_s']:.2f} s"
+          + (f"; certificate written to {out}" if out else ""))
