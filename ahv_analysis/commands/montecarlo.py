@@ -11,6 +11,7 @@ without scenario flags it takes the study's own scenario, seed and size.
 
 import argparse
 import json
+import sys
 
 from ahv_analysis.commands.reproduce import scenario_from_args
 from ahv_analysis.reporting.robustness import write_robustness_report
@@ -98,11 +99,16 @@ def run(args):
         seed = args.seed
     else:
         seed = study["seed"] if study is not None else DEFAULT_SEED
-    result = run_montecarlo(scenario, runs=runs, seed=seed, out_dir=args.out,
-                            workers=args.workers, scheduler=args.scheduler,
-                            resume=args.resume, engine=args.engine,
-                            chunk_size=args.chunk_size, progress=not args.no_progress,
-                            connect_timeout=args.connect_timeout)
+    try:
+        result = run_montecarlo(scenario, runs=runs, seed=seed, out_dir=args.out,
+                                workers=args.workers, scheduler=args.scheduler,
+                                resume=args.resume, engine=args.engine,
+                                chunk_size=args.chunk_size, progress=not args.no_progress,
+                                connect_timeout=args.connect_timeout)
+    except KeyboardInterrupt:
+        print(f"ahv-analysis montecarlo: interrupted; the finished chunks are in "
+              f"{args.out}: run again with --resume to finish", file=sys.stderr)
+        return 130
     summary = write_robustness_report(args.out, rerun_worst=not args.no_rerun)
     if args.json:
         print(json.dumps(summary, indent=2))
