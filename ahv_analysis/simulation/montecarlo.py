@@ -263,7 +263,7 @@ def run_montecarlo(scenario, *, runs, seed, out_dir, workers=2, scheduler=None,
     engine : {"auto", "fast", "reference"}, optional
         Simulator (see :func:`resolve_engine`); on resume, ``auto`` takes the study's.
     chunk_size : int, optional
-        Runs per task (default: about four chunks per worker, at most 50).
+        Runs per task (default: about four tasks per worker thread, at most 50 runs).
     progress : bool, optional
         Show a progress bar over runs.
     connect_timeout : float, optional
@@ -305,8 +305,6 @@ def run_montecarlo(scenario, *, runs, seed, out_dir, workers=2, scheduler=None,
     seeds = run_seeds(seed, runs)
     done = set(read_results(out)["run"]) if resume else set()
     missing = [i for i in range(runs) if i not in done]
-    chunk = chunk_size or _default_chunk(len(missing), workers)
-    chunks = [missing[k:k + chunk] for k in range(0, len(missing), chunk)]
     session = {
         "started_utc": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
         "wall_time_s": 0.0, "runs_computed": 0,
@@ -314,9 +312,9 @@ def run_montecarlo(scenario, *, runs, seed, out_dir, workers=2, scheduler=None,
         "engine": engine}
     start = time.perf_counter()
     try:
-        if chunks:
-            _execute(chunks, seeds, scenario.to_dict(), engine, out, study, session,
-                     workers=workers, scheduler=scheduler,
+        if missing:
+            _execute(missing, seeds, scenario.to_dict(), engine, out, study, session,
+                     workers=workers, scheduler=scheduler, chunk_size=chunk_size,
                      connect_timeout=connect_timeout, progress=progress, total=runs,
                      initial=len(done))
     finally:
@@ -442,8 +440,8 @@ def _perturbed_keys(params):
     return [k for k, c in pset.coefficients.items() if c.group in PERTURBABLE_GROUPS]
 
 
-def _execute(chunks, seeds, payload, engine, out, study, session, *, workers,
-             scheduler, connect_timeout, progress, total, initial):
+def _execute(missing, seeds, payload, engine, out, study, session, *, workers,
+             scheduler, chunk_size, connect_timeout, progress, total, initial):
     """Connect, write ``study.json``, submit the chunks and write each as it finishes.
 
     ``session["runs_computed"]`` counts the runs written, as they are written.
@@ -461,6 +459,11 @@ def _execute(chunks, seeds, payload, engine, out, study, session, *, workers,
             _write_json(out / STUDY_FILE, study)
             for stale in folder.glob("*.tmp"):
                 stale.unlink()
+            # The default size follows the worker threads actually there, so that a
+            # large cluster behind --scheduler gets enough tasks.
+            slots = sum(client.nthreads().values()) or workers
+            chunk = chunk_size or _default_chunk(len(missing), slots)
+            chunks = [missing[k:k + chunk] for k in range(0, len(missing), chunk)]
             futures = {client.submit(run_chunk, payload, c, [int(seeds[i]) for i in c],
                                      engine, key=f"ahv-montecarlo-{c[0]}-{c[-1]}-"
                                      f"{os.getpid()}-{time.time_ns()}", pure=False): c
@@ -550,8 +553,8 @@ def _check_study(out, scenario, *, runs, seed, resume, engine):
             "engine": resolve_engine(engine), "scenario": fields, "sessions": []}
 
 
-def _default_chunk(missing, workers):
-    return max(1, min(_MAX_CHUNK, math.ceil(missing / (_CHUNKS_PER_WORKER * workers))))
+def _default_chunk(missing, slots):
+    return max(1, min(_MAX_CHUNK, math.ceil(missing / (_CHUNKS_PER_WORKER * slots))))
 
 
 def _write_json(path, data):
