@@ -58,9 +58,9 @@ def thrust(alpha, Phi, qbar, c, ops=NUMERIC):
 def oblique_shock_angle(mach, theta, gamma, ops=NUMERIC):
     """Weak oblique-shock wave angle [rad] for deflection ``theta`` [rad] (closed form).
 
-    Beyond the detachment angle the discriminant is clamped at zero, which evaluates
-    the shock at detachment; callers that must refuse detached shocks check
-    :func:`shock_detached` first.
+    Beyond the detachment angle the cosine argument is clamped at -1 (and the
+    discriminant at a tiny positive value), which evaluates a shock near detachment;
+    callers that must refuse detached shocks check :func:`shock_detached` first.
     """
     m2 = mach * mach
     t = ops.tan(theta)
@@ -76,12 +76,22 @@ def oblique_shock_angle(mach, theta, gamma, ops=NUMERIC):
 
 
 def shock_detached(mach, theta, gamma):
-    """True when no attached oblique shock exists (``theta`` beyond detachment)."""
+    """True when no attached oblique shock exists (``theta`` beyond detachment).
+
+    The weak and strong roots of the theta-beta-Mach cubic merge at detachment, where
+    the cosine argument ``chi`` of the trigonometric solution reaches -1; beyond it
+    ``chi < -1`` (well before the discriminant ``lambda^2`` turns negative).
+    """
     m2 = mach * mach
     t = np.tan(theta)
     a = 1.0 + 0.5 * (gamma - 1.0) * m2
     b = 1.0 + 0.5 * (gamma + 1.0) * m2
-    return bool((m2 - 1.0) ** 2 - 3.0 * a * b * t * t <= 0.0)
+    disc = (m2 - 1.0) ** 2 - 3.0 * a * b * t * t
+    if disc <= 0.0:
+        return True
+    chi = ((m2 - 1.0) ** 3 - 9.0 * a * (a + 0.25 * (gamma + 1.0) * m2 * m2) * t * t) \
+        / disc ** 1.5
+    return bool(chi < -1.0)
 
 
 def post_shock_mach(mach, theta, gamma, ops=NUMERIC):
