@@ -1,7 +1,8 @@
 """Study: is the paper's controller really low complexity?  Controllers side by side.
 
 Runs the paper's tangent-error controller, the logarithmic-error PPC of Bechlioulis and
-Rovithakis and an LQR with integral action on the paper's 250-s scenario, nominal and
+Rovithakis, an LQR with integral action and an adaptive back-stepping design with one
+update law per uncertain coefficient on the paper's 250-s scenario, nominal and
 with seeded ±20 % aerodynamic perturbations (the Monte Carlo study's seeds), and writes
 the comparison (``compare.json``, ``compare.csv``, ``compare.md``, figures).
 

@@ -6,6 +6,7 @@ import warnings
 import numpy as np
 import pytest
 
+from ahv_analysis.baselines.backstepping import backstepping_blocks, backstepping_forms
 from ahv_analysis.baselines.log_ppc import (DOMAIN_LIMIT, log_error, log_error_gain,
                                             log_ppc_blocks, log_ppc_forms)
 from ahv_analysis.baselines.lqr import (LQRWeights, design_lqr, linear_closed_loop,
@@ -139,3 +140,29 @@ def test_swapping_controllers_needs_no_change_to_the_scenario(scenario):
 def test_unknown_controller_is_refused():
     with pytest.raises(ValueError, match="controller 'pid' is unknown"):
         get_controller("pid")
+
+
+# --- adaptive back-stepping ---------------------------------------------------------
+
+def test_backstepping_has_one_update_law_per_uncertain_coefficient(scenario):
+    # Independent count: the thrust/drag coefficients of Psi_V (22) and Psi_Phi (24)
+    # and the lift/moment coefficients of eqs. (7), (9) in the parameter set.
+    from ahv_analysis.comparison.complexity import measure_complexity
+    from ahv_analysis.model.parameters import load_parameters
+
+    pset = load_parameters(scenario.params).to_params()
+    velocity = [k for k in pset if k.startswith(("CT_", "CTPhi_"))] + [
+        k for k in pset if k.startswith("CD_") and not k.endswith(("_tv_amp", "_tv_freq",
+                                                                   "_tv_phase"))]
+    altitude = [k for k in pset if k.startswith(("CL_", "CM_"))
+                and not k.endswith(("_tv_amp", "_tv_freq", "_tv_phase"))]
+    forms = backstepping_forms(scenario)
+    assert measure_complexity(forms["velocity"], timing=False).update_laws == len(velocity)
+    assert measure_complexity(forms["altitude"], timing=False).update_laws == len(altitude)
+
+
+def test_backstepping_closed_loop_is_stable_at_the_initial_trim(scenario):
+    # Certainty equivalence at the nominal model: the assembled loop linearised at the
+    # trim is asymptotically stable (its estimates start at the nominal values).
+    cl = build_closed_loop(scenario, replace=backstepping_blocks(scenario))
+    assert linear_closed_loop(cl).stable

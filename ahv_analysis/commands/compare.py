@@ -23,7 +23,7 @@ def add_arguments(parser):
     parser.add_argument("--out", default="out/compare", metavar="DIR",
                         help="output folder (default out/compare)")
     parser.add_argument("--controllers", metavar="NAMES",
-                        help="comma-separated controllers (default: tangent,log_ppc,lqr)")
+                        help="comma-separated controllers (default: tangent,log_ppc,lqr,abs)")
     parser.add_argument("--runs", type=int, default=DEFAULT_RUNS, metavar="N",
                         help=f"perturbed runs per controller (default {DEFAULT_RUNS}; "
                              "0 for the nominal run only); seeds as the Monte Carlo "

@@ -9,6 +9,8 @@ name        controller                                                         m
             Rovithakis (:mod:`ahv_analysis.baselines.log_ppc`)
 ``lqr``     decentralised LQR with integral action at the initial trim          no
             (:mod:`ahv_analysis.baselines.lqr`)
+``abs``     adaptive back-stepping (dynamic surface), one update law per        no
+            uncertain coefficient (:mod:`ahv_analysis.baselines.backstepping`)
 ==========  =================================================================  =========
 
 Each entry gives the replacement blocks for a scenario (``replace=`` of
@@ -21,6 +23,7 @@ call :func:`ahv_analysis.controllers.laws.velocity_law` and
 
 import dataclasses
 
+from ahv_analysis.baselines.backstepping import backstepping_blocks, backstepping_forms
 from ahv_analysis.baselines.log_ppc import log_ppc_blocks, log_ppc_forms, sample_point
 from ahv_analysis.baselines.lqr import design_lqr, lqr_blocks, lqr_forms
 from ahv_analysis.comparison.complexity import ControllerForm
@@ -95,6 +98,9 @@ CONTROLLERS = {
     "lqr": ControllerSpec(
         "lqr", "decentralised LQR with integral action at the initial trim",
         _lqr_blocks, _lqr_forms, False),
+    "abs": ControllerSpec(
+        "abs", "adaptive back-stepping, one update law per uncertain coefficient",
+        backstepping_blocks, backstepping_forms, False),
 }
 
 
