@@ -1,0 +1,310 @@
+"""Certified bounds: soundness, refinement, the lambda chain, the certificate, the envelope."""
+
+import json
+import math
+
+import numpy as np
+import pandas as pd
+import pytest
+import sympy as sp
+from flint import arb
+
+from ahv_analysis.certify import chain
+from ahv_analysis.certify.bounds import Objective, bracket, coefficient_worst_case_lp
+from ahv_analysis.certify.certificate import (Certificate, _boxes, certify, compare_with_run,
+                                              recheck_certificate)
+from ahv_analysis.certify.envelope import (Envelope, EnvelopeError, check_run,
+                                           default_envelope, load_envelope)
+from ahv_analysis.certify.interval import compile_arb, interval, ipow, lower_float, upper_float
+from ahv_analysis.cli import main
+from ahv_analysis.ops import NUMERIC, SYMBOLIC
+from ahv_analysis.symbolic.expressions import derive_expressions
+
+
+@pytest.fixture(scope="module")
+def certificate():
+    return certify(default_envelope(), tolerance=0.01)
+
+
+# --- interval arithmetic ------------------------------------------------------------
+@pytest.mark.parametrize("n", [2, 3, 4, 5])
+@pytest.mark.parametrize("lo, hi", [(-1.0, 2.0), (0.0, 1.0), (0.5, 3.0), (-3.0, -0.25)])
+def test_ipow_encloses_and_is_finite(lo, hi, n):
+    """x**n over [lo, hi]: the ball contains every sampled power (expected: numpy powers)."""
+    ball = ipow(interval(lo, hi), n)
+    assert ball.is_finite()
+    xs = np.linspace(lo, hi, 1001) ** n
+    assert lower_float(ball) <= xs.min() and xs.max() <= upper_float(ball)
+    # tight: the extremes of x**n on the interval are its endpoint or zero values; arb
+    # stores radii with 30 bits, so a union of balls is wider by up to ~1e-8 relative
+    exact = max(abs(lo) ** n, abs(hi) ** n)
+    assert upper_float(ball) <= exact * (1 + 1e-7)
+
+
+def test_compiled_balls_enclose_model_expressions():
+    """f_gamma in ball arithmetic over random sub-boxes contains its sampled values."""
+    expr = derive_expressions()
+    f = expr.f("gamma")
+    env = default_envelope()
+    boxes, coefs, _ = _boxes(expr, env)
+    names = sorted(s.name for s in f.free_symbols)
+    syms = sorted(f.free_symbols, key=lambda s: s.name)
+    fn_ball = compile_arb([f], syms)
+    fn = sp.lambdify(syms, f, modules="numpy")
+    rng = np.random.default_rng(11)
+    full = {**boxes, **{k: (v[1], v[2]) for k, v in coefs.items()}}
+    for _ in range(20):
+        sub = {}
+        for n in names:
+            lo, hi = full[n]
+            a, b = np.sort(rng.uniform(lo, hi, 2))
+            sub[n] = (a, b)
+        (ball,) = fn_ball(*(interval(*sub[n]) for n in names))
+        samples = fn(*(rng.uniform(sub[n][0], sub[n][1], 2000) for n in names))
+        assert lower_float(ball) <= samples.min() and samples.max() <= upper_float(ball)
+
+
+# --- branch and bound on functions with known extrema ---------------------------------
+def _objective(expr_text, sense, box, coefficients=None, fractions=None):
+    e = sp.sympify(expr_text)
+    return Objective(e, sense, box, coefficients or {}, fractions or {})
+
+
+def test_known_maximum_bracketed():
+    """max |x (1 - x) + y/10| on [0,1] x [-1, 1] is 0.35 at x = 1/2, y = 1 (analytic)."""
+    obj = _objective("x*(1 - x) + y/10", "max_abs", {"x": (0.0, 1.0), "y": (-1.0, 1.0)})
+    b = bracket(obj, tolerance=1e-4)
+    assert b.found <= 0.35 + 1e-12 <= b.certified + 1e-12
+    assert b.gap <= 1e-4
+    assert b.converged
+
+
+def test_known_minimum_bracketed_with_coefficient():
+    """min |c (1 + x^2)| over x in [-1, 2], c in 2 [0.8, 1.2] is 1.6 (analytic)."""
+    obj = _objective("c*(1 + x**2)", "min_abs", {"x": (-1.0, 2.0)},
+                     {"c": (2.0, 1.6, 2.4)}, {"c": 0.2})
+    b = bracket(obj, tolerance=1e-4)
+    assert b.certified <= 1.6 + 1e-12 <= b.found + 1e-12
+    assert b.gap <= 1e-4
+
+
+def test_certified_never_below_dense_sampling():
+    """A bumpy function: the certified max is above every one of 200,000 seeded samples."""
+    text = "sin(3*x)*cos(2*y) + x*y**2 - (x - 0.3)**2*c"
+    box = {"x": (-2.0, 1.5), "y": (-1.0, 1.2)}
+    obj = _objective(text, "max_abs", box, {"c": (1.0, 0.8, 1.2)}, {"c": 0.2})
+    b = bracket(obj, tolerance=1e-3)
+    rng = np.random.default_rng(5)
+    x, y = rng.uniform(-2, 1.5, 200000), rng.uniform(-1, 1.2, 200000)
+    c = rng.choice([0.8, 1.2], 200000)
+    values = np.abs(np.sin(3 * x) * np.cos(2 * y) + x * y ** 2 - (x - 0.3) ** 2 * c)
+    assert values.max() <= b.certified
+    assert b.found <= b.certified
+
+
+def test_refinement_tightens():
+    """The certified bound never rises as boxes are refined, and a finer tolerance is tighter."""
+    text = "exp(x)*sin(4*y) + x**3*y"
+    box = {"x": (-1.0, 1.0), "y": (-1.0, 1.0)}
+    coarse = bracket(_objective(text, "max_abs", box), tolerance=0.2)
+    fine = bracket(_objective(text, "max_abs", box), tolerance=1e-4)
+    certified = [h[2] for h in fine.history]
+    assert all(b <= a for a, b in zip(certified, certified[1:]))
+    assert fine.certified <= coarse.certified
+    assert fine.gap < coarse.gap
+    assert fine.boxes > coarse.boxes
+
+
+def test_lp_matches_closed_form():
+    """The cvxpy LP of the coefficient worst case equals |a.c_mid + b| + |a|.r (closed form)."""
+    expr = derive_expressions()
+    boxes, coefs, fractions = _boxes(expr, default_envelope())
+    obj = Objective(expr.f("gamma"), "max_abs", boxes, coefs, fractions)
+    point = 0.5 * (obj.lo + obj.hi)
+    value, coef, status = coefficient_worst_case_lp(obj, point)
+    assert status == "optimal"
+    np.testing.assert_allclose(value, obj.values(point[None, :])[0], rtol=1e-6)  # Clarabel
+    # is an interior-point solver: its optimum is accurate to ~1e-8 relative
+
+
+# --- model brackets and the chain --------------------------------------------------------
+def test_model_brackets_sound_and_tight(certificate):
+    """Every bracket: dense seeded sampling (coefficient worst case) stays inside it, gap < 5 %."""
+    expr = derive_expressions()
+    env = default_envelope()
+    boxes, coefs, fractions = _boxes(expr, env)
+    vq = certificate.chain["v_Q_dot_max"]["certified"]
+    rng = np.random.default_rng(3)
+    for loop, quantities in certificate.brackets.items():
+        for quantity, b in quantities.items():
+            e = expr.g(loop) if quantity.startswith("g") else expr.f(loop)
+            box = dict(boxes, v_Q_dot=(-vq, vq))
+            obj = Objective(e, "min_abs" if quantity == "g_min" else "max_abs", box, coefs,
+                            fractions)
+            pts = obj.lo + (obj.hi - obj.lo) * rng.random((20000, obj.dim))
+            values = obj.values(pts)
+            if quantity == "g_min":
+                assert values.min() >= b["certified"]
+            else:
+                assert values.max() <= b["certified"]
+            assert b["gap"] < 0.05, (loop, quantity, b["gap"])
+
+
+def test_lambda_formulas_hand_worked():
+    """(44): max{0, 2 / (0.5 * 4)} = 1; (45): 2 atan(1) / pi = 1/2; (49), (54), (33) by hand."""
+    assert chain.lambda_loop(0.0, 2.0, 4.0, 0.5) == 1.0
+    assert chain.lambda_loop(3.0, 2.0, 4.0, 0.5) == 3.0     # the initial error dominates
+    assert chain.normalized_bound(1.0) == pytest.approx(0.5, rel=1e-15)
+    # k pi/2 (1 + lam^2)(f + g k lam) = 4 pi/2 * 2 * (2 + 3*4*1) = 56 pi
+    assert chain.v_Q_rate_bound(1.0, 2.0, 3.0, 4.0) == pytest.approx(56 * math.pi, rel=1e-15)
+    a, b = chain.velocity_constants(5.0, 200.0, 1.0, 0.5, 50.0, 0.1, 2.0, 4.0)
+    assert a == pytest.approx(0.01, rel=1e-15)              # min{10, 200, 0.01}
+    assert b == pytest.approx(404.1, rel=1e-15)             # 0.1 + 200*4/2 + 0.5*16/2
+    assert chain.lambda_velocity(1.0, a, b) == pytest.approx(math.sqrt(80820.0), rel=1e-12)
+    ball = chain.lambda_velocity(1.0, a, b, chain.BALL)
+    assert ball.contains(arb(math.sqrt(80820.0))) or \
+        lower_float(ball) <= math.sqrt(80820.0) <= upper_float(ball)
+    k, f, g = sp.symbols("k f g", positive=True)
+    assert chain.lambda_loop(0, f, g, k, SYMBOLIC) == sp.Max(0, f / (k * g))
+    assert chain.normalized_bound(1.0, NUMERIC) < 1.0
+
+
+def test_chain_uses_certified_brackets(certificate):
+    """lambda_gamma of the certificate is f_max / (k_gamma g_min) of its brackets (eq. (44))."""
+    b = certificate.brackets["gamma"]
+    expected = b["f_max"]["certified"] / (0.5 * b["g_min"]["certified"])
+    np.testing.assert_allclose(certificate.chain["lambda"]["gamma"]["certified"], expected,
+                               rtol=1e-12)
+    lam = certificate.chain["lambda"]
+    for loop in ("gamma", "alpha", "Q", "V"):
+        assert lam[loop]["found"] <= lam[loop]["certified"]
+        bound = certificate.chain["bound_e_nor"][loop]["certified"]
+        assert 0.0 < bound < 1.0
+
+
+def test_saved_certificate_rechecks(certificate, tmp_path):
+    path = tmp_path / "cert.json"
+    certificate.to_json(path)
+    loaded = Certificate.load(path)
+    assert json.loads(path.read_text())["chain"]["lambda"]["Q"]["certified"] == \
+        certificate.chain["lambda"]["Q"]["certified"]
+    result = recheck_certificate(path)
+    assert result.ok, result.checks
+    # a tampered certificate: claim a tighter |f_gamma|max than the tree supports
+    data = loaded.to_dict()
+    data["brackets"]["gamma"]["f_max"]["certified"] *= 0.9
+    bad = recheck_certificate(Certificate.from_dict(data))
+    assert not bad.ok
+    assert not bad.checks["f_max gamma"]["ok"]
+    assert not bad.checks["lambda_gamma"]["ok"]
+
+
+def test_certify_refuses_bad_options():
+    with pytest.raises(ValueError, match=r"tolerance = 0 must be a number in \(0, 1\)"):
+        certify(default_envelope(), tolerance=0)
+    with pytest.raises(ValueError, match="max_boxes = 0 must be a positive integer"):
+        certify(default_envelope(), max_boxes=0)
+
+
+# --- envelopes -------------------------------------------------------------------------
+def test_default_envelope_round_trip(tmp_path):
+    env = default_envelope()
+    assert env.boxes["alpha"] == pytest.approx((math.radians(1.1), math.radians(3.9)))
+    assert env.time == (0.0, math.inf)
+    path = tmp_path / "env.json"
+    path.write_text(json.dumps(env.to_dict()))
+    again = load_envelope(path)
+    assert again.boxes == env.boxes and again.time == env.time
+
+
+@pytest.mark.parametrize("box, message", [
+    ([2.0, 1.0], r"box V = \[2.0, 1.0\] is empty: the lower bound is above the upper"),
+    ([float("nan"), 1.0], r"lower bound nan must be finite"),
+    ([1.0, float("inf")], r"upper bound inf must be finite"),
+    ([1.0], r"must be a pair \[lower, upper\]"),
+])
+def test_refused_boxes(box, message):
+    data = default_envelope().to_dict()
+    data["boxes"]["V"] = box
+    with pytest.raises(EnvelopeError, match=message):
+        Envelope.from_dict(data)
+
+
+def test_refused_envelopes():
+    data = default_envelope().to_dict()
+    with pytest.raises(EnvelopeError, match="leaves \\[-1, 1\\]"):
+        Envelope.from_dict({**data, "boxes": {**data["boxes"], "e_Q_nor": [-1.5, 1.0]}})
+    with pytest.raises(EnvelopeError, match="uncertainty lift = 1.0 must be a finite fraction"):
+        Envelope.from_dict({**data, "uncertainty": {"lift": 1.0}})
+    with pytest.raises(EnvelopeError, match="time_s = \\[5.0, 1.0\\]"):
+        Envelope.from_dict({**data, "time_s": [5.0, 1.0]})
+    with pytest.raises(EnvelopeError, match="unknown box 'speed'"):
+        Envelope.from_dict({**data, "boxes": {**data["boxes"], "speed": [1, 2]}})
+    boxes = dict(data["boxes"])
+    del boxes["h"]
+    with pytest.raises(EnvelopeError, match="no box for h"):
+        Envelope.from_dict({**data, "boxes": boxes})
+    with pytest.raises(EnvelopeError, match="does not exist"):
+        load_envelope("/nonexistent/envelope.toml")
+
+
+def test_check_run_reports_broken_assumptions(tmp_path):
+    """A synthetic run with alpha above its box and a large e_gamma_nor breaks exactly those."""
+    t = np.linspace(0.0, 10.0, 101)
+    env = default_envelope()
+    frame = {"time": t}
+    for name, (lo, hi) in env.boxes.items():
+        if name not in ("eta1_ddot", "eta2_ddot", "gamma_ref_dot"):   # derived by the check
+            frame[name] = np.full_like(t, 0.5 * (lo + hi))
+    frame["alpha"] = np.linspace(0.03, 0.08, 101)          # box is 0.0192..0.0681 rad
+    frame["e_gamma_nor"] = np.linspace(0.0, 0.5, 101)
+    frame["gamma_ref"] = np.zeros_like(t)
+    frame["v_Q"] = np.zeros_like(t)
+    for key in ("e_V_nor", "e_alpha_nor", "e_Q_nor"):
+        frame[key] = np.zeros_like(t)
+    pd.DataFrame(frame).to_csv(tmp_path / "timeseries.csv", index=False)
+    result = check_run(env, tmp_path)
+    assert result.broken == ["alpha"]
+    assert not result.respected
+    assert result.observed_e_nor["gamma"] == pytest.approx(0.5, rel=1e-12)
+    assert result.items["eta1_ddot"]["observed"] is None     # no summary.json: no plant set
+    assert result.items["gamma_ref_dot"]["observed"] == [0.0, 0.0]   # from gamma_ref
+
+
+def test_check_run_needs_a_timeseries(tmp_path):
+    with pytest.raises(FileNotFoundError, match="has no timeseries.csv"):
+        check_run(default_envelope(), tmp_path)
+
+
+# --- command line --------------------------------------------------------------------------
+def test_cli_json_keys(capsys):
+    assert main(["certify", "--json", "--no-progress"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    for key in ("lambda_gamma", "lambda_alpha", "lambda_Q", "lambda_V", "f_max", "g_min",
+                "bound_e_nor", "assumptions", "wall_time_s"):
+        assert key in out
+    for loop in ("gamma", "alpha", "Q"):
+        assert set(out["f_max"][loop]) == {"found", "certified"}
+        assert set(out["g_min"][loop]) == {"found", "certified"}
+    assert "observed_e_nor" not in out
+
+
+def test_cli_refuses_bad_envelope(tmp_path, capsys):
+    path = tmp_path / "env.toml"
+    path.write_text('[envelope]\nname = "x"\n[envelope.boxes]\nV = [9000.0, 100.0]\n')
+    assert main(["certify", "--envelope", str(path), "--no-progress"]) == 2
+    err = capsys.readouterr().err
+    assert "box V = [9000.0, 100.0] is empty" in err
+
+
+@pytest.mark.slow
+def test_against_a_simulation(certificate, tmp_path):
+    """A 30 s run of the paper's scenario: inside the envelope, every bound dominates."""
+    from ahv_analysis.controllers.closedloop import run_scenario
+    from ahv_analysis.simulation.scenario import paper_scenario
+
+    run = run_scenario(paper_scenario(duration=30.0, n_points=301))
+    cmp = compare_with_run(certificate, run)
+    assert cmp["assumptions_respected"], cmp["broken"]
+    assert all(cmp["dominates_observed"].values())
+    assert all(r >= 1.0 for r in cmp["ratio"].values())
