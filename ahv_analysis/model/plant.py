@@ -99,24 +99,28 @@ def plant_output(t, x, u, params, *, condition=None):
 
 
 class _ConditionCache:
-    """Remembers the last :func:`flight_condition` by ``(t, x, params)`` identity.
+    """Remembers the last :func:`flight_condition` by ``(t, x)`` and parameter object.
 
     python-control evaluates the plant's output function several times per
     right-hand side with the same state while the interconnection's signals settle;
     the state-only part (atmosphere, choking limit, coefficients) is computed once.
+    The cache holds the parameter dictionary itself (not its ``id``), so a new
+    dictionary can never be mistaken for the old one.
     """
 
     def __init__(self):
         self.key = None
+        self.params = None
         self.value = None
 
     def __call__(self, t, x, params):
-        key = (float(t), np.asarray(x, dtype=float).tobytes(), id(params))
-        if key != self.key:
+        key = (float(t), np.asarray(x, dtype=float).tobytes())
+        if key != self.key or params is not self.params:
             self.value = flight_condition(t, x, params, choke_mode=params["choke_mode"],
                                           choke_const=params["choke_const"],
                                           choke_table=params["choke_table"])
             self.key = key
+            self.params = params
         return self.value
 
 
