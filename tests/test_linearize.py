@@ -8,7 +8,8 @@ import pytest
 
 from ahv_analysis.analysis import linearize as lin_mod
 from ahv_analysis.analysis.linearize import (
-    CHANNELS, SCALES, identify_modes, linearize_at_trim, transmission_zeros)
+    CHANNELS, SCALES, identify_modes, linearize_at_trim, plot_pole_zero_map,
+    transmission_zeros)
 from ahv_analysis.analysis.trim import find_trim
 from ahv_analysis.model.dynamics import INPUTS, OUTPUTS, STATES
 from ahv_analysis.model.propulsion import ChokingTable
@@ -250,3 +251,17 @@ def test_outputs_cover_every_plant_output(trim_initial):
     # Phi is unsaturated at the trim: dPhi/dPhi_com = 1 (eq. 13).
     row = OUTPUTS.index("Phi")
     assert lin.D[row, INPUTS.index("Phi_com")] == pytest.approx(1.0, abs=1e-9)
+
+
+def test_pole_zero_map(lin_initial):
+    blend = lin_initial.blended_zeros({"delta_e": 1.0, "delta_c": -1.0}, "gamma")
+    fig = plot_pole_zero_map(lin_initial, channels=["delta_e->gamma"],
+                             blends={"blend": blend}, xlim=(-5, 5), ylim=(-5, 5))
+    ax = fig.axes[0]
+    labels = [line.get_label() for line in ax.get_lines() if not line.get_label().startswith("_")]
+    assert labels == ["poles", "zeros delta_e->gamma", "zeros blend"]
+    assert ax.get_xlim() == (-5.0, 5.0)
+    with pytest.raises(ValueError, match=r"channels \['rudder->V'\] are not in"):
+        plot_pole_zero_map(lin_initial, channels=["rudder->V"])
+    with pytest.raises(TypeError, match="lin must be a Linearization, got dict"):
+        plot_pole_zero_map({})

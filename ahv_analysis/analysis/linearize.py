@@ -62,6 +62,7 @@ import dataclasses
 import itertools
 
 import control as ct
+import matplotlib.figure
 import numpy as np
 import sympy as sp
 from scipy.optimize import linear_sum_assignment
@@ -84,6 +85,7 @@ __all__ = [
     "has_slycot",
     "identify_modes",
     "linearize_at_trim",
+    "plot_pole_zero_map",
     "transmission_zeros",
 ]
 
@@ -491,6 +493,54 @@ def transmission_zeros(sys, inputs, outputs):
                           for zk in z], dtype=bool)
     return ZeroSet(inputs, outputs, _sorted(z[~decoupled]), int((~finite).sum()),
                    _sorted(z[decoupled]), False)
+
+
+def plot_pole_zero_map(lin, *, channels=None, blends=None, xlim=None, ylim=None):
+    """Pole-zero map of a linearisation.
+
+    Parameters
+    ----------
+    lin : Linearization
+        Result of :func:`linearize_at_trim`.
+    channels : sequence of str, optional
+        Channels of ``lin.channels`` whose zeros are drawn (default: all).
+    blends : dict of str to ZeroSet, optional
+        Further zero sets to draw (e.g. from :meth:`Linearization.blended_zeros`),
+        label -> zeros.
+    xlim, ylim : (float, float), optional
+        Axis limits [1/s] (e.g. a zoom on the rigid-body region).
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        Poles as crosses, each channel's transmission zeros as open circles.
+    """
+    if not isinstance(lin, Linearization):
+        raise TypeError(f"lin must be a Linearization, got {type(lin).__name__}")
+    channels = list(lin.channels) if channels is None else list(channels)
+    unknown = [c for c in channels if c not in lin.channels]
+    if unknown:
+        raise ValueError(f"channels {unknown} are not in the linearisation; known: "
+                         f"{', '.join(lin.channels)}")
+    sets = {name: lin.channels[name] for name in channels}
+    sets.update(blends or {})
+    fig = matplotlib.figure.Figure(figsize=(6.4, 4.8), layout="constrained")
+    ax = fig.add_subplot()
+    ax.axhline(0.0, color="0.7", lw=0.8)
+    ax.axvline(0.0, color="0.7", lw=0.8)
+    poles = lin.poles
+    ax.plot(poles.real, poles.imag, "x", color="k", ms=9, mew=2, label="poles")
+    for k, (name, zs) in enumerate(sets.items()):
+        ax.plot(zs.zeros.real, zs.zeros.imag, "o", mfc="none", ms=7 + 3 * k, mew=1.5,
+                label=f"zeros {name}" + (" (degenerate)" if zs.degenerate else ""))
+    if xlim is not None:
+        ax.set_xlim(xlim)
+    if ylim is not None:
+        ax.set_ylim(ylim)
+    ax.set_xlabel("real part [1/s]")
+    ax.set_ylabel("imaginary part [rad/s]")
+    ax.legend(fontsize="small")
+    return fig
 
 
 def has_slycot():
