@@ -280,13 +280,12 @@ def test_check_run_needs_a_timeseries(tmp_path):
 def test_cli_json_keys(capsys):
     assert main(["certify", "--json", "--no-progress"]) == 0
     out = json.loads(capsys.readouterr().out)
-    for key in ("lambda_gamma", "lambda_alpha", "lambda_Q", "lambda_V", "f_max", "g_min",
-                "bound_e_nor", "assumptions", "wall_time_s"):
-        assert key in out
+    assert set(out) == {"lambda_gamma", "lambda_alpha", "lambda_Q", "lambda_V", "f_max",
+                        "g_min", "bound_e_nor", "assumptions", "wall_time_s"}   # issue 4
     for loop in ("gamma", "alpha", "Q"):
         assert set(out["f_max"][loop]) == {"found", "certified"}
         assert set(out["g_min"][loop]) == {"found", "certified"}
-    assert "observed_e_nor" not in out
+    assert set(out["bound_e_nor"]) == {"gamma", "alpha", "Q", "V"}
 
 
 def test_cli_refuses_bad_envelope(tmp_path, capsys):
@@ -308,3 +307,23 @@ def test_against_a_simulation(certificate, tmp_path):
     assert cmp["assumptions_respected"], cmp["broken"]
     assert all(cmp["dominates_observed"].values())
     assert all(r >= 1.0 for r in cmp["ratio"].values())
+
+
+def test_compare_with_a_monte_carlo_study(certificate, tmp_path):
+    """A study folder: maxima over its runs; a draw outside +-20 % is reported broken."""
+    (tmp_path / "study.json").write_text(json.dumps({"scenario": {"params": "an2020-substitute"}}))
+    (tmp_path / "chunks").mkdir()
+    pd.DataFrame({
+        "run": [0, 1], "status": ["completed", "completed"],
+        "max_ratio_eV_betaV": [0.1, 0.2], "max_ratio_egamma_betagamma": [0.05, 0.3],
+        "max_ratio_ealpha_betaalpha": [1e-4, 2e-4], "max_ratio_eQ_betaQ": [0.01, 0.02],
+        "d_CL_alpha": [0.1, -0.25], "tv_amp_CL_alpha": [0.0, 0.0],
+        "d_CD_0": [0.05, 0.0], "tv_amp_CD_0": [0.1, 0.0],
+    }).to_parquet(tmp_path / "chunks" / "runs-0-1.parquet")
+    cmp = compare_with_run(certificate, tmp_path)
+    assert cmp["runs"] == 2
+    assert cmp["observed_e_nor"]["gamma"] == 0.3                  # max over the runs
+    assert all(cmp["dominates_observed"].values())
+    assert cmp["broken"] == ["coefficient_CL_alpha"]              # -25 % outside +-20 %
+    assert cmp["items"]["coefficient_CD_0"]["observed"] == pytest.approx([-0.05, 0.15])
+    assert "V" in cmp["unchecked"]

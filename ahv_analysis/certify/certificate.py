@@ -30,6 +30,7 @@ time-varying ``d`` makes ``Theta_Phi`` violate; the certificate says so in its
 import dataclasses
 import json
 import math
+import os
 import time
 from pathlib import Path
 
@@ -113,21 +114,31 @@ class Certificate:
         return cls.from_dict(json.loads(Path(path).read_text()))
 
     def summary(self):
-        """The stable keys of ``ahv-analysis certify --json`` (README, certify section)."""
+        """The keys of ``ahv-analysis certify --json`` (issue 4, item 6), no others.
+
+        ``lambda_gamma``, ``lambda_alpha``, ``lambda_Q``, ``lambda_V`` (certified);
+        ``f_max`` and ``g_min`` per loop as ``{"found", "certified"}``; ``bound_e_nor``
+        per loop and ``V``; ``assumptions``; ``wall_time_s``.  The command adds
+        ``observed_e_nor`` and ``dominates_observed`` when it is given a run.
+        """
         ch = self.chain
         out = {f"lambda_{x}": ch["lambda"][x]["certified"] for x in LOOPS + ("V",)}
         out["f_max"] = {x: _pair(self.brackets[x]["f_max"]) for x in LOOPS}
         out["g_min"] = {x: _pair(self.brackets[x]["g_min"]) for x in LOOPS}
         out["bound_e_nor"] = {x: ch["bound_e_nor"][x]["certified"] for x in LOOPS + ("V",)}
-        out["bound_e"] = ch["bound_e"]
-        out["gap"] = {x: {q: self.brackets[x][q]["gap"] for q in ("f_max", "g_min")}
-                      for x in LOOPS}
-        out["boxes"] = sum(b["boxes"] for loop in self.brackets.values()
-                           for b in loop.values())
-        out["v_Q_dot_max"] = ch["v_Q_dot_max"]
         out["assumptions"] = self.assumptions
         out["wall_time_s"] = self.wall_time_s
         return _jsonable(out)
+
+    @property
+    def boxes(self):
+        """Boxes evaluated in ball arithmetic over every bracket."""
+        return sum(b["boxes"] for loop in self.brackets.values() for b in loop.values())
+
+    @property
+    def max_gap(self):
+        """The largest relative gap of the ``f_max`` and ``g_min`` brackets."""
+        return max(self.brackets[x][q]["gap"] for x in LOOPS for q in ("f_max", "g_min"))
 
 
 def certify(envelope, *, tolerance=0.01, max_boxes=20000, seed=0, progress=False):
@@ -335,7 +346,10 @@ def compare_with_run(certificate, run):
     ----------
     certificate : Certificate
     run : RunResult or str or path-like
-        A run or a ``reproduce`` output folder.
+        A run, a ``reproduce`` output folder, or a Monte Carlo study folder
+        (``study.json``; then the observed values are the maxima over its runs, and
+        only the coefficient assumptions can be checked: a study keeps metrics, not
+        time series, so the state boxes are listed in ``unchecked``).
 
     Returns
     -------
@@ -346,6 +360,8 @@ def compare_with_run(certificate, run):
         assumption with its box and the observed range).
     """
     envelope = Envelope.from_dict(certificate.envelope, origin="certificate")
+    if isinstance(run, (str, os.PathLike)) and (Path(run) / "study.json").is_file():
+        return _compare_with_study(certificate, envelope, Path(run))
     checked = check_run(envelope, run)
     bound = {x: certificate.chain["bound_e_nor"][x]["certified"] for x in LOOPS + ("V",)}
     observed = checked.observed_e_nor
@@ -357,6 +373,44 @@ def compare_with_run(certificate, run):
         "assumptions_respected": checked.respected, "broken": checked.broken,
         "observed_v_Q_dot": checked.observed_v_Q_dot,
         "items": checked.items,
+    })
+
+
+def _compare_with_study(certificate, envelope, folder):
+    from ahv_analysis.model.parameters import load_parameters
+    from ahv_analysis.simulation.montecarlo import read_results, read_study
+
+    study = read_study(folder)
+    frame = read_results(folder)
+    frame = frame[frame["status"] != "error"]
+    if frame.empty:
+        raise ValueError(f"Monte Carlo study {str(folder)!r} has no run with results")
+    columns = {"V": "max_ratio_eV_betaV", "gamma": "max_ratio_egamma_betagamma",
+               "alpha": "max_ratio_ealpha_betaalpha", "Q": "max_ratio_eQ_betaQ"}
+    observed = {x: float(frame[c].max()) for x, c in columns.items()}
+    bound = {x: certificate.chain["bound_e_nor"][x]["certified"] for x in LOOPS + ("V",)}
+    pset = load_parameters(study["scenario"]["params"])
+    items, broken = {}, []
+    for col in frame.columns:
+        if not col.startswith("d_"):
+            continue
+        key = col[2:]
+        frac = envelope.uncertainty.get(pset.coefficients[key].group, 0.0)
+        amp = frame[f"tv_amp_{key}"].abs() if f"tv_amp_{key}" in frame else 0.0
+        low, high = float((frame[col] - amp).min()), float((frame[col] + amp).max())
+        ok = bool(-frac <= low and high <= frac)
+        items[f"coefficient_{key}"] = {"box": [-frac, frac], "observed": [low, high],
+                                       "respected": ok, "unit": "relative"}
+        if not ok:
+            broken.append(f"coefficient_{key}")
+    return _jsonable({
+        "observed_e_nor": observed, "bound_e_nor": bound,
+        "dominates_observed": {x: bool(bound[x] >= observed[x]) for x in bound},
+        "ratio": {x: (bound[x] / observed[x] if observed[x] > 0 else math.inf)
+                  for x in bound},
+        "assumptions_respected": not broken, "broken": broken,
+        "unchecked": sorted(envelope.boxes) + ["time"], "runs": int(len(frame)),
+        "items": items,
     })
 
 

@@ -137,9 +137,16 @@ class Envelope:
         return self.boxes[name]
 
     def decay_box(self, tau):
-        """Range of ``exp(-tau t)`` over the time interval: ``(lower, upper)``."""
+        """Range of ``exp(-tau t)`` over the time interval, rounded outward: ``(lower, upper)``."""
+        from flint import arb
+
+        from ahv_analysis.certify.interval import lower_float, upper_float
+
         t0, t1 = self.time
-        return (0.0 if math.isinf(t1) else math.exp(-tau * t1), math.exp(-tau * t0))
+        upper = upper_float((-arb(float(tau)) * arb(t0)).exp())
+        lower = 0.0 if math.isinf(t1) else max(0.0, lower_float(
+            (-arb(float(tau)) * arb(t1)).exp()))
+        return lower, min(upper, 1.0)
 
     def replace(self, **changes):
         """A validated copy with some fields changed; ``boxes`` are merged by name."""

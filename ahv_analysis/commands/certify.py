@@ -1,6 +1,6 @@
 """``ahv-analysis certify``: certified ``|f|max``, ``|g|min`` and the lambda chain.
 
-JSON output (``--json``), stable keys:
+JSON output (``--json``), stable keys (issue 4, item 6; nothing else):
 
 ``lambda_gamma``, ``lambda_alpha``, ``lambda_Q``, ``lambda_V``
     Certified lambdas of (44), (52), (59), (33).
@@ -8,19 +8,19 @@ JSON output (``--json``), stable keys:
     Per loop (``gamma``, ``alpha``, ``Q``): ``{"found": x, "certified": y}``.
 ``bound_e_nor``
     Per loop (and ``V``): the guaranteed ``max |e_x_nor| = 2 arctan(lambda_x) / pi``.
-``bound_e``
-    Per loop: ``{"max", "final", "unit"}``, the implied bound on ``|e_x|`` at the
-    envelope's first time and as ``t -> inf``.
-``gap``, ``boxes``, ``v_Q_dot_max``
-    Relative gap per bracket, boxes evaluated in total, the ``|v_Q_dot|`` bound used.
-``observed_e_nor``, ``dominates_observed``, ``ratio`` (only with ``--from-run``)
-    ``max |e_x_nor|`` of the run, whether the certified bound is above it, and
-    bound / observed.
+``observed_e_nor``, ``dominates_observed`` (only with ``--from-run``)
+    ``max |e_x_nor|`` of the run (or of every run of a Monte Carlo study), and whether
+    the certified bound is at or above it.
 ``assumptions``
-    Conditions of validity and consistency checks; with ``--from-run`` also ``run``:
-    ``{"respected": bool, "broken": [...]}``.
+    Conditions of validity and self-consistency checks; with ``--from-run`` also
+    ``run``: ``{"respected": bool, "broken": [...], "ratio": {...}}`` (which envelope
+    assumptions the run broke, and bound / observed per loop).
 ``wall_time_s``
     Wall time of the command [s].
+
+Everything else (witnesses, boxes, gaps, split trees, ``|v_Q_dot|`` bound, implied
+``|e_x|`` bounds, the velocity loop's ``Theta``, ``a_V``, ``b_V``) is in the full
+certificate that ``--out FILE`` writes.
 """
 
 import json
@@ -73,20 +73,20 @@ def run(args):
         comparison = compare_with_run(cert, args.from_run)
         summary["observed_e_nor"] = comparison["observed_e_nor"]
         summary["dominates_observed"] = comparison["dominates_observed"]
-        summary["ratio"] = comparison["ratio"]
         summary["assumptions"]["run"] = {"respected": comparison["assumptions_respected"],
-                                         "broken": comparison["broken"]}
+                                         "broken": comparison["broken"],
+                                         "ratio": comparison["ratio"]}
         if not all(comparison["dominates_observed"].values()):
             status = 1
     summary["wall_time_s"] = time.perf_counter() - start
     if args.json:
         print(json.dumps(summary, indent=2))
     else:
-        _print_human(summary, args.out)
+        _print_human(summary, cert, args.out)
     return status
 
 
-def _print_human(summary, out):
+def _print_human(summary, cert, out):
     print(f"{'loop':6s} {'|f|max found':>14s} {'certified':>12s} {'|g|min found':>14s} "
           f"{'certified':>12s} {'lambda':>10s} {'|e_nor| <=':>10s}")
     for loop in ("gamma", "alpha", "Q"):
@@ -103,5 +103,5 @@ def _print_human(summary, out):
         run_ok = summary["assumptions"]["run"]
         print(f"run inside the envelope: {run_ok['respected']}"
               + (f" (broken: {', '.join(run_ok['broken'])})" if run_ok["broken"] else ""))
-    print(f"{summary['boxes']} boxes, {summary['wall_time_s']:.2f} s"
+    print(f"{cert.boxes} boxes, largest gap {cert.max_gap:.2%}, {summary['wall_time_s']:.2f} s"
           + (f"; certificate written to {out}" if out else ""))
