@@ -38,7 +38,7 @@ import numbers
 import matplotlib.figure
 import numpy as np
 import pandas as pd
-from tqdm.auto import tqdm
+from tqdm import tqdm
 
 from ahv_analysis.analysis.linearize import CHANNELS, linearize_at_trim
 from ahv_analysis.analysis.trim import TrimError, find_trim
