@@ -7,6 +7,8 @@ import numpy as np
 import pandas as pd
 import pytest
 import sympy as sp
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from flint import arb
 
 from ahv_analysis.certify import chain
@@ -113,6 +115,39 @@ def test_refinement_tightens():
     assert fine.certified <= coarse.certified
     assert fine.gap < coarse.gap
     assert fine.boxes > coarse.boxes
+
+
+def test_model_bracket_tightens_with_refinement():
+    """|f_gamma|max over the default envelope: a finer tolerance gives a tighter bracket."""
+    expr = derive_expressions()
+    boxes, coefs, fractions = _boxes(expr, default_envelope())
+    results = [bracket(Objective(expr.f("gamma"), "max_abs", boxes, coefs, fractions),
+                       tolerance=tol) for tol in (0.1, 0.01, 0.001)]
+    for coarse, fine in zip(results, results[1:]):
+        assert fine.certified <= coarse.certified
+        assert fine.found >= coarse.found
+        assert fine.gap < coarse.gap
+    assert results[-1].gap <= 0.001
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.lists(st.tuples(st.floats(0, 1), st.floats(0, 1)), min_size=5, max_size=5))
+def test_ball_enclosure_of_f_alpha_on_any_sub_box(fractions):
+    """f_alpha in ball arithmetic contains its values on any sub-box (seeded samples)."""
+    expr = derive_expressions()
+    f = expr.f("alpha")
+    syms = sorted(f.free_symbols, key=lambda s: s.name)
+    boxes, _, _ = _boxes(expr, default_envelope())
+    sub = []
+    for s, (a, b) in zip(syms, fractions):
+        lo, hi = boxes[s.name]
+        x, y = sorted((lo + a * (hi - lo), lo + b * (hi - lo)))
+        sub.append((x, y))
+    (ball,) = compile_arb([f], syms)(*(interval(*b) for b in sub))
+    fn = sp.lambdify(syms, f, modules="numpy")
+    rng = np.random.default_rng(0)
+    values = fn(*(rng.uniform(lo, hi, 500) for lo, hi in sub))
+    assert lower_float(ball) <= np.min(values) and np.max(values) <= upper_float(ball)
 
 
 def test_lp_matches_closed_form():
@@ -222,6 +257,7 @@ def test_default_envelope_round_trip(tmp_path):
     ([float("nan"), 1.0], r"lower bound nan must be finite"),
     ([1.0, float("inf")], r"upper bound inf must be finite"),
     ([1.0], r"must be a pair \[lower, upper\]"),
+    ([], r"box V = \[\] is empty: give it as \[lower, upper\]"),
 ])
 def test_refused_boxes(box, message):
     data = default_envelope().to_dict()

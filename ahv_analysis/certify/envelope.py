@@ -415,6 +415,8 @@ def _from_text(text, *, origin):
 
 
 def _box(name, value, *, allow_inf=False):
+    if isinstance(value, (list, tuple)) and len(value) == 0:
+        raise EnvelopeError(f"box {name} = [] is empty: give it as [lower, upper]")
     try:
         lo, hi = value
     except (TypeError, ValueError):
