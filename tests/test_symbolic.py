@@ -117,7 +117,7 @@ def test_aoa_split_equals_law_rate(setup):
     """eq. (47): f_alpha + g_alpha v_Q is e_alpha_nor_dot of the law (48) along the plant."""
     expr, nominal, p_alt, _ = setup
     f, g = expr.loops["alpha"]
-    for rng, c, coef in _points(expr, nominal, 2):
+    for rng, c, _coef in _points(expr, nominal, 2):
         s = _state(rng)
         t, e, gamma, gamma_ref, alpha, Q, law, a_nom_dot, (b_a, _) = _aoa_point(rng, p_alt)
         s.update(t=t, gamma=gamma)
@@ -136,7 +136,7 @@ def test_v_Q_rate_is_eq_49(setup):
     expr, nominal, p_alt, _ = setup
     f, g = expr.loops["alpha"]
     k_alpha = p_alt["alt_k_alpha"]
-    for rng, c, coef in _points(expr, nominal, 3):
+    for rng, _c, _coef in _points(expr, nominal, 3):
         t, e, gamma, gamma_ref, alpha, Q, law, a_nom_dot, _ = _aoa_point(rng, p_alt)
         values = {**e, **_decays(expr, t), "gamma_ref_dot": rng.uniform(-1e-3, 1e-3),
                   "v_Q": law["v_Q"]}
@@ -148,7 +148,7 @@ def test_v_Q_rate_is_eq_49(setup):
 def test_v_Q_rate_by_finite_difference(setup):
     """v_Q_dot against a central difference of the law (48) along the plant's rates."""
     expr, nominal, p_alt, _ = setup
-    for rng, c, coef in _points(expr, nominal, 4):
+    for rng, c, _coef in _points(expr, nominal, 4):
         s = _state(rng)
         # moderate errors: near |e_nor| = 1 the law (tan) is too steep for a difference
         t, e, gamma, gamma_ref, alpha, Q, law, _, _ = _aoa_point(rng, p_alt, spread=0.5)
@@ -157,10 +157,9 @@ def test_v_Q_rate_by_finite_difference(setup):
         xdot, _ = _plant(s, c, alpha, Q)
         step = 1e-8  # e_alpha_nor moves at up to ~1e3 /s here
 
-        def v_Q(dt):
-            return altitude_law(t + dt, gamma + dt * xdot[2], gamma_ref + dt * gref_dot,
-                                alpha + dt * xdot[3], Q, p_alt)["v_Q"]
-        fd = (v_Q(step) - v_Q(-step)) / (2 * step)
+        v_Q = [altitude_law(t + dt, gamma + dt * xdot[2], gamma_ref + dt * gref_dot,
+                            alpha + dt * xdot[3], Q, p_alt)["v_Q"] for dt in (step, -step)]
+        fd = (v_Q[0] - v_Q[1]) / (2 * step)
         values = {**e, **_decays(expr, t), "gamma_ref_dot": gref_dot, "v_Q": law["v_Q"]}
         # central difference: truncation O(step^2) plus rounding O(eps |v_Q| / step)
         np.testing.assert_allclose(_evaluate(expr.v_Q_dot, values), fd, rtol=1e-5, atol=1e-12)
@@ -190,7 +189,7 @@ def test_pitch_split_equals_plant_rate(setup):
 def test_plant_satisfies_eq_5(setup):
     """Iyy Q_dot = M + sum psi_i eta_i_ddot (eq. (5)), which the paper's form of (55) uses."""
     expr, nominal, _, _ = setup
-    for rng, c, coef in _points(expr, nominal, 6):
+    for rng, c, _coef in _points(expr, nominal, 6):
         s = _state(rng)
         _, sig = _plant(s, c, math.radians(rng.uniform(1, 4)), rng.uniform(-0.01, 0.01))
         rhs = sig["M"] + c["psi1"] * sig["eta1_ddot"] + c["psi2"] * sig["eta2_ddot"]

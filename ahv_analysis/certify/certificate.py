@@ -199,7 +199,7 @@ def certify(envelope, *, tolerance=0.01, max_boxes=20000, seed=0, progress=False
         raise ValueError(f"|g_Q| can vanish in envelope {envelope.name!r}: no bound exists")
 
     init = {x: envelope.initial.get(f"e_{x}_nor", 0.0) for x in LOOPS + ("V",)}
-    lam, bound_nor = {}, {}
+    lam = {}
     for side in ("found", "certified"):
         ops = chain.BALL
         for loop in ("gamma", "alpha"):

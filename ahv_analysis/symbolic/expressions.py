@@ -242,7 +242,8 @@ def derive_expressions(scenario=None):
     b_g, b_a, b_q = (to_decay(alt[k]) for k in ("beta_gamma", "beta_alpha", "beta_Q"))
     # error coordinates, eqs. (34)-(36), (38)
     to_errors = {sym["gamma_ref"]: sym["gamma"] - b_g * sym["e_gamma_nor"]}
-    alpha_of_errors = to_decay(alt["alpha_nom"]) - b_g * sym["e_gamma_nor"] + b_a * sym["e_alpha_nor"]
+    alpha_of_errors = (to_decay(alt["alpha_nom"]) - b_g * sym["e_gamma_nor"]
+                       + b_a * sym["e_alpha_nor"])
 
     # FPA loop, eq. (40)
     eg_dot = along_plant(alt["e_gamma_nor"]).xreplace({gamma_dot_ph: xdot[2]})
