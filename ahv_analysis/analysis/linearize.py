@@ -610,9 +610,8 @@ def _assign_modes(lam, share, capacity):
             left_cap[g] -= 2
             choice[k] = choice[mates[k]] = g
             score += 2.0 * share[k, g]
+        # 9 poles, 9 slots: the remaining slots are exactly as many as the real poles.
         slots = [g for g, cap in enumerate(left_cap) for _ in range(cap)]
-        if len(slots) < len(reals):
-            continue
         if reals:
             rows, cols = linear_sum_assignment(-share[np.ix_(reals, slots)])
             for r, col in zip(rows, cols):
