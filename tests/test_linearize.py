@@ -265,3 +265,19 @@ def test_pole_zero_map(lin_initial):
         plot_pole_zero_map(lin_initial, channels=["rudder->V"])
     with pytest.raises(TypeError, match="lin must be a Linearization, got dict"):
         plot_pole_zero_map({})
+
+
+def test_identify_modes_of_decoupled_states():
+    # Analytic case: a diagonal A has participation 1 on its own state, so each pole
+    # goes to its state's group; with a 2x2 rotation block on (eta1, eta1_dot) the
+    # complex pair stays together in elastic_1.
+    diag = np.diag([-1.0, -2.0, -3.0, -4.0, -5.0, -6.0, -7.0, -8.0, -9.0])
+    names = {m.pole.real: m.name for m in identify_modes(diag)}
+    assert names == {-1.0: "phugoid", -2.0: "altitude", -3.0: "phugoid",
+                     -4.0: "short_period", -5.0: "short_period", -6.0: "elastic_1",
+                     -7.0: "elastic_1", -8.0: "elastic_2", -9.0: "elastic_2"}
+    rotated = diag.copy()
+    rotated[5:7, 5:7] = [[-0.5, 20.0], [-20.0, -0.5]]
+    pair = [m for m in identify_modes(rotated) if abs(m.pole.imag) > 1.0]
+    assert [m.name for m in pair] == ["elastic_1", "elastic_1"]
+    assert pair[0].natural_frequency == pytest.approx(math.hypot(0.5, 20.0), rel=1e-12)
