@@ -150,6 +150,17 @@ def test_ball_enclosure_of_f_alpha_on_any_sub_box(fractions):
     assert lower_float(ball) <= np.min(values) and np.max(values) <= upper_float(ball)
 
 
+def test_box_budget_keeps_the_bound_sound():
+    """Stopped by max_boxes: not converged, yet certified is still above dense sampling."""
+    text = "sin(5*x)*cos(7*y) + x*y"
+    obj = _objective(text, "max_abs", {"x": (-2.0, 2.0), "y": (-2.0, 2.0)})
+    b = bracket(obj, tolerance=1e-9, max_boxes=50)
+    assert not b.converged
+    rng = np.random.default_rng(9)
+    x, y = rng.uniform(-2, 2, 100000), rng.uniform(-2, 2, 100000)
+    assert np.abs(np.sin(5 * x) * np.cos(7 * y) + x * y).max() <= b.certified
+
+
 def test_lp_matches_closed_form():
     """The cvxpy LP of the coefficient worst case equals |a.c_mid + b| + |a|.r (closed form)."""
     expr = derive_expressions()
@@ -225,6 +236,8 @@ def test_saved_certificate_rechecks(certificate, tmp_path):
         certificate.chain["lambda"]["Q"]["certified"]
     result = recheck_certificate(path)
     assert result.ok, result.checks
+    assert loaded.solver["lp"] == "CLARABEL"
+    assert loaded.solver["versions"]["python-flint"] is not None
     # a tampered certificate: claim a tighter |f_gamma|max than the tree supports
     data = loaded.to_dict()
     data["brackets"]["gamma"]["f_max"]["certified"] *= 0.9

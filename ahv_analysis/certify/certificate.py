@@ -244,7 +244,8 @@ def certify(envelope, *, tolerance=0.01, max_boxes=20000, seed=0, progress=False
     assumptions = _assumptions(envelope, expr, chain_out, br)
     brackets = {loop: {q: b.to_dict() for q, b in d.items()} for loop, d in br.items()}
     solver = {"lp": str(LP_SOLVER), "status": {
-        f"{q} {loop}": b.lp_status for loop, d in br.items() for q, b in d.items()}}
+        f"{q} {loop}": b.lp_status for loop, d in br.items() for q, b in d.items()},
+        "versions": _versions()}
     return Certificate(envelope=envelope.to_dict(), brackets=brackets, chain=chain_out,
                        assumptions=assumptions, method=METHOD, solver=solver,
                        tolerance=float(tolerance), max_boxes=int(max_boxes),
@@ -528,6 +529,18 @@ def _assumptions(envelope, expr, ch, br):
         "all_brackets_converged": all(b.converged for d in br.values() for b in d.values()),
         "consistency": consistency,
     }
+
+
+def _versions():
+    from importlib.metadata import PackageNotFoundError, version
+
+    out = {}
+    for name in ("python-flint", "cvxpy", "clarabel", "sympy", "numpy", "scipy"):
+        try:
+            out[name] = version(name)
+        except PackageNotFoundError:
+            out[name] = None
+    return out
 
 
 def _num(x):

@@ -115,6 +115,10 @@ class BoundExpressions:
     constants : mapping of str to float
         Gains and bound-function constants used (``k_gamma``, ``k_alpha``, ``k_Q``,
         ``beta_*`` ``w0``, ``winf``, ``tau``, ``alpha_nom`` constants, ``Iyy``, ...).
+    velocity : mapping of str to sympy.Expr
+        ``a_V``, ``b_V`` and ``lambda_V`` of (33) with the scenario's gains, in the
+        symbols ``Theta`` (``sup ||Theta_V||``), ``Theta_Phi_norm`` and ``L_V0``,
+        built by :mod:`ahv_analysis.certify.chain` (the one writing of (33)).
     """
 
     symbols: types.MappingProxyType
@@ -133,6 +137,8 @@ class BoundExpressions:
     V_dot: sp.Expr
     V_dot_param: sp.Expr
     constants: types.MappingProxyType
+    velocity: types.MappingProxyType = dataclasses.field(
+        default_factory=lambda: types.MappingProxyType({}))
 
     def f(self, loop):
         """``f_x`` of loop ``gamma``, ``alpha`` or ``Q``."""
@@ -316,6 +322,15 @@ def derive_expressions(scenario=None):
         constants[f"vel_{key}"] = p_vel[f"vel_{key}"]
     for name in decay:
         sym[name] = sp.Symbol(name, real=True)
+    from ahv_analysis.certify import chain
+
+    for name in ("Theta", "Theta_Phi_norm", "L_V0"):
+        sym[name] = sp.Symbol(name, nonnegative=True)
+    a_v, b_v = chain.velocity_constants(
+        p_vel["vel_k_V"], p_vel["vel_kappa1"], p_vel["vel_rho1"], p_vel["vel_kappa2"],
+        p_vel["vel_rho2"], p_vel["vel_eps"], sym["Theta"], sym["Theta_Phi_norm"], SYMBOLIC)
+    velocity = {"a_V": sp.sympify(a_v), "b_V": b_v,
+                "lambda_V": chain.lambda_velocity(sym["L_V0"], a_v, b_v, SYMBOLIC)}
     mp = types.MappingProxyType
     return BoundExpressions(
         symbols=mp(dict(sym)), coefficients=tuple(coefficients), nominal=mp(nominal),
@@ -325,7 +340,7 @@ def derive_expressions(scenario=None):
         e_nor_dot=mp({"gamma": eg_dot, "alpha": ea_dot, "Q": eq_dot}),
         v_Q_dot=vq_dot, Psi_V=tuple(psi_v), Psi_Phi=tuple(psi_phi), Theta_V=theta_v,
         Theta_Phi=theta_phi, Upsilon_V=upsilon, V_dot=v_dot, V_dot_param=v_dot_param,
-        constants=mp(constants))
+        constants=mp(constants), velocity=mp(velocity))
 
 
 def _split(rate, u, label):
