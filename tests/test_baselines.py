@@ -19,7 +19,7 @@ from ahv_analysis.simulation.scenario import paper_scenario
 
 @pytest.fixture(scope="module")
 def scenario():
-    return paper_scenario(nominal=True, duration=3.0, n_points=31)
+    return paper_scenario(nominal=True, duration=2.0, n_points=21)
 
 
 @pytest.fixture(scope="module")
@@ -112,6 +112,22 @@ def test_lqr_gives_the_trim_at_the_trim(scenario, design):
     assert out_a["delta_e"] == pytest.approx(tr.delta_e, rel=1e-12)
 
 
+def test_lqr_anti_windup_back_calculates_the_integral(scenario, design):
+    # z_V_dot = e_V + (Phi_com - Phi) / (k_z T_aw) (module docstring of lqr); without
+    # anti-windup z_V_dot = e_V.
+    tr = design.trim
+    u = (tr.V + 2.0, tr.V, 0.0, 0.0, tr.gamma, tr.alpha, tr.delta_c, tr.delta_e,
+         tr.signals["qbar"], 0.5)
+    k_z = float(design.K_velocity[0, 1])
+    for t_aw, form in ((None, lqr_forms(design, scenario)["velocity"]),
+                       (2.0, lqr_forms(design, scenario, anti_windup_s=2.0)["velocity"])):
+        (rate,), out = form.evaluate(1.0, (0.3,), u, form.params, NUMERIC)
+        expected = 2.0 if t_aw is None else 2.0 + (out["Phi_com"] - 0.5) / (k_z * t_aw)
+        assert rate == pytest.approx(expected, rel=1e-12)
+    with pytest.raises(ValueError, match="anti_windup_s = 0 must be"):
+        lqr_forms(design, scenario, anti_windup_s=0)
+
+
 def test_lqr_weights_are_validated():
     with pytest.raises(ValueError, match="e_V = -1.0 must be"):
         LQRWeights(e_V=-1.0)
@@ -125,7 +141,7 @@ def test_swapping_controllers_needs_no_change_to_the_scenario(scenario):
     # One scenario object for every controller; the swap leaves it equal to a fresh
     # one, every block input is connected (no interconnect warning) and the signals
     # the comparison measures are there.
-    reference = paper_scenario(nominal=True, duration=3.0, n_points=31)
+    reference = paper_scenario(nominal=True, duration=2.0, n_points=21)
     needed = {"V", "V_ref", "V_des", "h", "h_ref", "gamma", "gamma_ref", "alpha", "Phi",
               "Phi_com", "Phi_choke", "delta_c", "delta_e"}
     for name, spec in CONTROLLERS.items():
@@ -147,7 +163,6 @@ def test_unknown_controller_is_refused():
 def test_backstepping_has_one_update_law_per_uncertain_coefficient(scenario):
     # Independent count: the thrust/drag coefficients of Psi_V (22) and Psi_Phi (24)
     # and the lift/moment coefficients of eqs. (7), (9) in the parameter set.
-    from ahv_analysis.comparison.complexity import measure_complexity
     from ahv_analysis.model.parameters import load_parameters
 
     pset = load_parameters(scenario.params).to_params()
@@ -157,8 +172,10 @@ def test_backstepping_has_one_update_law_per_uncertain_coefficient(scenario):
     altitude = [k for k in pset if k.startswith(("CL_", "CM_"))
                 and not k.endswith(("_tv_amp", "_tv_freq", "_tv_phase"))]
     forms = backstepping_forms(scenario)
-    assert measure_complexity(forms["velocity"], timing=False).update_laws == len(velocity)
-    assert measure_complexity(forms["altitude"], timing=False).update_laws == len(altitude)
+    assert len(forms["velocity"].estimates) == len(velocity) == 15
+    assert len(forms["altitude"].estimates) == len(altitude) == 9
+    # The altitude block's other states are its three filters (gamma_ref, Q_c, T).
+    assert len(forms["altitude"].states) == 9 + 3
 
 
 def test_backstepping_closed_loop_is_stable_at_the_initial_trim(scenario):

@@ -93,20 +93,19 @@ def test_perturbed_cases_use_the_monte_carlo_seeds():
 def test_compare_cli_writes_stable_outputs(tmp_path, capsys):
     out = tmp_path / "cmp"
     status = main(["compare", "--out", str(out), "--duration", "0.5", "--runs", "1",
-                   "--controllers", "tangent,lqr", "--no-timing"])
+                   "--controllers", "lqr", "--no-timing"])
     assert status == 0
     data = json.loads((out / "compare.json").read_text())
     assert data["schema"] == "ahv_analysis.compare/1"
-    assert [c["controller"] for c in data["controllers"]] == ["tangent", "lqr"]
+    assert [c["controller"] for c in data["controllers"]] == ["lqr"]
     for c in data["controllers"]:
         assert set(c) == {"controller", "description", "monitored", "complexity",
                           "nominal", "perturbed", "perturbed_runs"}
         assert tuple(c["nominal"]) == METRIC_KEYS
         assert len(c["perturbed_runs"]) == 1
         assert set(c["complexity"]["blocks"]) == {"velocity", "altitude"}
-    # Regression values of the complexity counts (the laws' own past output).
-    ops = {c["controller"]: c["complexity"]["operations"] for c in data["controllers"]}
-    assert ops == {"tangent": 151, "lqr": 42}
+    # Regression value of the LQR's count (the code's own past output).
+    assert data["controllers"][0]["complexity"]["operations"] == 42
     with (out / "compare.csv").open() as fh:
         assert tuple(next(csv.reader(fh))) == TABLE_COLUMNS
     for name in ("compare.md", "trajectories.png", "complexity.png", "perturbed.png"):

@@ -107,3 +107,14 @@ def test_timing_needs_a_sample_point_and_positive_calls():
         measure_complexity(_toy_form(sample_point=None))
     with pytest.raises(ValueError, match="timing_calls = 0"):
         measure_complexity(_toy_form(), timing_calls=0)
+
+
+def test_operation_counts_of_the_compared_laws():
+    # Regression values (the laws' own past output, velocity + altitude block), kept
+    # so that a change of a law's arithmetic shows up here and in the README table.
+    s = paper_scenario()
+    expected = {"tangent": (122, 29), "log_ppc": (121, 36), "lqr": (21, 21)}
+    for name, (ops_v, ops_a) in expected.items():
+        forms = CONTROLLERS[name].forms(s)
+        assert measure_complexity(forms["velocity"], timing=False).operations == ops_v
+        assert measure_complexity(forms["altitude"], timing=False).operations == ops_a

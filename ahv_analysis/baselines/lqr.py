@@ -7,6 +7,13 @@ inputs of the paper's block of the same name:
 * ``velocity``: design model ``e_V_dot = b Phi`` (row ``V`` of the linearisation;
   ``dV_dot/dV = 0`` at a trim because thrust and drag both scale with ``qbar``) with the
   integral ``z_V = int (V - V_ref) dt``; law ``Phi_com = Phi_0 - K_V [e_V, z_V]``.
+  The FER saturates in the scenario (thermal choking); the integral is plain by
+  default (the velocity governor (14) then lowers ``V_ref`` as the command winds up),
+  and ``anti_windup_s`` adds the usual back-calculation
+  ``z_V_dot = e_V + (Phi_com - Phi) / (k_z T_aw)`` with the applied FER ``Phi``.  On
+  the paper's scenario the back-calculation made the velocity bound worse, not better
+  (nominal ``max |e_V| / beta_V`` 96.7 with ``T_aw = 1 s`` against 29.9 without): it
+  keeps ``Phi_com`` near the limit, so the governor hardly lowers ``V_ref``.
 * ``altitude``: design model ``(gamma, alpha, Q)`` of the linearisation with the four
   elastic states residualised (quasi-static deflection) and ``V``, ``h`` held, plus
   ``z_gamma = int (gamma - gamma_ref) dt``; law
@@ -239,7 +246,7 @@ def design_lqr(scenario, *, weights=None, V=None, h=None):
                      np.asarray(K_a), np.asarray(poles_v), np.asarray(poles_a), weights)
 
 
-def lqr_forms(design, scenario):
+def lqr_forms(design, scenario, *, anti_windup_s=None):
     """The two LQR blocks in ops-generic form (:class:`ControllerForm`).
 
     Parameters
@@ -248,12 +255,20 @@ def lqr_forms(design, scenario):
     scenario : Scenario
         Supplies the performance functions reported beside the errors and the
         nominal ``Theta_Phi`` of ``thetaphi_psi``.
+    anti_windup_s : float or None, optional
+        Tracking time constant ``T_aw`` of the FER integral's anti-windup [s], > 0;
+        ``None`` for a plain integral.
 
     Returns
     -------
     dict of str to ControllerForm
         ``{"velocity": ..., "altitude": ...}``.
     """
+    if anti_windup_s is not None and not (
+            isinstance(anti_windup_s, (int, float)) and not isinstance(anti_windup_s, bool)
+            and math.isfinite(anti_windup_s) and anti_windup_s > 0.0):
+        raise ValueError(f"anti_windup_s = {anti_windup_s!r} must be a finite number > 0 "
+                         "or None")
     nominal = load_parameters(scenario.params)
     ctl = controller_params(scenario, nominal)
     vel, alt = ctl["velocity"], ctl["altitude"]
@@ -261,7 +276,9 @@ def lqr_forms(design, scenario):
     pv = {"lqv_Phi0": trim.Phi, "lqv_k_e": float(design.K_velocity[0, 0]),
           "lqv_k_z": float(design.K_velocity[0, 1]), "lqv_mass": nominal["mass"],
           "lqv_S": nominal["S"], "lqv_w0": vel["vel_w0"], "lqv_winf": vel["vel_winf"],
-          "lqv_tau": vel["vel_tau"]}
+          "lqv_tau": vel["vel_tau"],
+          "lqv_aw_gain": 0.0 if anti_windup_s is None
+          else 1.0 / (float(design.K_velocity[0, 1]) * anti_windup_s)}
     for i, value in enumerate(ctl["theta_phi0"]):
         pv[f"lqv_thetaphi_{i}"] = value
     pa = {"lqa_dc0": trim.delta_c, "lqa_de0": trim.delta_e, "lqa_alpha0": trim.alpha}
@@ -293,9 +310,10 @@ def lqr_forms(design, scenario):
     return {"velocity": velocity, "altitude": altitude}
 
 
-def lqr_blocks(design, scenario):
-    """The LQR ``velocity`` and ``altitude`` blocks for ``replace=``."""
-    return {name: block_from_form(form) for name, form in lqr_forms(design, scenario).items()}
+def lqr_blocks(design, scenario, *, anti_windup_s=None):
+    """The LQR ``velocity`` and ``altitude`` blocks for ``replace=`` (see :func:`lqr_forms`)."""
+    forms = lqr_forms(design, scenario, anti_windup_s=anti_windup_s)
+    return {name: block_from_form(form) for name, form in forms.items()}
 
 
 def linear_closed_loop(closed_loop, *, t=0.0):
@@ -331,14 +349,15 @@ def linear_closed_loop(closed_loop, *, t=0.0):
 
 
 def _velocity_evaluate(t, x, u, p, ops):
-    V, V_ref, _, _, _, alpha, dc, de, qbar, _ = u
+    V, V_ref, _, _, _, alpha, dc, de, qbar, Phi = u
     e_V = V - V_ref
     Phi_com = p["lqv_Phi0"] - p["lqv_k_e"] * e_V - p["lqv_k_z"] * x[0]
+    z_rate = e_V + p["lqv_aw_gain"] * (Phi_com - Phi)
     _, psi_phi = laws.velocity_regressors(alpha, dc, de, qbar, p["lqv_mass"], p["lqv_S"],
                                           ops)
     thetaphi_psi = sum(p[f"lqv_thetaphi_{i}"] * reg for i, reg in enumerate(psi_phi))
     beta = bound(t, p["lqv_w0"], p["lqv_winf"], p["lqv_tau"], ops)
-    return (e_V,), {"Phi_com": Phi_com, "thetaphi_psi": thetaphi_psi, "e_V": e_V,
+    return (z_rate,), {"Phi_com": Phi_com, "thetaphi_psi": thetaphi_psi, "e_V": e_V,
                     "beta_V": beta, "e_V_nor": e_V / beta}
 
 
