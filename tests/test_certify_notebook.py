@@ -25,6 +25,7 @@ def test_notebook_03_executes(monkeypatch, tmp_path):
     assert not [o for o in outputs if o.output_type == "error"]
     text = "".join(o.get("text", "") for o in outputs if o.output_type == "stream")
     assert "re-check ok: True" in text
+    assert "v_Q_dot assumption respected by the run: True" in text
     assert "dominates True" in text and "dominates False" not in text
     images = [o for o in outputs if "image/png" in o.get("data", {})]
     assert len(images) == 2   # refinement, certified against observed
