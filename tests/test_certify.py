@@ -345,6 +345,11 @@ def test_cli_refuses_bad_envelope(tmp_path, capsys):
     assert "box V = [9000.0, 100.0] is empty" in err
 
 
+def test_cli_refuses_a_folder_without_a_run(tmp_path, capsys):
+    assert main(["certify", "--from-run", str(tmp_path), "--no-progress"]) == 2
+    assert "no timeseries.csv (a `reproduce` folder) or study.json" in capsys.readouterr().err
+
+
 @pytest.mark.slow
 def test_against_a_simulation(certificate, tmp_path):
     """A 30 s run of the paper's scenario: inside the envelope, every bound dominates."""

@@ -25,6 +25,7 @@ certificate that ``--out FILE`` writes.
 
 import json
 import time
+from pathlib import Path
 
 __all__ = ["add_arguments", "run"]
 
@@ -62,6 +63,12 @@ def run(args):
         return 0 if result.ok else 1
     if not 0.0 < args.tolerance < 1.0:
         raise ValueError(f"--tolerance {args.tolerance!r}: must be in (0, 1)")
+    if args.from_run:
+        folder = Path(args.from_run)
+        if not ((folder / "timeseries.csv").is_file() or (folder / "study.json").is_file()):
+            raise FileNotFoundError(
+                f"--from-run {args.from_run!r}: no timeseries.csv (a `reproduce` folder) or "
+                "study.json (a `montecarlo` folder) there")
     envelope = load_envelope(args.envelope) if args.envelope else default_envelope()
     cert = certify(envelope, tolerance=args.tolerance, max_boxes=args.max_boxes,
                    progress=not args.no_progress)
