@@ -363,8 +363,7 @@ def test_against_a_simulation(certificate, tmp_path):
     assert all(r >= 1.0 for r in cmp["ratio"].values())
 
 
-def test_compare_with_a_monte_carlo_study(certificate, tmp_path):
-    """A study folder: maxima over its runs; a draw outside +-20 % is reported broken."""
+def _fake_study(tmp_path):
     (tmp_path / "study.json").write_text(json.dumps({"scenario": {"params": "an2020-substitute"}}))
     (tmp_path / "chunks").mkdir()
     pd.DataFrame({
@@ -374,10 +373,27 @@ def test_compare_with_a_monte_carlo_study(certificate, tmp_path):
         "d_CL_alpha": [0.1, -0.25], "tv_amp_CL_alpha": [0.0, 0.0],
         "d_CD_0": [0.05, 0.0], "tv_amp_CD_0": [0.1, 0.0],
     }).to_parquet(tmp_path / "chunks" / "runs-0-1.parquet")
-    cmp = compare_with_run(certificate, tmp_path)
+    return tmp_path
+
+
+def test_compare_with_a_monte_carlo_study(certificate, tmp_path):
+    """A study folder: maxima over its runs; a draw outside +-20 % is reported broken."""
+    cmp = compare_with_run(certificate, _fake_study(tmp_path))
     assert cmp["runs"] == 2
     assert cmp["observed_e_nor"]["gamma"] == 0.3                  # max over the runs
     assert all(cmp["dominates_observed"].values())
     assert cmp["broken"] == ["coefficient_CL_alpha"]              # -25 % outside +-20 %
     assert cmp["items"]["coefficient_CD_0"]["observed"] == pytest.approx([-0.05, 0.15])
     assert "V" in cmp["unchecked"]
+
+
+def test_cli_from_run_adds_observed_keys(tmp_path, capsys):
+    """--from-run adds exactly observed_e_nor and dominates_observed (issue 4, item 6)."""
+    assert main(["certify", "--from-run", str(_fake_study(tmp_path)), "--json",
+                 "--no-progress"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert set(out) == {"lambda_gamma", "lambda_alpha", "lambda_Q", "lambda_V", "f_max",
+                        "g_min", "bound_e_nor", "observed_e_nor", "dominates_observed",
+                        "assumptions", "wall_time_s"}
+    assert out["observed_e_nor"]["gamma"] == 0.3
+    assert out["assumptions"]["run"]["broken"] == ["coefficient_CL_alpha"]
