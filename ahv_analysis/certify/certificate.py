@@ -39,7 +39,7 @@ from flint import arb
 
 from ahv_analysis.certify import chain
 from ahv_analysis.certify.bounds import LP_SOLVER, Objective, bracket, replay_tree
-from ahv_analysis.certify.envelope import Envelope, check_run, load_envelope
+from ahv_analysis.certify.envelope import Envelope, check_run
 from ahv_analysis.certify.interval import interval, upper_float
 from ahv_analysis.symbolic.expressions import (THETA_PHI_NAMES, THETA_V_NAMES,
                                                derive_expressions)
@@ -413,14 +413,6 @@ def _compare_with_study(certificate, envelope, folder):
         "unchecked": sorted(envelope.boxes) + ["time"], "runs": int(len(frame)),
         "items": items,
     })
-
-
-def certify_from_paths(envelope_path=None, **options):
-    """:func:`certify` of an envelope file (default envelope when ``None``)."""
-    from ahv_analysis.certify.envelope import default_envelope
-
-    env = default_envelope() if envelope_path is None else load_envelope(envelope_path)
-    return certify(env, **options)
 
 
 def _boxes(expr, envelope):

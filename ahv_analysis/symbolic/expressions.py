@@ -40,7 +40,7 @@ polynomial in a bounded variable.
 
 The pitch-rate loop uses the paper's form of (55): ``Iyy Q_dot = M + sum psi_i
 eta_i_ddot`` (eq. (5)); the plant resolves the same relation exactly
-(:func:`check_pitch_coupling` verifies it), so ``f_Q + g_Q delta_e`` equals the
+(``tests/test_symbolic.py`` checks it), so ``f_Q + g_Q delta_e`` equals the
 plant's ``e_Q_nor_dot`` when the ``eta_i_ddot`` symbols take the plant's elastic
 accelerations.  The bound on ``|f_Q|`` therefore needs a bound on the elastic
 accelerations, which the envelope states (Fact 5 of the paper).
