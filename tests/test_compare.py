@@ -77,7 +77,7 @@ def test_aggregate_takes_worst_and_counts():
     good = run_metrics(_fake_result(s, t, sig))
     agg = aggregate_metrics([bad, good])
     # The breach run gives the worst ratio (2.0) and the earliest breach (2 s).
-    assert (agg["runs"], agg["all_held"], agg["V_held"]) == (2, 1, 1)
+    assert (agg["runs"], agg["all_held"], agg["V_held"], agg["stopped"]) == (2, 1, 1, 0)
     assert agg["max_ratio_eV_betaV_worst"] == pytest.approx(2.0, rel=1e-12)
     assert agg["earliest_breach_V_s"] == 2.0
 

@@ -21,6 +21,9 @@ key                              meaning
 ``completed``                    the run reached the scenario's duration
 ``stop_time_s``                  last simulated time
 ``diagnostic``                   why a run stopped early (message) or ``None``
+``stopped_loop``                 loop whose normalized error reached the bound monitor's
+                                 0.999 and stopped the run (``velocity``, ``flight-path
+                                 angle``, ``angle of attack``, ``pitch rate``) or ``None``
 ``max_ratio_eV_betaV``           ``max |e_V| / beta_V`` (< 1: bound held)
 ``first_breach_V_s``             first time ``|e_V| >= beta_V`` (``None``: held)
 ``max_ratio_egamma_betagamma``   ``max |e_gamma| / beta_gamma``
@@ -55,7 +58,7 @@ import numpy as np
 __all__ = ["run_metrics", "METRIC_KEYS", "aggregate_metrics"]
 
 METRIC_KEYS = (
-    "completed", "stop_time_s", "diagnostic",
+    "completed", "stop_time_s", "diagnostic", "stopped_loop",
     "max_ratio_eV_betaV", "first_breach_V_s",
     "max_ratio_egamma_betagamma", "first_breach_gamma_s",
     "alpha_band_margin_deg", "first_breach_alpha_s",
@@ -96,7 +99,9 @@ def run_metrics(result):
     sig = _Signals(resp)
     out = {"completed": bool(result.completed), "stop_time_s": float(t[-1]),
            "diagnostic": None if result.diagnostic is None
-           else result.diagnostic.get("message")}
+           else result.diagnostic.get("message"),
+           "stopped_loop": None if result.diagnostic is None
+           else result.diagnostic.get("loop")}
 
     e_V = sig["V"] - sig["V_ref"]
     beta_V = _bound(scenario.beta_V, t)
@@ -161,7 +166,9 @@ def aggregate_metrics(metrics):
     -------
     dict
         ``runs``; counts ``completed``, ``all_held``, ``V_held``, ``gamma_held``,
-        ``alpha_band_held``; ``earliest_breach_V_s``, ``earliest_breach_gamma_s``,
+        ``alpha_band_held`` (no breach on the run's output grid; a run the bound monitor
+        stopped counts in ``completed`` and ``all_held`` only), ``stopped`` (runs the
+        bound monitor stopped); ``earliest_breach_V_s``, ``earliest_breach_gamma_s``,
         ``earliest_breach_alpha_s`` (``None``: held in every run); and for each
         numeric metric ``<key>_median`` and ``<key>_worst`` (largest, or smallest for
         ``alpha_band_margin_deg``), ``None`` where no run has the value.
@@ -173,6 +180,7 @@ def aggregate_metrics(metrics):
     out["V_held"] = sum(m["first_breach_V_s"] is None for m in metrics)
     out["gamma_held"] = sum(m["first_breach_gamma_s"] is None for m in metrics)
     out["alpha_band_held"] = sum(m["first_breach_alpha_s"] is None for m in metrics)
+    out["stopped"] = sum(m["stopped_loop"] is not None for m in metrics)
     for loop in ("V", "gamma", "alpha"):
         times = [m[f"first_breach_{loop}_s"] for m in metrics
                  if m[f"first_breach_{loop}_s"] is not None]
