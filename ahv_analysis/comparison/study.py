@@ -15,7 +15,8 @@ complexity (:mod:`ahv_analysis.comparison.complexity`).  :func:`write_comparison
   without perturbed runs) and ``perturbed_runs`` (one ``run_metrics`` per seed, with
   ``seed``);
 * ``compare.csv``: one row per controller, columns :data:`TABLE_COLUMNS`;
-* ``compare.md``: the same as three Markdown tables (complexity, nominal, perturbed);
+* ``compare.md``: the same as Markdown tables (complexity in total and by block,
+  nominal run, perturbed runs);
 * ``trajectories.png``, ``complexity.png`` and, with perturbed runs,
   ``perturbed.png`` (:mod:`ahv_analysis.comparison.figures`).
 """
@@ -213,7 +214,7 @@ def comparison_table(result):
 
 
 def markdown_tables(result):
-    """The table as Markdown: complexity, nominal run, perturbed runs."""
+    """The table as Markdown: complexity (totals, by block), nominal run, perturbed runs."""
     rows = comparison_table(result)
     groups = (
         ("Complexity (one control evaluation)",
@@ -237,6 +238,17 @@ def markdown_tables(result):
             lines.append("| " + " | ".join([row["controller"]] +
                                            [_fmt(row[c]) for c in columns]) + " |")
         parts.append("\n".join(lines))
+    lines = ["### Complexity by block", "",
+             "| controller | block | states | update laws | operations | compiled [ns] | "
+             "inputs used |", "|---|---|---|---|---|---|---|"]
+    for c in result.controllers:
+        for block, cx in c.complexity_blocks.items():
+            ns = cx.eval_time_compiled_s
+            lines.append(f"| {c.spec.name} | {block} | {cx.dynamic_order} | "
+                         f"{cx.update_laws} | {cx.operations} | "
+                         f"{_fmt(None if ns is None else ns * 1e9)} | "
+                         f"{' '.join(cx.inputs_used)} |")
+    parts.insert(1, "\n".join(lines))
     return "\n\n".join(parts) + "\n"
 
 
