@@ -88,6 +88,14 @@ def test_lqr_design_models_are_stabilized(design):
                                    rtol=1e-8)
 
 
+def test_lqr_designs_elsewhere_in_the_envelope(scenario):
+    # Design at the commanded end point (V, h) = (8000 ft/s, 90,000 ft): the trim is
+    # there and both design models are stabilized (ct.lqr).
+    end = design_lqr(scenario, V=8000.0, h=90000.0)
+    assert end.trim.V == 8000.0 and end.trim.h == 90000.0
+    assert np.all(end.velocity_poles.real < 0.0) and np.all(end.altitude_poles.real < 0.0)
+
+
 def test_lqr_closed_loop_is_stable_at_its_design_point(scenario, design):
     # The design guarantee, checked on the assembled nonlinear loop (plant with
     # elastic modes, governors, filters) linearised at the initial trim.

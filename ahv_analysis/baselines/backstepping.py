@@ -91,10 +91,14 @@ class BacksteppingGains:
     tau_gamma, tau_Q, tau_T : float
         Time constants of the ``gamma_ref``, ``Q_c`` and thrust filters [s].
     G_V, G_Phi : float
-        Adaptation gains of the velocity estimates [1/(ft/s)^2 per s ... as the
-        regressors make them; see the module docstring].
-    G_L, G_M : float
-        Adaptation gains of the lift and moment estimates.
+        Adaptation gains of the thrust/drag and thrust-per-FER estimates [s^2/ft^2]
+        (estimate rate [1/s] per velocity error [ft/s] times regressor [ft/s^2]).
+    G_L : float
+        Adaptation gain of the lift estimates [1/rad] (rate [1/s] per FPA error [rad]
+        times ``bL`` [1/s]).
+    G_M : float
+        Adaptation gain of the moment estimates [s^2/rad] (rate [1/s] per pitch-rate
+        error [rad/s] times ``bM / I`` [1/s^2]).
     kappa : float
         Leakage towards the nominal model [1/s].
     box_fraction : float
