@@ -176,3 +176,22 @@ def test_bound_reached_stops_with_diagnostic_and_keeps_results():
     assert resp.time[-1] == pytest.approx(d["time"]) and resp.time[-1] > 0.0
     assert np.all(np.isfinite(resp.outputs))
     assert summarize_run(r)["all_bounds_held"] is False
+
+
+def test_loop_without_normalized_errors_runs_unmonitored():
+    # Open-loop surfaces and FER held at the trim (blocks with no *_nor outputs): no
+    # bound monitor, and the run still completes.
+    scenario = paper_scenario(nominal=True, duration=1.0, n_points=11,
+                              disturbance_amplitude=0.0)
+    trim = build_closed_loop(scenario).trim
+    hold_surfaces = ct.nlsys(None, lambda t, x, u, p: np.array([trim.delta_c, trim.delta_e]),
+                             inputs=["gamma", "gamma_ref", "alpha", "Q"],
+                             outputs=["delta_c", "delta_e"], name="altitude")
+    hold_fer = ct.nlsys(None, lambda t, x, u, p: np.array([trim.Phi, 1.0]),
+                        inputs=list(blocks.VELOCITY_INPUTS),
+                        outputs=["Phi_com", "thetaphi_psi"], name="velocity")
+    r = run_scenario(scenario, replace={"altitude": hold_surfaces, "velocity": hold_fer})
+    assert r.completed and r.diagnostic is None
+    # Without the thrust disturbance the state stays at the trim for 1 s (the unstable
+    # short period, +1.6 1/s, starts from a trim residual below 1e-8).
+    assert abs(signal(r.response, "alpha")[-1] - trim.alpha) < 1e-4

@@ -185,7 +185,8 @@ def simulate(closed_loop, *, duration=None, n_points=None):
     The run stops early, keeping what it computed, when a normalized error reaches
     ``BOUND_THRESHOLD`` (the laws are undefined at ``|e_nor| = 1``) or when the
     integration fails; :attr:`RunResult.diagnostic` then says when, in which loop and
-    with which values.
+    with which values.  Only the normalized errors the blocks output are watched: a
+    closed loop whose blocks output none (a baseline controller, say) runs unmonitored.
 
     Raises
     ------
@@ -228,7 +229,8 @@ def simulate(closed_loop, *, duration=None, n_points=None):
     try:
         resp = ct.input_output_response(
             system, timepts, 0.0, cl.x0, solve_ivp_method=s.method,
-            solve_ivp_kwargs={"rtol": s.rtol, "atol": s.atol, "events": [bound_event]})
+            solve_ivp_kwargs={"rtol": s.rtol, "atol": s.atol,
+                              "events": [bound_event] if watched else []})
     except (ValueError, RuntimeError, ArithmeticError) as exc:
         resp = None
         diagnostic = {"time": cl.counter.last_t, "loop": None, "signal": None,
@@ -239,6 +241,11 @@ def simulate(closed_loop, *, duration=None, n_points=None):
     if resp is None:
         resp = _partial_response(cl, diagnostic["time"], n_points, duration)
     completed = diagnostic is None and resp.time[-1] >= duration - 1e-9
+    if diagnostic is None and not completed and not watched:
+        diagnostic = {"time": float(resp.time[-1]), "loop": None, "signal": None,
+                      "value": None, "bound": None,
+                      "message": f"integration ended at t = {resp.time[-1]:.4f} s before "
+                                 f"the duration {duration} s"}
     if diagnostic is None and not completed:
         if crossing and crossing["t"] > resp.time[-1]:
             resp = _append_sample(resp, crossing["t"], crossing["x"], crossing["y"])
