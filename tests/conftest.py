@@ -1,5 +1,45 @@
-"""Shared test set-up: figures render headless."""
+"""Shared test set-up: figures render headless; notebooks run through one helper."""
 
 import os
+from pathlib import Path
+from types import SimpleNamespace
+
+import pytest
 
 os.environ.setdefault("MPLBACKEND", "Agg")
+
+NOTEBOOKS = Path(__file__).resolve().parents[1] / "notebooks"
+
+
+@pytest.fixture
+def run_notebook(monkeypatch, tmp_path):
+    """Execute ``notebooks/<name>`` with nbclient and return what it printed and drew.
+
+    The notebook must be committed without outputs and must run without an error
+    cell.  ``env`` sets environment variables the notebook reads (short horizons).
+    Returns a namespace with ``outputs``, ``text`` (stream output), ``data`` (all
+    rich-output text joined), ``images`` (PNG outputs) and ``notebook``.
+    """
+    import nbformat
+    from nbclient import NotebookClient
+
+    def run(name, *, env=None, timeout=600):
+        for key, value in (env or {}).items():
+            monkeypatch.setenv(key, value)
+        monkeypatch.setenv("MPLBACKEND", "Agg")
+        nb = nbformat.read(NOTEBOOKS / name, as_version=4)
+        assert all(not cell.get("outputs") for cell in nb.cells
+                   if cell.cell_type == "code"), f"{name} is committed with outputs"
+        NotebookClient(nb, timeout=timeout, kernel_name="python3",
+                       resources={"metadata": {"path": str(tmp_path)}}).execute()
+        outputs = [o for cell in nb.cells if cell.cell_type == "code" for o in cell.outputs]
+        errors = [o for o in outputs if o.output_type == "error"]
+        assert not errors, errors
+        return SimpleNamespace(
+            notebook=nb, outputs=outputs,
+            text="".join(o.get("text", "") for o in outputs if o.output_type == "stream"),
+            data="".join(v for o in outputs for k, v in o.get("data", {}).items()
+                         if k.startswith("text/")),
+            images=[o for o in outputs if "image/png" in o.get("data", {})])
+
+    return run
