@@ -7,9 +7,9 @@ of two integrations:
 * ``monitored`` (prescribed-performance laws): the toolkit's
   :func:`~ahv_analysis.controllers.closedloop.simulate`, whose bound monitor stops a
   run when a normalized error reaches 0.999, where the laws stop being defined;
-* not monitored (laws defined everywhere, e.g. LQR): :func:`simulate_unmonitored`,
-  the same ``control.input_output_response`` call without the terminal event, so a
-  breach of a prescribed bound is measured over the whole run instead of ending it.
+* not monitored (laws defined everywhere, e.g. LQR): the same ``simulate`` with
+  ``monitor=False``, without the terminal event, so a breach of a prescribed bound is
+  measured over the whole run instead of ending it.
 
 The perturbed cases are the scenario with ``nominal=False`` and one seed per run
 (``perturb_parameters``: every aerodynamic coefficient drawn within ±``uncertainty``),
@@ -19,14 +19,10 @@ can replace the serial loop.
 """
 
 import dataclasses
-import time
 
-import control as ct
-import numpy as np
+from ahv_analysis.controllers.closedloop import build_closed_loop, simulate
 
-from ahv_analysis.controllers.closedloop import RunResult, build_closed_loop, simulate
-
-__all__ = ["Case", "case_list", "run_case", "run_cases", "simulate_unmonitored"]
+__all__ = ["Case", "case_list", "run_case", "run_cases"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -69,47 +65,6 @@ def case_list(scenario, *, runs=0, seed=None):
     return cases
 
 
-def simulate_unmonitored(closed_loop, *, duration=None, n_points=None):
-    """Integrate a closed loop without the bound monitor.
-
-    Same solver call as :func:`~ahv_analysis.controllers.closedloop.simulate` (method,
-    tolerances and output grid of the scenario); a failed integration returns the
-    partial-run convention of ``simulate`` (a response holding the initial point and a
-    ``diagnostic`` with the message).
-
-    Returns
-    -------
-    RunResult
-    """
-    cl = closed_loop
-    s = cl.scenario
-    duration = s.duration if duration is None else float(duration)
-    n_points = s.n_points if n_points is None else int(n_points)
-    timepts = np.linspace(0.0, duration, n_points)
-    cl.counter.reset(duration)
-    start = time.perf_counter()
-    diagnostic = None
-    try:
-        resp = ct.input_output_response(
-            cl.system, timepts, 0.0, cl.x0, solve_ivp_method=s.method,
-            solve_ivp_kwargs={"rtol": s.rtol, "atol": s.atol})
-    except (ValueError, RuntimeError, ArithmeticError) as exc:
-        resp = None
-        diagnostic = {"time": cl.counter.last_t, "loop": None, "signal": None,
-                      "value": None, "bound": None,
-                      "message": f"integration failed at t = {cl.counter.last_t:.4f} s: {exc}"}
-    wall = time.perf_counter() - start
-    cl.counter.close()
-    if resp is None:
-        y0 = cl.system.output(0.0, cl.x0, np.zeros(0))
-        resp = ct.TimeResponseData(
-            np.array([0.0]), y0[:, None], cl.x0[:, None], np.zeros((0, 1)),
-            output_labels=cl.system.output_labels, state_labels=cl.system.state_labels,
-            input_labels=[], sysname=cl.system.name)
-    completed = diagnostic is None and resp.time[-1] >= duration - 1e-9
-    return RunResult(resp, completed, diagnostic, wall, cl.counter.nfev, cl)
-
-
 def run_case(case, blocks_factory, *, monitored=True):
     """One run of one controller.
 
@@ -126,7 +81,7 @@ def run_case(case, blocks_factory, *, monitored=True):
     RunResult
     """
     cl = build_closed_loop(case.scenario, replace=blocks_factory(case.scenario))
-    return simulate(cl) if monitored else simulate_unmonitored(cl)
+    return simulate(cl, monitor=monitored)
 
 
 def run_cases(cases, blocks_factory, *, monitored=True, runner=None):

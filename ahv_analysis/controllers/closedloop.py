@@ -179,14 +179,16 @@ def build_closed_loop(scenario, *, replace=None, progress=False):
     return ClosedLoop(system, default, x0, s, trim, nominal, plant_set, counter)
 
 
-def simulate(closed_loop, *, duration=None, n_points=None):
+def simulate(closed_loop, *, duration=None, n_points=None, monitor=True):
     """Integrate a closed loop with ``control.input_output_response``.
 
     The run stops early, keeping what it computed, when a normalized error reaches
     ``BOUND_THRESHOLD`` (the laws are undefined at ``|e_nor| = 1``) or when the
     integration fails; :attr:`RunResult.diagnostic` then says when, in which loop and
     with which values.  Only the normalized errors the blocks output are watched: a
-    closed loop whose blocks output none (a baseline controller, say) runs unmonitored.
+    closed loop whose blocks output none, or ``monitor=False`` (for laws defined
+    everywhere, such as a linear baseline), runs unmonitored: no initial-error refusal
+    and no stop at a bound.
 
     Raises
     ------
@@ -201,7 +203,8 @@ def simulate(closed_loop, *, duration=None, n_points=None):
     system = cl.system
     labels = list(system.output_labels)
     watched = [(loop, labels.index(nor), err, bnd, unit)
-               for loop, nor, err, bnd, unit in NORMALIZED_ERRORS if nor in labels]
+               for loop, nor, err, bnd, unit in NORMALIZED_ERRORS
+               if monitor and nor in labels]
     y0 = system.output(0.0, cl.x0, np.zeros(0))
     for loop, idx, err, bnd, unit in watched:
         if not abs(y0[idx]) < 1.0:
