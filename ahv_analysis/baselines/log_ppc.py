@@ -33,12 +33,12 @@ from ahv_analysis.comparison.complexity import ControllerForm, block_from_form
 from ahv_analysis.controllers import laws
 from ahv_analysis.controllers.blocks import ALTITUDE_OUTPUTS, VELOCITY_INPUTS, \
     VELOCITY_OUTPUTS, VELOCITY_STATES
-from ahv_analysis.controllers.performance import bound, bound_rate
+from ahv_analysis.controllers.performance import ErrorTransform
 from ahv_analysis.model.parameters import load_parameters
 from ahv_analysis.ops import NUMERIC
 from ahv_analysis.simulation.scenario import controller_params
 
-__all__ = ["log_error", "log_error_gain", "log_velocity_law", "log_altitude_law",
+__all__ = ["LOG", "log_error", "log_error_gain", "log_velocity_law", "log_altitude_law",
            "log_ppc_params", "log_ppc_forms", "log_ppc_blocks", "sample_point"]
 
 _ALTITUDE_INPUTS = ("gamma", "gamma_ref", "alpha", "Q")
@@ -61,91 +61,34 @@ def log_error_gain(e_nor, beta, ops=NUMERIC):
     return 1.0 / (beta * (1.0 - e_nor * e_nor))
 
 
+LOG = ErrorTransform("log", log_error, log_error_gain)
+
+
 def log_velocity_law(t, V, V_ref, V_des_dot, V_adj, gamma, alpha, delta_c, delta_e, qbar,
                      Phi, theta_hat, theta_phi_hat, p, ops=NUMERIC):
     """FER law (29) and update laws (30), (31) with the logarithmic transform.
 
-    Arguments as :func:`ahv_analysis.controllers.laws.velocity_law`, with ``lvel_*``
-    parameters.  Returns ``Phi_com``, ``theta_hat_dot``, ``theta_phi_hat_dot``
-    (4-tuple), ``e_V``, ``beta_V``, ``e_V_nor``, ``e_V_log``, ``Upsilon_V``,
-    ``thetaphi_psi``, ``norm_psi_V``.
+    The paper's law (:func:`ahv_analysis.controllers.laws.velocity_law`) with
+    :data:`LOG` in place of the tangent and ``lvel_*`` parameters.  Returns
+    ``Phi_com``, ``theta_hat_dot``, ``theta_phi_hat_dot`` (4-tuple), ``e_V``,
+    ``beta_V``, ``e_V_nor``, ``e_V_log``, ``Upsilon_V``, ``thetaphi_psi``,
+    ``norm_psi_V``.
     """
-    beta = bound(t, p["lvel_w0"], p["lvel_winf"], p["lvel_tau"], ops)
-    beta_dot = bound_rate(t, p["lvel_w0"], p["lvel_winf"], p["lvel_tau"], ops)
-    e_V = V - V_ref
-    e_nor = e_V / beta
-    e_log = log_error(e_nor, ops)
-    upsilon = log_error_gain(e_nor, beta, ops)
-    psi_v, psi_phi = laws.velocity_regressors(alpha, delta_c, delta_e, qbar,
-                                              p["lvel_mass"], p["lvel_S"], ops)
-    norm_psi_v = ops.sqrt(sum(v * v for v in psi_v))
-    thetaphi_psi = sum(a * b for a, b in zip(theta_phi_hat, psi_phi))
-    robust = norm_psi_v * theta_hat * ops.tanh(
-        p["lvel_c"] * upsilon * e_log * norm_psi_v * theta_hat / p["lvel_eps"])
-    k_V = p["lvel_k_V"]
-    Phi_com = (-k_V * e_log / upsilon + beta_dot * e_V / beta
-               + p["lvel_g"] * ops.sin(gamma) + V_des_dot - k_V * V_adj
-               - robust) / thetaphi_psi
-    theta_hat_dot = (upsilon * ops.abs(e_log) * norm_psi_v
-                     - p["lvel_kappa1"] * theta_hat) / p["lvel_rho1"]
-    rates = []
-    for i, (est, reg) in enumerate(zip(theta_phi_hat, psi_phi)):
-        raw = (upsilon * e_log * reg * Phi - p["lvel_kappa2"] * est) / p["lvel_rho2"]
-        lo, hi = p[f"lvel_box_lo_{i}"], p[f"lvel_box_hi_{i}"]
-        outward = ops.or_(ops.and_(ops.le(est, lo), ops.lt(raw, 0.0)),
-                          ops.and_(ops.ge(est, hi), ops.gt(raw, 0.0)))
-        rates.append(ops.where(outward, 0.0, raw))
-    return {
-        "Phi_com": Phi_com, "theta_hat_dot": theta_hat_dot,
-        "theta_phi_hat_dot": tuple(rates), "e_V": e_V, "beta_V": beta,
-        "e_V_nor": e_nor, "e_V_log": e_log, "Upsilon_V": upsilon,
-        "thetaphi_psi": thetaphi_psi, "norm_psi_V": norm_psi_v,
-    }
+    return laws.velocity_law(t, V, V_ref, V_des_dot, V_adj, gamma, alpha, delta_c,
+                             delta_e, qbar, Phi, theta_hat, theta_phi_hat, p, ops,
+                             transform=LOG, prefix="lvel_")
 
 
 def log_altitude_law(t, gamma, gamma_ref, alpha, Q, p, ops=NUMERIC):
     """CDA law (41), virtual controls (35), (48) and EDA law (56), logarithmic transform.
 
-    Arguments as :func:`ahv_analysis.controllers.laws.altitude_law`, with ``lalt_*``
-    parameters.  Returns the keys of :data:`~ahv_analysis.controllers.blocks.ALTITUDE_OUTPUTS`
-    and ``e_gamma_log``, ``e_alpha_log``, ``e_Q_log``.
+    The paper's law (:func:`ahv_analysis.controllers.laws.altitude_law`) with
+    :data:`LOG` in place of the tangent and ``lalt_*`` parameters.  Returns the keys
+    of :data:`~ahv_analysis.controllers.blocks.ALTITUDE_OUTPUTS` and ``e_gamma_log``,
+    ``e_alpha_log``, ``e_Q_log``.
     """
-    b_g = bound(t, p["lalt_bg_w0"], p["lalt_bg_winf"], p["lalt_bg_tau"], ops)
-    b_a = bound(t, p["lalt_ba_w0"], p["lalt_ba_winf"], p["lalt_ba_tau"], ops)
-    b_q = bound(t, p["lalt_bq_w0"], p["lalt_bq_winf"], p["lalt_bq_tau"], ops)
-    a_nom = p["lalt_anom_a"] * ops.exp(-p["lalt_anom_rate"] * t) + p["lalt_anom_b"]
-
-    e_g = gamma - gamma_ref
-    eg_nor = e_g / b_g
-    eg_log = log_error(eg_nor, ops)
-    delta_c = -p["lalt_sign_g_gamma"] * p["lalt_k_gamma"] * eg_log
-
-    v_alpha = a_nom - e_g
-    e_a = alpha - v_alpha
-    ea_nor = e_a / b_a
-    ea_log = log_error(ea_nor, ops)
-    v_Q = -p["lalt_k_alpha"] * ea_log
-
-    e_q = Q - v_Q
-    eq_nor = e_q / b_q
-    eq_log = log_error(eq_nor, ops)
-    delta_e = -p["lalt_sign_g_Q"] * p["lalt_k_Q"] * eq_log
-
-    limit_c, limit_e = p["lalt_limit_dc"], p["lalt_limit_de"]
-    if limit_c is not None:
-        delta_c = ops.clip(delta_c, -limit_c, limit_c)
-    if limit_e is not None:
-        delta_e = ops.clip(delta_e, -limit_e, limit_e)
-    band = b_g + b_a
-    return {
-        "delta_c": delta_c, "delta_e": delta_e,
-        "e_gamma": e_g, "e_gamma_nor": eg_nor, "e_gamma_log": eg_log,
-        "e_alpha": e_a, "e_alpha_nor": ea_nor, "e_alpha_log": ea_log,
-        "e_Q": e_q, "e_Q_nor": eq_nor, "e_Q_log": eq_log,
-        "beta_gamma": b_g, "beta_alpha": b_a, "beta_Q": b_q,
-        "v_alpha": v_alpha, "v_Q": v_Q, "alpha_nom": a_nom,
-        "alpha_lo": a_nom - band, "alpha_hi": a_nom + band,
-    }
+    return laws.altitude_law(t, gamma, gamma_ref, alpha, Q, p, ops, transform=LOG,
+                             prefix="lalt_")
 
 
 def log_ppc_params(scenario, *, match_small_signal=True):

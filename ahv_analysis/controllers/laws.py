@@ -13,7 +13,7 @@ Angles are in rad and rates in rad/s throughout; the gains act on radians
 (``delta_c = -k_gamma e_gamma_tan`` gives rad), as the paper's laws are written.
 """
 
-from ahv_analysis.controllers.performance import bound, bound_rate
+from ahv_analysis.controllers.performance import TANGENT, bound, bound_rate
 from ahv_analysis.ops import NUMERIC
 
 __all__ = [
@@ -88,8 +88,13 @@ def velocity_regressors(alpha, delta_c, delta_e, qbar, mass, S, ops=NUMERIC):
 
 
 def velocity_law(t, V, V_ref, V_des_dot, V_adj, gamma, alpha, delta_c, delta_e, qbar,
-                 Phi, theta_hat, theta_phi_hat, p, ops=NUMERIC):
+                 Phi, theta_hat, theta_phi_hat, p, ops=NUMERIC, *, transform=TANGENT,
+                 prefix="vel_"):
     """Adaptive FER law (29) with the update laws (30), (31) and its projection.
+
+    With ``transform`` another error transformation (for instance the logarithm of
+    Bechlioulis and Rovithakis) takes the place of ``e_tan`` and its gain
+    ``Upsilon_V = d e_tan / d e_V`` (26); the rest of the design is unchanged.
 
     Parameters
     ----------
@@ -113,56 +118,67 @@ def velocity_law(t, V, V_ref, V_des_dot, V_adj, gamma, alpha, delta_c, delta_e, 
         Estimate of ``Theta_Phi = (C_T,Phi^3, ^2, ^1, ^0)`` [-].
     p : mapping
         ``vel_*`` parameters (see :func:`ahv_analysis.controllers.blocks.velocity_controller`).
+    transform : ErrorTransform, optional
+        The error transformation (default: the tangent of eq. (18)).
+    prefix : str, optional
+        Prefix of the parameter names (default ``"vel_"``).
 
     Returns
     -------
     dict
         ``Phi_com``, ``theta_hat_dot``, ``theta_phi_hat_dot`` (4-tuple), ``e_V``,
-        ``beta_V``, ``e_V_nor``, ``e_V_tan``, ``Upsilon_V``, ``thetaphi_psi``,
-        ``norm_psi_V``.
+        ``beta_V``, ``e_V_nor``, ``e_V_<transform.name>`` (``e_V_tan``),
+        ``Upsilon_V``, ``thetaphi_psi``, ``norm_psi_V``.
     """
-    beta = bound(t, p["vel_w0"], p["vel_winf"], p["vel_tau"], ops)
-    beta_dot = bound_rate(t, p["vel_w0"], p["vel_winf"], p["vel_tau"], ops)
+    def q(key):
+        return p[prefix + key]
+
+    beta = bound(t, q("w0"), q("winf"), q("tau"), ops)
+    beta_dot = bound_rate(t, q("w0"), q("winf"), q("tau"), ops)
     e_V = V - V_ref
     e_nor = e_V / beta
-    e_tan = ops.tan(0.5 * ops.pi * e_nor)                                   # (18)
-    upsilon = ops.pi * (1.0 + e_tan * e_tan) / (2.0 * beta)                  # (26)
-    psi_v, psi_phi = velocity_regressors(alpha, delta_c, delta_e, qbar, p["vel_mass"],
-                                         p["vel_S"], ops)
+    e_tan = transform.value(e_nor, ops)                                     # (18)
+    upsilon = transform.gain(e_nor, beta, ops)                               # (26)
+    psi_v, psi_phi = velocity_regressors(alpha, delta_c, delta_e, qbar, q("mass"),
+                                         q("S"), ops)
     norm_psi_v = ops.sqrt(sum(v * v for v in psi_v))
     thetaphi_psi = sum(a * b for a, b in zip(theta_phi_hat, psi_phi))
     robust = norm_psi_v * theta_hat * ops.tanh(
-        p["vel_c"] * upsilon * e_tan * norm_psi_v * theta_hat / p["vel_eps"])
-    k_V = p["vel_k_V"]
+        q("c") * upsilon * e_tan * norm_psi_v * theta_hat / q("eps"))
+    k_V = q("k_V")
     Phi_com = (-k_V * e_tan / upsilon + beta_dot * e_V / beta
-               + p["vel_g"] * ops.sin(gamma) + V_des_dot - k_V * V_adj
+               + q("g") * ops.sin(gamma) + V_des_dot - k_V * V_adj
                - robust) / thetaphi_psi                                       # (29)
     theta_hat_dot = (upsilon * ops.abs(e_tan) * norm_psi_v
-                     - p["vel_kappa1"] * theta_hat) / p["vel_rho1"]           # (30)
+                     - q("kappa1") * theta_hat) / q("rho1")           # (30)
     rates = []
     for i, (est, reg) in enumerate(zip(theta_phi_hat, psi_phi)):
-        raw = (upsilon * e_tan * reg * Phi - p["vel_kappa2"] * est) / p["vel_rho2"]  # (31)
-        lo, hi = p[f"vel_box_lo_{i}"], p[f"vel_box_hi_{i}"]
+        raw = (upsilon * e_tan * reg * Phi - q("kappa2") * est) / q("rho2")  # (31)
+        lo, hi = q(f"box_lo_{i}"), q(f"box_hi_{i}")
         outward = ops.or_(ops.and_(ops.le(est, lo), ops.lt(raw, 0.0)),
                           ops.and_(ops.ge(est, hi), ops.gt(raw, 0.0)))
         rates.append(ops.where(outward, 0.0, raw))                            # Proj
     return {
         "Phi_com": Phi_com, "theta_hat_dot": theta_hat_dot,
         "theta_phi_hat_dot": tuple(rates), "e_V": e_V, "beta_V": beta,
-        "e_V_nor": e_nor, "e_V_tan": e_tan, "Upsilon_V": upsilon,
+        "e_V_nor": e_nor, f"e_V_{transform.name}": e_tan, "Upsilon_V": upsilon,
         "thetaphi_psi": thetaphi_psi, "norm_psi_V": norm_psi_v,
     }
 
 
-def alpha_nominal(t, p, ops=NUMERIC):
+def alpha_nominal(t, p, ops=NUMERIC, *, prefix="alt_"):
     """Nominal AoA ``alpha_nom(t) = a exp(-r t) + b`` [rad] and its rate (Sect. 4)."""
-    a, b, r = p["alt_anom_a"], p["alt_anom_b"], p["alt_anom_rate"]
+    a, b, r = p[prefix + "anom_a"], p[prefix + "anom_b"], p[prefix + "anom_rate"]
     e = ops.exp(-r * t)
     return a * e + b, -r * a * e
 
 
-def altitude_law(t, gamma, gamma_ref, alpha, Q, p, ops=NUMERIC):
+def altitude_law(t, gamma, gamma_ref, alpha, Q, p, ops=NUMERIC, *, transform=TANGENT,
+                 prefix="alt_"):
     """CDA law (41), virtual controls (35), (48) and the EDA law (56).
+
+    With ``transform`` another error transformation takes the place of the tangent
+    errors (39); the loop structure is unchanged.
 
     Parameters
     ----------
@@ -176,38 +192,45 @@ def altitude_law(t, gamma, gamma_ref, alpha, Q, p, ops=NUMERIC):
         Pitch rate [rad/s].
     p : mapping
         ``alt_*`` parameters (see :func:`ahv_analysis.controllers.blocks.altitude_controller`).
+    transform : ErrorTransform, optional
+        The error transformation (default: the tangent of eq. (39)).
+    prefix : str, optional
+        Prefix of the parameter names (default ``"alt_"``).
 
     Returns
     -------
     dict
         ``delta_c``, ``delta_e`` [rad] and every intermediate: errors ``e_gamma``,
-        ``e_alpha``, ``e_Q``, their normalized and tangent forms, the bounds
+        ``e_alpha``, ``e_Q``, their normalized and transformed forms
+        (``e_gamma_tan`` ...; the suffix is ``transform.name``), the bounds
         ``beta_gamma``, ``beta_alpha``, ``beta_Q``, the virtual controls ``v_alpha``,
         ``v_Q``, ``alpha_nom`` and the AoA band ``alpha_lo``, ``alpha_hi``.
     """
-    b_g = bound(t, p["alt_bg_w0"], p["alt_bg_winf"], p["alt_bg_tau"], ops)
-    b_a = bound(t, p["alt_ba_w0"], p["alt_ba_winf"], p["alt_ba_tau"], ops)
-    b_q = bound(t, p["alt_bq_w0"], p["alt_bq_winf"], p["alt_bq_tau"], ops)
-    a_nom, _ = alpha_nominal(t, p, ops)
-    half_pi = 0.5 * ops.pi
+    def q(key):
+        return p[prefix + key]
+
+    b_g = bound(t, q("bg_w0"), q("bg_winf"), q("bg_tau"), ops)
+    b_a = bound(t, q("ba_w0"), q("ba_winf"), q("ba_tau"), ops)
+    b_q = bound(t, q("bq_w0"), q("bq_winf"), q("bq_tau"), ops)
+    a_nom, _ = alpha_nominal(t, p, ops, prefix=prefix)
 
     e_g = gamma - gamma_ref                                                  # (34)
     eg_nor = e_g / b_g                                                       # (38)
-    eg_tan = ops.tan(half_pi * eg_nor)                                       # (39)
-    delta_c = -p["alt_sign_g_gamma"] * p["alt_k_gamma"] * eg_tan             # (41)
+    eg_tan = transform.value(eg_nor, ops)                                    # (39)
+    delta_c = -q("sign_g_gamma") * q("k_gamma") * eg_tan                     # (41)
 
     v_alpha = a_nom - e_g                                                    # (35)
     e_a = alpha - v_alpha
     ea_nor = e_a / b_a
-    ea_tan = ops.tan(half_pi * ea_nor)
-    v_Q = -p["alt_k_alpha"] * ea_tan                                         # (48)
+    ea_tan = transform.value(ea_nor, ops)
+    v_Q = -q("k_alpha") * ea_tan                                             # (48)
 
     e_q = Q - v_Q
     eq_nor = e_q / b_q
-    eq_tan = ops.tan(half_pi * eq_nor)
-    delta_e = -p["alt_sign_g_Q"] * p["alt_k_Q"] * eq_tan                     # (56)
+    eq_tan = transform.value(eq_nor, ops)
+    delta_e = -q("sign_g_Q") * q("k_Q") * eq_tan                             # (56)
 
-    limit_c, limit_e = p["alt_limit_dc"], p["alt_limit_de"]
+    limit_c, limit_e = q("limit_dc"), q("limit_de")
     if limit_c is not None:
         delta_c = ops.clip(delta_c, -limit_c, limit_c)
     if limit_e is not None:
@@ -215,9 +238,9 @@ def altitude_law(t, gamma, gamma_ref, alpha, Q, p, ops=NUMERIC):
     band = b_g + b_a
     return {
         "delta_c": delta_c, "delta_e": delta_e,
-        "e_gamma": e_g, "e_gamma_nor": eg_nor, "e_gamma_tan": eg_tan,
-        "e_alpha": e_a, "e_alpha_nor": ea_nor, "e_alpha_tan": ea_tan,
-        "e_Q": e_q, "e_Q_nor": eq_nor, "e_Q_tan": eq_tan,
+        "e_gamma": e_g, "e_gamma_nor": eg_nor, f"e_gamma_{transform.name}": eg_tan,
+        "e_alpha": e_a, "e_alpha_nor": ea_nor, f"e_alpha_{transform.name}": ea_tan,
+        "e_Q": e_q, "e_Q_nor": eq_nor, f"e_Q_{transform.name}": eq_tan,
         "beta_gamma": b_g, "beta_alpha": b_a, "beta_Q": b_q,
         "v_alpha": v_alpha, "v_Q": v_Q, "alpha_nom": a_nom,
         "alpha_lo": a_nom - band, "alpha_hi": a_nom + band,

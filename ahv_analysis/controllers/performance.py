@@ -24,6 +24,9 @@ __all__ = [
     "tangent_error",
     "tangent_error_rate",
     "inverse_tangent_error",
+    "tangent_error_gain",
+    "ErrorTransform",
+    "TANGENT",
 ]
 
 
@@ -153,3 +156,32 @@ def tangent_error_rate(e_nor, e_nor_dot, ops=NUMERIC):
 def inverse_tangent_error(e_tan, ops=NUMERIC):
     """``e_nor = 2 arctan(e_tan) / pi``, the inverse of :func:`tangent_error`."""
     return 2.0 * ops.atan(e_tan) / ops.pi
+
+
+def tangent_error_gain(e_nor, beta, ops=NUMERIC):
+    """``d e_tan / d e = pi (1 + e_tan^2) / (2 beta)`` (``Upsilon_V`` of eq. (26))."""
+    e_tan = tangent_error(e_nor, ops)
+    return ops.pi * (1.0 + e_tan * e_tan) / (2.0 * beta)
+
+
+@dataclasses.dataclass(frozen=True)
+class ErrorTransform:
+    """An error transformation of prescribed-performance control.
+
+    Attributes
+    ----------
+    name : str
+        Suffix of the transformed-error signals (``"tan"`` gives ``e_V_tan``).
+    value : callable
+        ``value(e_nor, ops)``: odd, increasing, unbounded as ``|e_nor| -> 1``.
+    gain : callable
+        ``gain(e_nor, beta, ops)``: derivative of the transformed error with respect
+        to the error ``e = beta e_nor``.
+    """
+
+    name: str
+    value: object
+    gain: object
+
+
+TANGENT = ErrorTransform("tan", tangent_error, tangent_error_gain)
