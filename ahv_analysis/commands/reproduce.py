@@ -57,6 +57,9 @@ def add_arguments(parser):
     parser.add_argument("--parquet", action="store_true",
                         help="also write the time series as Parquet")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    parser.add_argument("--fast", action="store_true",
+                        help="simulate on the compiled fast path (generated right-hand "
+                             "side, Rodas5P) instead of the python-control reference")
     parser.add_argument("--json", action="store_true", help="print summary.json")
 
 
@@ -65,8 +68,12 @@ def run(args):
     from ahv_analysis.reporting.report import write_run
 
     scenario = scenario_from_args(args)
-    closed_loop = build_closed_loop(scenario, progress=not args.no_progress)
-    result = simulate(closed_loop)
+    if args.fast:
+        from ahv_analysis.simulation.fast import simulate_fast
+
+        result = simulate_fast(scenario)
+    else:
+        result = simulate(build_closed_loop(scenario, progress=not args.no_progress))
     summary = write_run(result, args.out,
                         formats=("csv", "parquet") if args.parquet else ("csv",))
     if args.json:
