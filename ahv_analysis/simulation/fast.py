@@ -54,7 +54,9 @@ Solver
     (eigenvalues near ``-300 +- 1270j`` and down to ``-2.3e4`` as the bounds tighten),
     which rules out explicit methods.  The run stops as the reference path does
     (:data:`~ahv_analysis.controllers.closedloop.BOUND_THRESHOLD`): the crossing is
-    located on the dense output, the samples up to it are kept.
+    located on the dense output by bisection, the samples up to it are kept and the
+    crossing is the response's last point, as ``solve_ivp`` does with a terminal
+    event.
 
 Public interface: :func:`simulate_fast` (a scenario in, a
 :class:`~ahv_analysis.controllers.closedloop.RunResult` out, as
@@ -178,6 +180,8 @@ class FastSolution:
     t_stop : float
         Where the integration ended [s]: the last requested time, the located
         threshold crossing, or the last accepted step of a failed run.
+    state_stop : ndarray, shape (n_states,)
+        The state at ``t_stop``.
     message : str
         Empty, or why the run failed.
     nfev, njev, nsteps, nrejected : int
@@ -189,6 +193,7 @@ class FastSolution:
     states: np.ndarray
     status: str
     t_stop: float
+    state_stop: np.ndarray
     message: str
     nfev: int
     njev: int
@@ -336,7 +341,7 @@ class FastSystem:
             raise ValueError(f"first_step = {first_step!r} s must be a finite number > 0")
         if not (isinstance(max_steps, int) and max_steps > 0):
             raise ValueError(f"max_steps = {max_steps!r} must be an integer > 0")
-        code, kept, t_stop, counts, xs = self.module.integrate(
+        code, kept, t_stop, x_stop, counts, xs = self.module.integrate(
             times, x0, params, float(rtol), float(atol),
             0.0 if first_step is None else float(first_step), int(max_steps),
             float(threshold), np.array(self.watched, dtype=np.int64))
@@ -349,8 +354,8 @@ class FastSystem:
             message = (f"integration failed at t = {t_stop:.4f} s: "
                        f"{_CODE_MESSAGES[code]}")
         return FastSolution(times[:kept].copy(), xs[:kept].T.copy(), status, float(t_stop),
-                            message, int(counts[0]), int(counts[1]), int(counts[2]),
-                            int(counts[3]))
+                            x_stop.copy(), message, int(counts[0]), int(counts[1]),
+                            int(counts[2]), int(counts[3]))
 
 
 def cache_dir():
@@ -483,10 +488,15 @@ def simulate_fast(scenario, *, duration=None, rtol=None, atol=None, n_points=Non
     times = np.linspace(0.0, duration, n_points)
     start = time.perf_counter()
     sol = system.integrate(params, x0, times, rtol=rtol, atol=atol)
-    outputs = system.outputs_many(sol.time, sol.states, params)
+    t_out, x_out = sol.time, sol.states
+    if sol.status == STATUS_STOPPED and sol.t_stop > t_out[-1]:
+        # as solve_ivp does with a terminal event: the crossing is the last point
+        t_out = np.append(t_out, sol.t_stop)
+        x_out = np.column_stack([x_out, sol.state_stop])
+    outputs = system.outputs_many(t_out, x_out, params)
     wall = time.perf_counter() - start
     resp = ct.TimeResponseData(
-        sol.time, outputs, sol.states, np.zeros((0, sol.time.size)),
+        t_out, outputs, x_out, np.zeros((0, t_out.size)),
         issiso=cl.system.issiso(), output_labels=list(system.output_labels),
         state_labels=list(system.state_labels), input_labels=[], sysname=cl.system.name,
         title=f"Input/output response for {cl.system.name} (fast path)",
@@ -496,7 +506,7 @@ def simulate_fast(scenario, *, duration=None, rtol=None, atol=None, n_points=Non
         diagnostic = {"time": sol.t_stop, "loop": None, "signal": None, "value": None,
                       "bound": None, "message": sol.message}
     elif sol.status == STATUS_STOPPED:
-        diagnostic = _stop_diagnostic(labels, sol.time[-1], outputs[:, -1], sol.t_stop)
+        diagnostic = _stop_diagnostic(labels, t_out[-1], outputs[:, -1])
     return RunResult(resp, sol.status == STATUS_COMPLETED, diagnostic, wall, sol.nfev, cl)
 
 
@@ -986,9 +996,10 @@ def _watch_margin(t, x, p, w, threshold):
 def _integrate(times, x0, p, rtol, atol, first_step, max_steps, threshold, watched):
     """Rodas5P with step-size control, dense output at ``times`` and the stop rule.
 
-    Returns ``(code, kept, t_stop, counts, xs)``: the return code, how many samples
-    of ``times`` were reached, the end time, ``[nfev, njev, nsteps, nrejected]`` and
-    the samples ``xs[:kept]`` (one row per time).
+    Returns ``(code, kept, t_stop, x_stop, counts, xs)``: the return code, how many
+    samples of ``times`` were reached, the end time and the state there,
+    ``[nfev, njev, nsteps, nrejected]`` and the samples ``xs[:kept]`` (one row per
+    time).
     """
     n = x0.size
     m = times.size
@@ -1007,6 +1018,7 @@ def _integrate(times, x0, p, rtol, atol, first_step, max_steps, threshold, watch
     kd = np.empty((3, n))
     rhs_vec = np.empty(n)
     ys = np.empty(n)
+    x_stop = np.empty(n)
     wv = np.empty(watched.size)
     t = times[0]
     t_end = times[-1]
@@ -1128,6 +1140,10 @@ def _integrate(times, x0, p, rtol, atol, first_step, max_steps, threshold, watch
                 if (hi - lo) * h < 1e-12:
                     break
             t_stop = t + hi * h
+            _dense(hi, y, y1, kd, x_stop)
+        elif event:
+            for i in range(n):
+                x_stop[i] = y1[i]
         while kept < m and times[kept] <= t_stop + 1e-12 * max(1.0, abs(t_stop)):
             s = (times[kept] - t) / h
             if s >= 1.0:
@@ -1139,7 +1155,7 @@ def _integrate(times, x0, p, rtol, atol, first_step, max_steps, threshold, watch
                     xs[kept, i] = ys[i]
             kept += 1
         if event:
-            return _CODE_EVENT, kept, t_stop, counts, xs
+            return _CODE_EVENT, kept, t_stop, x_stop, counts, xs
         for i in range(n):
             y[i] = y1[i]
         t = t_new
@@ -1149,8 +1165,8 @@ def _integrate(times, x0, p, rtol, atol, first_step, max_steps, threshold, watch
             fac = min(fac, 1.0)
         h *= fac
     if code == 0:
-        return 0, kept, t_end, counts, xs
-    return code, kept, t, counts, xs
+        return 0, kept, t_end, y, counts, xs
+    return code, kept, t, y, counts, xs
 
 
 def _template_scenario(choking):
@@ -1158,14 +1174,19 @@ def _template_scenario(choking):
     return paper_scenario() if choking == "rayleigh" else paper_scenario(choking="2.0")
 
 
-def _stop_diagnostic(labels, t_last, y, t_event):
-    """Diagnostic of a run stopped by the threshold, as the reference path words it."""
-    loop, nor, err, bnd, unit = max(NORMALIZED_ERRORS, key=lambda w: abs(y[labels.index(w[1])]))
+def _stop_diagnostic(labels, t_stop, y):
+    """Diagnostic of a run stopped by the threshold, worded as the reference path's.
+
+    ``t_stop`` and ``y`` are the located crossing and the outputs there (the last
+    point of the response, as with the reference path's terminal event).
+    """
+    loop, nor, err, bnd, unit = max(NORMALIZED_ERRORS,
+                                    key=lambda w: abs(y[labels.index(w[1])]))
     value, bound = y[labels.index(err)], y[labels.index(bnd)]
     return {
-        "time": float(t_last), "loop": loop, "signal": nor, "value": float(value),
-        "bound": float(bound), "event_time": float(t_event),
+        "time": float(t_stop), "loop": loop, "signal": nor, "value": float(value),
+        "bound": float(bound),
         "message": (f"{loop} loop: |{nor}| reached {abs(y[labels.index(nor)]):.4f} at "
-                    f"t = {t_last:.4f} s ({err} = {value:.6g} {unit}, {bnd} = "
+                    f"t = {t_stop:.4f} s ({err} = {value:.6g} {unit}, {bnd} = "
                     f"{bound:.6g} {unit}); run stopped, results kept up to this time"),
     }
