@@ -1,0 +1,140 @@
+"""The paper's 250-s scenario on both simulation paths, side by side (issue 5, item 3).
+
+Usage::
+
+    python benchmarks/bench_simulation.py [--json] [--duration S] [--cold] [--repeat N]
+
+Keys of the JSON output (stable):
+
+=========================  ==================================================================
+key                        meaning
+=========================  ==================================================================
+``scenario``               ``"paper"`` (Sect. 4, perturbed, seed 2020) and its ``duration_s``
+``rtol``, ``atol``         tolerances of both paths (the scenario's)
+``reference_path_s``       wall time of the python-control path (Radau), one run [s]
+``reference_nfev``         its right-hand-side evaluations
+``fast_path_s``            wall time of the fast path, best of ``--repeat`` runs, integration
+                           and outputs, compile excluded [s]
+``fast_nfev``              its right-hand-side evaluations (Jacobian evaluations included)
+``fast_setup_s``           first call in this process: code generation and compilation when
+                           the cache is cold, loading the cached machine code when warm [s]
+``cache``                  ``"cold"`` (``--cold``: an empty cache folder) or ``"warm"``
+``speedup``                ``reference_path_s / fast_path_s``
+``realtime_factor``        simulated seconds per wall second of the fast path
+``max_rel_diff``           largest ``|fast - reference|`` over every state and output at the
+                           sample times, relative to that signal's largest ``|reference|``
+``max_rel_diff_signal``    the signal where it occurs
+``rel_diff_by_signal``     the same measure for every signal
+``targets``                ``speedup >= 100``, ``realtime_factor >= 1000``, reference < 20 s
+``targets_met``            each target's outcome
+``machine``                platform, processor, CPU count, Python, numba
+=========================  ==================================================================
+
+At the scenario's tolerances (1e-6) both integrators carry global errors of ~1e-4 of
+the smallest signals' scales (the adaptive estimate ``theta_hat``, whose scale is 0.03
+with ``atol = 1e-6``); ``tests/test_fast_path.py`` checks 2e-6 agreement at tight
+tolerances on a 2-s horizon.
+"""
+
+import argparse
+import json
+import os
+import platform
+import sys
+import tempfile
+import time
+
+import numpy as np
+
+TARGETS = {"speedup": 100.0, "realtime_factor": 1000.0, "reference_path_s": 20.0}
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--json", action="store_true", help="print the JSON record only")
+    parser.add_argument("--duration", type=float, default=250.0, metavar="S",
+                        help="simulated time [s] (default 250)")
+    parser.add_argument("--cold", action="store_true",
+                        help="generate and compile into an empty cache folder (measures "
+                             "the first run of a clean checkout)")
+    parser.add_argument("--repeat", type=int, default=3, metavar="N",
+                        help="fast-path runs, the best is reported (default 3)")
+    args = parser.parse_args(argv)
+    if not args.duration > 0:
+        parser.error(f"--duration {args.duration!r}: must be > 0")
+    if args.repeat < 1:
+        parser.error(f"--repeat {args.repeat!r}: must be >= 1")
+    if args.cold:
+        os.environ["AHV_ANALYSIS_CACHE"] = tempfile.mkdtemp(prefix="ahv-fast-cache-")
+    record = run_benchmark(args.duration, repeat=args.repeat,
+                           cache="cold" if args.cold else "warm")
+    if args.json:
+        print(json.dumps(record, indent=2))
+    else:
+        for key, value in record.items():
+            if key != "rel_diff_by_signal":
+                print(f"{key:22s} {value}")
+    return 0 if all(record["targets_met"].values()) else 1
+
+
+def run_benchmark(duration, *, repeat, cache):
+    """Both paths on the paper's scenario; returns the record of the module docstring."""
+    import numba
+
+    from ahv_analysis.controllers.closedloop import build_closed_loop, simulate
+    from ahv_analysis.simulation.fast import simulate_fast
+    from ahv_analysis.simulation.scenario import paper_scenario
+
+    scenario = paper_scenario(duration=duration,
+                              n_points=max(2, int(round(duration * 10)) + 1))
+    start = time.perf_counter()
+    simulate_fast(scenario.replace(duration=min(1.0, duration), n_points=11))
+    setup = time.perf_counter() - start
+    fast_runs = [simulate_fast(scenario) for _ in range(repeat)]
+    fast = min(fast_runs, key=lambda r: r.wall_time_s)
+
+    reference = simulate(build_closed_loop(scenario))
+    if reference.response.time.size != fast.response.time.size:
+        raise RuntimeError(f"the paths stopped at different times: reference "
+                           f"{reference.response.time[-1]} s, fast "
+                           f"{fast.response.time[-1]} s")
+    labels, diffs = [], []
+    for kind in ("states", "outputs"):
+        ref = np.asarray(getattr(reference.response, kind))
+        new = np.asarray(getattr(fast.response, kind))
+        scale = np.max(np.abs(ref), axis=1)
+        scale[scale == 0.0] = 1.0
+        diffs.extend(np.max(np.abs(new - ref), axis=1) / scale)
+        labels.extend(getattr(reference.response, f"{kind[:-1]}_labels"))
+    worst = int(np.argmax(diffs))
+    record = {
+        "scenario": "paper", "duration_s": duration,
+        "rtol": scenario.rtol, "atol": scenario.atol,
+        "reference_path_s": reference.wall_time_s, "reference_nfev": reference.nfev,
+        "fast_path_s": fast.wall_time_s, "fast_nfev": fast.nfev,
+        "fast_setup_s": setup, "cache": cache,
+        "speedup": reference.wall_time_s / fast.wall_time_s,
+        "realtime_factor": duration / fast.wall_time_s,
+        "max_rel_diff": float(diffs[worst]), "max_rel_diff_signal": labels[worst],
+        "rel_diff_by_signal": {k: float(v) for k, v in zip(labels, diffs)},
+        "completed": {"reference": bool(reference.completed),
+                      "fast": bool(fast.completed)},
+        "targets": {"speedup_min": TARGETS["speedup"],
+                    "realtime_factor_min": TARGETS["realtime_factor"],
+                    "reference_path_s_max": TARGETS["reference_path_s"]},
+    }
+    record["targets_met"] = {
+        "speedup": record["speedup"] >= TARGETS["speedup"],
+        "realtime_factor": record["realtime_factor"] >= TARGETS["realtime_factor"],
+        "reference_path_s": record["reference_path_s"] < TARGETS["reference_path_s"],
+    }
+    record["machine"] = {
+        "platform": platform.platform(), "processor": platform.processor(),
+        "cpu_count": os.cpu_count(), "python": sys.version.split()[0],
+        "numba": numba.__version__,
+    }
+    return record
+
+
+if __name__ == "__main__":
+    sys.exit(main())
