@@ -8,6 +8,7 @@ generates and compiles the module (about a minute on two cores); later runs load
 from the cache.
 """
 
+import json
 import math
 
 import numpy as np
@@ -203,3 +204,19 @@ def test_refused_inputs():
     assert math.isinf(system.params_vector(
         dict(build_closed_loop(paper_scenario()).system.params))[
             system.param_names.index("alt_limit_dc")])
+
+
+def test_reproduce_fast_end_to_end(tmp_path, capsys):
+    from ahv_analysis.cli import main
+
+    code = main(["reproduce", "--fast", "--duration", "2", "--out", str(tmp_path),
+                 "--no-progress", "--json"])
+    assert code == 0
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["completed"] and summary["all_bounds_held"]
+    # max |e_V| / beta_V and |e_gamma| / beta_gamma over the first 2 s: 0.1097742 and
+    # 0.0944176 from the reference path's reproduce --duration 2 (independent
+    # formulation); the paths differ by 2e-9 at rtol = atol = 1e-6.
+    assert summary["max_ratio_eV_betaV"] == pytest.approx(0.1097742, abs=1e-6)
+    assert summary["max_ratio_egamma_betagamma"] == pytest.approx(0.0944176, abs=1e-6)
+    assert json.loads(capsys.readouterr().out)["duration_s"] == 2.0
