@@ -260,7 +260,7 @@ def test_summary_counts_and_keys_from_hand_set_outcomes():
     assert summary["runs_bounds_held_only_beyond_surface_limit"] == 1
     assert summary["runs_bounds_held_within_surface_limit"] == 1
     assert summary["runs_alpha_band_held"] == 2  # completed with margin > 0
-    assert summary["worst_ratio_eV_betaV"] == 0.999
+    assert summary["worst_ratio_eV_betaV"] == 0.9  # over completed runs: not run 3's 0.999
     assert summary["worst_alpha_band_margin_deg"] == -0.2
     assert summary["worst_cases"]["alpha_band_margin_deg"]["run"] == 2
     assert [f["run"] for f in summary["failures"]] == [3, 4]
@@ -269,3 +269,19 @@ def test_summary_counts_and_keys_from_hand_set_outcomes():
     assert summary["runs_per_second"] == pytest.approx(5 / 15.0, rel=1e-12)
     assert summary["max_worker_rss_mb"] == 204.0
     json.dumps(summary, allow_nan=False)  # JSON-ready: no NaN anywhere
+
+
+@pytest.mark.slow
+def test_fast_engine_study_matches_the_fast_path_run_in_this_process(tmp_path):
+    # slow: on a cold cache the fast path first generates and compiles its module
+    scenario = paper_scenario(duration=20.0, n_points=201)
+    study = run_montecarlo(scenario, runs=RUNS, seed=SEED, out_dir=tmp_path / "fast",
+                           workers=2, engine="fast", chunk_size=2, progress=False)
+    assert study.engine == "fast" and (study.table["engine"] == "fast").all()
+    assert (study.table["status"] == "completed").all()
+    seeds = [int(s) for s in run_seeds(SEED, RUNS)]
+    here = pa.Table.from_pylist(run_chunk(scenario.to_dict(), list(range(RUNS)), seeds,
+                                          "fast"),
+                                schema=result_columns(scenario.params)).to_pandas()
+    pd.testing.assert_frame_equal(_results(here), _results(study.table))
+    assert (study.table["worker_rss_mb"] < 500.0).all()

@@ -8,6 +8,11 @@ run with -20 % lift and +20 % drag can ask for absurd angles).  It names the wor
 margins and the perturbations that produced them, and gives the distributions of the
 metrics and their rank correlation with each drawn coefficient.
 
+Worst cases, distributions and correlations are taken over the runs that completed:
+a run that stopped (a bound reached, or the solver failing as the commanded
+deflections diverge) is counted and listed under ``failures`` with its diagnostic
+instead, so that its metrics up to the stop do not pass for margins of a flight.
+
 Keys of ``summary.json`` (stable):
 
 ========================================  ====================================================
@@ -23,7 +28,7 @@ key                                       meaning
                                           deflection beyond the limit
 ``runs_bounds_held_within_surface_limit`` held every bound within the limit
 ``surface_limit_deg``                     the stated physical deflection limit [deg]
-``worst_ratio_eV_betaV``                  largest ``max |e_V| / beta_V`` over the runs
+``worst_ratio_eV_betaV``                  largest ``max |e_V| / beta_V`` over the completed runs
 ``worst_ratio_egamma_betagamma``          largest ``max |e_gamma| / beta_gamma``
 ``worst_ratio_ealpha_betaalpha``          largest ``max |e_alpha| / beta_alpha``
 ``worst_ratio_eQ_betaQ``                  largest ``max |e_Q| / beta_Q``
@@ -122,20 +127,21 @@ def summarize_study(table, study):
         "runs_bounds_held_within_surface_limit": int((held & ~beyond).sum()),
         "surface_limit_deg": float(scenario["surface_limit_deg"]),
     }
+    flown = table[completed]
     worst = {}
     for metric, direction in WORST_METRICS.items():
-        values = table[metric].astype(float)
+        values = flown[metric].astype(float)
         key = "worst_" + metric.removeprefix("max_") if metric.startswith("max_ratio") \
             else f"worst_{metric}"
         if values.notna().any():
             idx = values.idxmax() if direction == "max" else values.idxmin()
             out[key] = float(values[idx])
-            worst[metric] = _case(table.loc[idx], metric)
+            worst[metric] = _case(flown.loc[idx], metric)
         else:
             out[key] = None
     out["worst_cases"] = worst
-    out["sensitivity"] = _sensitivity(table)
-    out["distributions"] = {m: _quantiles(table[m].astype(float)) for m in _DISTRIBUTED}
+    out["sensitivity"] = _sensitivity(flown)
+    out["distributions"] = {m: _quantiles(flown[m].astype(float)) for m in _DISTRIBUTED}
     failed = table[table["status"] != "completed"]
     out["failures"] = [
         {"run": int(r.run), "seed": int(r.seed), "status": r.status,
@@ -156,38 +162,42 @@ def summarize_study(table, study):
     return out
 
 
-def rerun_worst_cases(summary, study, *, engine=None):
-    """Simulate again the runs that produced the worst margins, with full time series.
+def rerun_worst_cases(summary, study, *, engine=None, max_failures=3):
+    """Simulate again the runs of the worst margins and the first stopped runs.
 
     Parameters
     ----------
     summary : dict
-        From :func:`summarize_study` (its ``worst_cases``).
+        From :func:`summarize_study` (its ``worst_cases`` and ``failures``).
     study : dict
         The study's ``study.json``.
     engine : {"fast", "reference"}, optional
         Simulator (default: the study's).
+    max_failures : int, optional
+        How many of the runs that stopped to fly again (those that could not start
+        have no trajectory to draw).
 
     Returns
     -------
     dict of str to RunResult
-        By label ``run <i>: worst <metric>``; a run worst in several metrics is
-        simulated once, under the label of its first metric.
+        By label ``run <i>: worst <metric>`` or ``run <i>: stopped``; a run worst in
+        several metrics is simulated once, under the label of its first metric.
     """
     simulate = simulator(engine or study["engine"])
     base = Scenario(**study["scenario"])
-    results, seen = {}, set()
+    labels, seen = {}, set()
     for metric, case in summary["worst_cases"].items():
-        if case["run"] in seen or case["status"] == "error":
-            continue
-        seen.add(case["run"])
-        results[f"run {case['run']}: worst {metric}"] = simulate(
-            base.replace(seed=int(case["seed"])))
-    return results
+        if case["run"] not in seen:
+            seen.add(case["run"])
+            labels[f"run {case['run']}: worst {metric}"] = case["seed"]
+    stopped = [f for f in summary["failures"] if f["status"] == "stopped"]
+    for failure in stopped[:max_failures]:
+        labels[f"run {failure['run']}: stopped"] = failure["seed"]
+    return {label: simulate(base.replace(seed=int(seed))) for label, seed in labels.items()}
 
 
 def figure_histograms(table, *, surface_limit_deg):
-    """Histograms of the summary metrics, stacked by surface-limit status.
+    """Histograms of the metrics of the completed runs, stacked by surface-limit status.
 
     Parameters
     ----------
@@ -201,9 +211,10 @@ def figure_histograms(table, *, surface_limit_deg):
     matplotlib.figure.Figure
     """
     fig, axes = plt.subplots(2, 4, figsize=(13.0, 5.6), layout="constrained")
-    beyond = _flag(table, "surface_limit_exceeded")
+    flown = table[table["status"] == "completed"]
+    beyond = _flag(flown, "surface_limit_exceeded")
     for ax, (metric, label, ref) in zip(axes.flat, _PANELS):
-        values = table[metric].astype(float)
+        values = flown[metric].astype(float)
         within, over = values[~beyond].dropna(), values[beyond].dropna()
         if len(within) + len(over):
             ax.hist([within, over], bins=20, stacked=True, color=["C0", "C3"],
@@ -215,8 +226,8 @@ def figure_histograms(table, *, surface_limit_deg):
     axes[0, 0].set_ylabel("runs")
     axes[1, 0].set_ylabel("runs")
     axes[0, 0].legend(loc="upper right", fontsize="small")
-    fig.suptitle(f"Monte Carlo: {len(table)} runs (dashed: bound, band edge or "
-                 f"±{surface_limit_deg:g} deg limit)")
+    fig.suptitle(f"Monte Carlo: the {len(flown)} completed runs of {len(table)} (dashed: "
+                 f"bound, band edge or ±{surface_limit_deg:g} deg limit)")
     return fig
 
 

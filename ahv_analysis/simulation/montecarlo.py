@@ -449,6 +449,11 @@ def _execute(missing, seeds, payload, engine, out, study, session, *, workers,
     schema = result_columns(payload["params"])
     cluster = None
     if scheduler is None:
+        if engine == "fast":
+            # One short run here first: the fast path generates and compiles its module
+            # once and caches it on disk, so the local workers then only load it
+            # instead of each generating it at the same time.
+            simulator(engine)(Scenario(**payload).replace(duration=0.1, n_points=2))
         cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
                                dashboard_address=None, silence_logs=logging.ERROR)
     try:
