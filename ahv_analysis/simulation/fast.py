@@ -39,8 +39,9 @@ Cache
     The generated source is written to ``<cache>/fast/closed_loop_<hash>.py``, where
     the hash covers every assignment (``sympy.srepr``), the labels, the parameter
     names, the solver's source and the versions of sympy and numba; numba's
-    ``cache=True`` keeps the machine code beside it, so a second process loads both
-    in about a second.  ``<cache>`` is ``$AHV_ANALYSIS_CACHE``, else
+    ``cache=True`` keeps the machine code beside it.  A clean cache costs about 50 s
+    on two cores (9 s of sympy, the rest numba: 21 s of it the Jacobian); a second
+    process loads both in about 2 s.  ``<cache>`` is ``$AHV_ANALYSIS_CACHE``, else
     ``$XDG_CACHE_HOME/ahv_analysis``, else ``~/.cache/ahv_analysis``.
 
 Solver
@@ -826,8 +827,9 @@ def _function(name, out_args, eqs, grads, targets):
     Only the assignments (and gradient assignments) that ``targets`` need are
     emitted, in dependency order, each group reduced by ``sympy.cse``.  Long bodies
     are split into parts of about :data:`_PART_LINES` lines that pass their results
-    through a work array: LLVM's optimization time grows faster than linearly with
-    the size of a function (one 3500-line Jacobian took 45 s to compile).
+    through a work array: the compile time grows faster than linearly with the size
+    of a function (the Jacobian in one 3500-line function took 45 s to compile, in
+    parts of 250 lines 21 s; parts of 100 lines gave no further gain).
     """
     printer = PythonCodePrinter({"fully_qualified_modules": True, "standard": "python3"})
     definition = {}
