@@ -449,7 +449,9 @@ def simulate_fast(scenario, *, duration=None, rtol=None, atol=None, n_points=Non
     ----------
     scenario : Scenario
         The run (default blocks); its ``rtol``, ``atol`` [-, state units],
-        ``duration`` [s] and ``n_points`` apply unless given here.
+        ``duration`` [s] and ``n_points`` apply unless given here.  Its ``method``
+        names the reference path's solver and is not used: the fast path always
+        integrates with Rodas5P.
     duration : float, optional
         Simulated time [s].
     rtol, atol : float, optional
