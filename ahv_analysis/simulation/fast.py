@@ -624,7 +624,7 @@ def _closed_loop_equations(state_labels, output_labels, param_names, choke_mode)
     condition["coefficients"] = sig.define_all("k_", cond["coefficients"])
     if choke_mode == CHOKE_RAYLEIGH:
         (mach_arg, alpha_arg), = calls
-        if sp.simplify(mach_arg - cond["Mach"]) != 0 or alpha_arg != alpha:
+        if mach_arg != cond["Mach"] or alpha_arg != alpha:
             raise RuntimeError("flight_condition passes the choking model other arguments "
                                "than (Mach, alpha): update the fast path's wiring")
         condition["Phi_choke"] = sig.define("Phi_choke", choking_fer(
