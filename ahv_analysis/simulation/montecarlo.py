@@ -59,10 +59,7 @@ import time
 from pathlib import Path
 
 import numpy as np
-import pandas as pd
 import psutil
-import pyarrow as pa
-import pyarrow.parquet as pq
 from distributed import Client, LocalCluster, as_completed
 from tqdm.auto import tqdm
 
@@ -70,6 +67,10 @@ from ahv_analysis.model.parameters import (PERTURBABLE_GROUPS, load_parameters,
                                            perturb_parameters)
 from ahv_analysis.reporting.summary import summarize_run
 from ahv_analysis.simulation.scenario import Scenario
+
+# pandas and pyarrow are imported where the client reads and writes chunks, not here:
+# workers import this module for run_chunk alone, and without them a worker stays
+# about 60 MB smaller (the target is 500 MB per worker).
 
 __all__ = ["MonteCarloError", "SchedulerError", "StudyResult", "run_montecarlo",
            "run_seeds", "read_results", "read_study", "resolve_engine", "simulator",
@@ -81,27 +82,28 @@ STUDY_FILE = "study.json"
 CHUNK_DIR = "chunks"
 _FORMAT = 1
 
-# Metrics of summarize_run kept per run, with their Arrow types (None -> null).
+# Metrics of summarize_run kept per run, with the names of their Arrow types
+# (None -> null).
 METRIC_COLUMNS = {
-    "t_precision_V_s": pa.float64(),
-    "final_abs_eV_ftps": pa.float64(),
-    "max_ratio_eV_betaV": pa.float64(),
-    "max_ratio_egamma_betagamma": pa.float64(),
-    "max_ratio_ealpha_betaalpha": pa.float64(),
-    "max_ratio_eQ_betaQ": pa.float64(),
-    "alpha_band_margin_deg": pa.float64(),
-    "fer_saturated": pa.bool_(),
-    "fer_saturation_end_s": pa.float64(),
-    "final_V_error_ftps": pa.float64(),
-    "final_h_error_ft": pa.float64(),
-    "max_abs_delta_c_deg": pa.float64(),
-    "max_abs_delta_e_deg": pa.float64(),
-    "surface_limit_deg": pa.float64(),
-    "surface_limit_exceeded": pa.bool_(),
-    "all_bounds_held": pa.bool_(),
-    "completed": pa.bool_(),
-    "duration_s": pa.float64(),
-    "nfev": pa.int64(),
+    "t_precision_V_s": "float64",
+    "final_abs_eV_ftps": "float64",
+    "max_ratio_eV_betaV": "float64",
+    "max_ratio_egamma_betagamma": "float64",
+    "max_ratio_ealpha_betaalpha": "float64",
+    "max_ratio_eQ_betaQ": "float64",
+    "alpha_band_margin_deg": "float64",
+    "fer_saturated": "bool_",
+    "fer_saturation_end_s": "float64",
+    "final_V_error_ftps": "float64",
+    "final_h_error_ft": "float64",
+    "max_abs_delta_c_deg": "float64",
+    "max_abs_delta_e_deg": "float64",
+    "surface_limit_deg": "float64",
+    "surface_limit_exceeded": "bool_",
+    "all_bounds_held": "bool_",
+    "completed": "bool_",
+    "duration_s": "float64",
+    "nfev": "int64",
 }
 TIMING_COLUMNS = ("wall_time_s", "worker_rss_mb")
 
@@ -139,7 +141,7 @@ class StudyResult:
         Simulator used (``fast`` or ``reference``).
     """
 
-    table: pd.DataFrame
+    table: object
     out_dir: Path
     study: dict
     runs_computed: int
@@ -222,6 +224,8 @@ def result_columns(params="an2020-substitute"):
     -------
     pyarrow.Schema
     """
+    import pyarrow as pa
+
     fields = [("run", pa.int64()), ("seed", pa.int64()), ("status", pa.string()),
               ("stop_time_s", pa.float64()), ("stop_loop", pa.string()),
               ("diagnostic", pa.string())]
@@ -229,7 +233,7 @@ def result_columns(params="an2020-substitute"):
     fields += [(f"d_{k}", pa.float64()) for k in keys]
     for prefix in ("tv_amp_", "tv_freq_", "tv_phase_"):
         fields += [(f"{prefix}{k}", pa.float64()) for k in keys]
-    fields += list(METRIC_COLUMNS.items())
+    fields += [(k, getattr(pa, t)()) for k, t in METRIC_COLUMNS.items()]
     fields += [("engine", pa.string()), ("wall_time_s", pa.float64()),
                ("worker_rss_mb", pa.float64())]
     return pa.schema(fields)
@@ -357,6 +361,9 @@ def read_results(out_dir):
         params = json.loads(study.read_text())["scenario"]["params"] if study.is_file() \
             else Scenario.params
         return result_columns(params).empty_table().to_pandas()
+    import pandas as pd
+    import pyarrow.parquet as pq
+
     frame = pd.concat([pq.read_table(f).to_pandas() for f in files], ignore_index=True)
     frame = frame.drop_duplicates(subset="run", keep="first")
     return frame.sort_values("run", kind="stable").reset_index(drop=True)
@@ -509,6 +516,9 @@ def _connect(address, scheduler, timeout):
 
 
 def _write_chunk(folder, rows, schema):
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
     table = pa.Table.from_pylist(rows, schema=schema)
     first, last = rows[0]["run"], rows[-1]["run"]
     final = folder / f"runs-{first:07d}-{last:07d}.parquet"
