@@ -129,7 +129,7 @@ def velocity_governor(*, k_V, name="vgovernor"):
                                                      p["vgov_k_V"])])
 
     def output(t, x, u, p):
-        return np.array([u[0] + x[0], x[0]])
+        return np.array([laws.velocity_reference(u[0], x[0]), x[0]])
 
     return ct.nlsys(update, output, inputs=["V_des", "Phi_com", "Phi", "thetaphi_psi"],
                     outputs=["V_ref", "V_adj"], states=["V_adj"], name=name,

@@ -20,6 +20,7 @@ __all__ = [
     "command_filter_rates",
     "fpa_governor_argument",
     "fpa_reference",
+    "velocity_reference",
     "velocity_governor_rate",
     "velocity_regressors",
     "velocity_law",
@@ -61,6 +62,11 @@ def fpa_reference(h, h_ref, h_ref_dot, V, k_h, ops=NUMERIC):
             f"{h_ref:.6g} ft, h_ref_dot = {h_ref_dot:.6g} ft/s, V = {V:.6g} ft/s, "
             f"k_h = {k_h:.6g} 1/s)")
     return ops.asin(arg)
+
+
+def velocity_reference(V_des, V_adj):
+    """Governed velocity reference ``V_ref = V_des + V_adj``, eq. (14)."""
+    return V_des + V_adj
 
 
 def velocity_governor_rate(V_adj, Phi_com, Phi, thetaphi_psi, k_V):

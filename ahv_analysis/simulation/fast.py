@@ -7,9 +7,7 @@ functions (:func:`~ahv_analysis.model.dynamics.flight_condition`,
 :mod:`ahv_analysis.controllers.laws`) are evaluated with
 :data:`~ahv_analysis.ops.SYMBOLIC` on sympy symbols, wired as the blocks of
 :mod:`ahv_analysis.controllers.blocks` wire them.  Nothing here writes an equation of
-the model or of a law again; the only expression of our own is the governor's output
-``V_ref = V_des + V_adj`` (a sum of two signals, the wiring of
-:func:`~ahv_analysis.controllers.blocks.velocity_governor`).
+the model or of a law again.
 
 How the code is generated
     Every signal of the block diagram (``qbar``, ``Phi_choke``, ``gamma_ref``,
@@ -642,7 +640,7 @@ def _closed_loop_equations(state_labels, output_labels, param_names, choke_mode)
     gamma_ref = sig.define("gamma_ref", laws.fpa_reference(h, h_ref, h_ref_dot, V,
                                                            p["fpag_k_h"], SYMBOLIC))
     alt = sig.define_all("", laws.altitude_law(t, gamma, gamma_ref, alpha, Q, p, SYMBOLIC))
-    V_ref = sig.define("V_ref", V_des + V_adj)
+    V_ref = sig.define("V_ref", laws.velocity_reference(V_des, V_adj))
     phi = sp.Symbol("s_Phi", real=True)
     vel_raw = laws.velocity_law(t, V, V_ref, V_des_dot, V_adj, gamma, alpha,
                                 alt["delta_c"], alt["delta_e"], condition["qbar"], phi,
