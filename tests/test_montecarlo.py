@@ -91,6 +91,19 @@ def test_results_identical_for_a_seed_whatever_the_worker_count(two_worker_study
         _results(here), _results(two_worker_study.table).iloc[[2]].reset_index(drop=True))
 
 
+def test_existing_scheduler_by_address_gives_the_same_runs(two_worker_study, tmp_path):
+    from distributed import LocalCluster
+
+    # An in-process cluster stands for any running scheduler: only its address is given.
+    with LocalCluster(n_workers=1, threads_per_worker=1, processes=False,
+                      dashboard_address=None) as cluster:
+        study = _study(tmp_path / "remote", runs=2, scheduler=cluster.scheduler_address)
+    assert read_study(study.out_dir)["sessions"][0]["scheduler"] == cluster.scheduler_address
+    # runs 0 and 1 of a study do not depend on its size (run_seeds is prefix-stable)
+    pd.testing.assert_frame_equal(_results(study.table),
+                                  _results(two_worker_study.table).iloc[:2])
+
+
 def test_interrupted_study_resumed_has_every_run_once(tmp_path):
     out = tmp_path / "interrupted"
     cmd = [sys.executable, "-m", "ahv_analysis.cli", "montecarlo", "--runs", str(RUNS),
