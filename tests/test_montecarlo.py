@@ -204,6 +204,9 @@ def test_cli_refusals_name_the_flag(tmp_path, capsys):
     assert main(["montecarlo", "--uncertainty", "150", "--out", str(tmp_path / "a")]) == 2
     assert "--uncertainty = 150.0: the percentage must be in (0, 100)" in \
         capsys.readouterr().err
+    assert main(["montecarlo", "--uncertainty", "0", "--out", str(tmp_path / "a")]) == 2
+    assert "--uncertainty = 0.0: the percentage must be in (0, 100)" in \
+        capsys.readouterr().err
     assert main(["montecarlo", "--runs", "0", "--out", str(tmp_path / "b")]) == 2
     assert "runs = 0 must be an integer >= 1" in capsys.readouterr().err
 

@@ -263,7 +263,8 @@ def run_montecarlo(scenario, *, runs, seed, out_dir, workers=2, scheduler=None,
         ``ahv_analysis`` installed.  The client gives up after ``connect_timeout``.
     resume : bool, optional
         Read the runs already in ``out_dir`` and compute only the missing ones; the
-        scenario and seed must be those of the study there (``runs`` may grow).
+        scenario and seed must be those of the study there (``runs`` may grow).  An
+        absent or empty folder starts the study.
     engine : {"auto", "fast", "reference"}, optional
         Simulator (see :func:`resolve_engine`); on resume, ``auto`` takes the study's.
     chunk_size : int, optional
