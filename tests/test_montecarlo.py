@@ -301,3 +301,18 @@ def test_fast_engine_study_matches_the_fast_path_run_in_this_process(tmp_path):
                                 schema=result_columns(scenario.params)).to_pandas()
     pd.testing.assert_frame_equal(_results(here), _results(study.table))
     assert (study.table["worker_rss_mb"] < 500.0).all()
+
+
+def test_time_varying_draws_are_recorded_per_coefficient():
+    scenario = SCENARIO.replace(time_varying=True)
+    (row,) = run_chunk(scenario.to_dict(), [0], [123], "reference")
+    x = scenario.uncertainty
+    # Assumption 1 as perturb_parameters draws it: d ~ U(-x/2, x/2), a ~ U(0, x/2),
+    # w ~ U(0.05, 0.5) rad/s, phi ~ U(0, 2 pi), for the aerodynamic coefficients
+    for key in ("CL_alpha", "CD_0", "CM_de"):
+        assert abs(row[f"d_{key}"]) <= x / 2
+        assert 0.0 <= row[f"tv_amp_{key}"] <= x / 2
+        assert 0.05 <= row[f"tv_freq_{key}"] <= 0.5
+        assert 0.0 <= row[f"tv_phase_{key}"] <= 2 * np.pi
+    assert row["tv_amp_CT_0"] == 0.0  # thrust coefficients stay constant
+    assert row["status"] == "completed"
