@@ -195,3 +195,20 @@ def test_loop_without_normalized_errors_runs_unmonitored():
     # Without the thrust disturbance the state stays at the trim for 1 s (the unstable
     # short period, +1.6 1/s, starts from a trim residual below 1e-8).
     assert abs(signal(r.response, "alpha")[-1] - trim.alpha) < 1e-4
+
+
+def test_solver_failure_keeps_samples_before_it():
+    # A disturbance source that turns non-finite at t = 0.5 s makes the integration
+    # fail (python-control's signal iteration never settles on a NaN); the samples and
+    # solver steps before the failure stay, with a diagnostic naming the failure.
+    scenario = paper_scenario(nominal=True, duration=2.0, n_points=21)
+    broken = ct.nlsys(None, lambda t, x, u, p: np.array([0.0 if t < 0.5 else np.nan]),
+                      inputs=[], outputs=["thrust_dist"], name="disturbance")
+    with np.errstate(invalid="ignore"):
+        r = run_scenario(scenario, replace={"disturbance": broken})
+    assert not r.completed
+    assert "integration failed" in r.diagnostic["message"]
+    t = r.response.time
+    assert 0.4 < t[-1] < 0.5 and np.all(np.diff(t) > 0)
+    assert t[0] == 0.0 and t.size > 10   # the solver's accepted steps up to the failure
+    assert np.all(np.isfinite(r.response.outputs))

@@ -225,15 +225,33 @@ def simulate(closed_loop, *, duration=None, n_points=None, monitor=True):
         return value
     bound_event.terminal = True
 
+    steps = {"t": [], "x": []}
+
+    def record_step(t, x):
+        # solve_ivp evaluates events once per accepted step (and at the start), in
+        # increasing time; root finding revisits earlier times, which are skipped.
+        # The record lets a failed run keep the states it reached.
+        if not steps["t"] or t > steps["t"][-1]:
+            steps["t"].append(float(t))
+            steps["x"].append(np.array(x))
+        return 1.0
+
+    events = [record_step] + ([bound_event] if watched else [])
     timepts = np.linspace(0.0, duration, n_points)
     cl.counter.reset(duration)
     start = time.perf_counter()
     diagnostic = None
     try:
         resp = ct.input_output_response(
-            system, timepts, 0.0, cl.x0, solve_ivp_method=s.method,
-            solve_ivp_kwargs={"rtol": s.rtol, "atol": s.atol,
-                              "events": [bound_event] if watched else []})
+            system, timepts, 0.0, cl.x0, solve_ivp_method=s.method, ignore_errors=True,
+            solve_ivp_kwargs={"rtol": s.rtol, "atol": s.atol, "events": events})
+        if not resp.success:
+            # A solver failure keeps the samples computed before it.
+            diagnostic = {"time": cl.counter.last_t, "loop": None, "signal": None,
+                          "value": None, "bound": None,
+                          "message": f"integration failed at t = {cl.counter.last_t:.4f} s "
+                                     f"(last sample kept: t = {resp.time[-1]:.4f} s): "
+                                     f"{resp.message}"}
     except (ValueError, RuntimeError, ArithmeticError) as exc:
         resp = None
         diagnostic = {"time": cl.counter.last_t, "loop": None, "signal": None,
@@ -241,8 +259,8 @@ def simulate(closed_loop, *, duration=None, n_points=None, monitor=True):
                       "message": f"integration failed at t = {cl.counter.last_t:.4f} s: {exc}"}
     wall = time.perf_counter() - start
     cl.counter.close()
-    if resp is None:
-        resp = _partial_response(cl, diagnostic["time"], n_points, duration)
+    if diagnostic is not None:
+        resp = _with_recorded_steps(system, resp, steps)
     completed = diagnostic is None and resp.time[-1] >= duration - 1e-9
     if diagnostic is None and not completed and not watched:
         diagnostic = {"time": float(resp.time[-1]), "loop": None, "signal": None,
@@ -330,11 +348,24 @@ def _append_sample(resp, t, x, y):
         input_labels=[], sysname=resp.sysname, issiso=False)
 
 
-def _partial_response(cl, t_stop, n_points, duration):
-    """A response holding the initial point only, for a run that failed at once."""
-    system = cl.system
-    y0 = system.output(0.0, cl.x0, np.zeros(0))
+def _with_recorded_steps(system, resp, steps):
+    """A failed run's response: its samples, then the solver steps recorded after them."""
+    t_last = resp.time[-1] if resp is not None and resp.time.size else -np.inf
+    later = [i for i, t in enumerate(steps["t"]) if t > t_last]
+    if resp is not None and resp.time.size and not later:
+        return resp
+    times = [steps["t"][i] for i in later]
+    states = [steps["x"][i] for i in later]
+    outputs = [system.output(t, x, np.zeros(0)) for t, x in zip(times, states)]
+    if resp is not None and resp.time.size:
+        times = np.concatenate([resp.time, times])
+        states = np.column_stack([resp.states] + [x[:, None] for x in states])
+        outputs = np.column_stack([resp.outputs] + [y[:, None] for y in outputs])
+    else:
+        times = np.asarray(times)
+        states = np.column_stack(states)
+        outputs = np.column_stack(outputs)
     return ct.TimeResponseData(
-        np.array([0.0]), y0[:, None], cl.x0[:, None], np.zeros((0, 1)),
+        times, outputs, states, np.zeros((0, len(times))),
         output_labels=system.output_labels, state_labels=system.state_labels,
         input_labels=[], sysname=system.name, issiso=False)
