@@ -61,6 +61,7 @@ from pathlib import Path
 import numpy as np
 import psutil
 from distributed import Client, LocalCluster, as_completed
+from threadpoolctl import threadpool_limits
 from tqdm.auto import tqdm
 
 from ahv_analysis.model.parameters import (PERTURBABLE_GROUPS, load_parameters,
@@ -391,23 +392,31 @@ def run_chunk(scenario_fields, runs, seeds, engine):
     simulate = simulator(engine)
     keys = _perturbed_keys(base.params)
     process = psutil.Process()
-    rows = []
-    for run, seed in zip(runs, seeds):
-        scenario = base.replace(seed=int(seed))
-        row = {"run": int(run), "seed": int(seed), "engine": engine}
-        try:
-            result = simulate(scenario)
-        except (ValueError, RuntimeError, ArithmeticError, np.linalg.LinAlgError) as exc:
-            # The run could not start (trim, an initial error outside its bound); its
-            # draw is still recorded so the study says which perturbation did this.
-            row.update(status="error", diagnostic=f"{type(exc).__name__}: {exc}",
-                       stop_time_s=0.0, wall_time_s=0.0)
-            row.update(_draw_columns(base, seed, keys))
-        else:
-            row.update(_result_row(result, keys))
-        row["worker_rss_mb"] = process.memory_info().rss / 2 ** 20
-        rows.append(row)
+    # One BLAS thread per task: the reference path's Radau factorizes small matrices,
+    # where the BLAS thread count changes the rounding and with it the step sequence;
+    # single-threaded, a run gives the same numbers in any worker, thread or process.
+    with threadpool_limits(limits=1):
+        rows = [_run_one(base, simulate, keys, process, run, seed, engine)
+                for run, seed in zip(runs, seeds)]
     return rows
+
+
+def _run_one(base, simulate, keys, process, run, seed, engine):
+    """One run of a chunk as a result row (a run that cannot start is a row too)."""
+    scenario = base.replace(seed=int(seed))
+    row = {"run": int(run), "seed": int(seed), "engine": engine}
+    try:
+        result = simulate(scenario)
+    except (ValueError, RuntimeError, ArithmeticError, np.linalg.LinAlgError) as exc:
+        # The run could not start (trim, an initial error outside its bound); its
+        # draw is still recorded so the study says which perturbation did this.
+        row.update(status="error", diagnostic=f"{type(exc).__name__}: {exc}",
+                   stop_time_s=0.0, wall_time_s=0.0)
+        row.update(_draw_columns(base, seed, keys))
+    else:
+        row.update(_result_row(result, keys))
+    row["worker_rss_mb"] = process.memory_info().rss / 2 ** 20
+    return row
 
 
 def _result_row(result, keys):
