@@ -33,6 +33,14 @@ def _plot(ax, t, y, *args, **kwargs):
         ax.plot(t, y, *args, **kwargs)
 
 
+def _inside(ax, t, y, lo, hi, *, label, edge_label):
+    """Draw ``y`` with its lower and upper edges (dashed red) when they exist."""
+    _plot(ax, t, y, label=label)
+    if lo is not None and hi is not None:
+        ax.plot(t, lo, "r--", label=edge_label)
+        ax.plot(t, hi, "r--")
+
+
 def figure_velocity(resp):
     """Fig. 2: velocity with ``V_ref`` and ``V_des``."""
     fig, (ax,) = _fig()
@@ -52,10 +60,8 @@ def figure_velocity_error(resp):
     fig, (ax,) = _fig()
     t = resp.time
     beta = _get(resp, "beta_V")
-    _plot(ax, t, _get(resp, "e_V"), label="e_V")
-    if beta is not None:
-        ax.plot(t, beta, "r--", label="±beta_V")
-        ax.plot(t, -beta, "r--")
+    _inside(ax, t, _get(resp, "e_V"), None if beta is None else -beta, beta, label="e_V",
+            edge_label="±beta_V")
     ax.set_ylabel("e_V [ft/s]")
     ax.set_xlabel("time [s]")
     ax.set_title("Fig. 3  Velocity tracking error")
@@ -87,10 +93,8 @@ def figure_fpa(resp):
     ax1.legend(loc="upper right")
     ax1.set_title("Fig. 5  Flight-path angle tracking")
     beta = _get(resp, "beta_gamma", DEG)
-    _plot(ax2, t, _get(resp, "e_gamma", DEG), label="e_gamma")
-    if beta is not None:
-        ax2.plot(t, beta, "r--", label="±beta_gamma")
-        ax2.plot(t, -beta, "r--")
+    _inside(ax2, t, _get(resp, "e_gamma", DEG), None if beta is None else -beta, beta,
+            label="e_gamma", edge_label="±beta_gamma")
     ax2.set_ylabel("e_gamma [deg]")
     ax2.set_xlabel("time [s]")
     ax2.legend(loc="upper right")
@@ -101,12 +105,9 @@ def figure_aoa(resp):
     """Fig. 6: AoA inside its asymmetric band around ``alpha_nom``."""
     fig, (ax,) = _fig()
     t = resp.time
-    _plot(ax, t, _get(resp, "alpha", DEG), label="alpha")
+    _inside(ax, t, _get(resp, "alpha", DEG), _get(resp, "alpha_lo", DEG),
+            _get(resp, "alpha_hi", DEG), label="alpha", edge_label="band")
     _plot(ax, t, _get(resp, "alpha_nom", DEG), ":", label="alpha_nom")
-    lo, hi = _get(resp, "alpha_lo", DEG), _get(resp, "alpha_hi", DEG)
-    if lo is not None and hi is not None:
-        ax.plot(t, lo, "r--", label="band")
-        ax.plot(t, hi, "r--")
     ax.set_ylabel("AoA [deg]")
     ax.set_xlabel("time [s]")
     ax.set_title("Fig. 6  Angle-of-attack tracking and constraint")
