@@ -32,7 +32,7 @@ import math
 from ahv_analysis.comparison.complexity import ControllerForm, block_from_form
 from ahv_analysis.controllers import laws
 from ahv_analysis.controllers.blocks import ALTITUDE_OUTPUTS, VELOCITY_INPUTS, \
-    VELOCITY_OUTPUTS, VELOCITY_STATES
+    VELOCITY_OUTPUTS, VELOCITY_STATES, altitude_evaluate, velocity_evaluate
 from ahv_analysis.controllers.performance import ErrorTransform
 from ahv_analysis.model.parameters import load_parameters
 from ahv_analysis.ops import NUMERIC
@@ -153,18 +153,11 @@ def log_ppc_blocks(scenario, *, match_small_signal=True):
 
 
 def _velocity_evaluate(t, x, u, p, ops):
-    V, V_ref, V_des_dot, V_adj, gamma, alpha, dc, de, qbar, Phi = u
-    r = log_velocity_law(t, V, V_ref, V_des_dot, V_adj, gamma, alpha, dc, de, qbar, Phi,
-                         x[0], x[1:5], p, ops)
-    rates = (r["theta_hat_dot"],) + r["theta_phi_hat_dot"]
-    return rates, {"Phi_com": r["Phi_com"], "thetaphi_psi": r["thetaphi_psi"],
-                   "e_V": r["e_V"], "beta_V": r["beta_V"], "e_V_nor": r["e_V_nor"],
-                   "theta_hat": x[0]}
+    return velocity_evaluate(t, x, u, p, ops, transform=LOG, prefix="lvel_")
 
 
 def _altitude_evaluate(t, x, u, p, ops):
-    gamma, gamma_ref, alpha, Q = u
-    return (), log_altitude_law(t, gamma, gamma_ref, alpha, Q, p, ops)
+    return altitude_evaluate(t, x, u, p, ops, transform=LOG, prefix="lalt_")
 
 
 def _inside(e_nor, ops):

@@ -27,9 +27,8 @@ from ahv_analysis.baselines.backstepping import backstepping_blocks, backsteppin
 from ahv_analysis.baselines.log_ppc import log_ppc_blocks, log_ppc_forms, sample_point
 from ahv_analysis.baselines.lqr import design_lqr, lqr_blocks, lqr_forms
 from ahv_analysis.comparison.complexity import ControllerForm
-from ahv_analysis.controllers import laws
 from ahv_analysis.controllers.blocks import ALTITUDE_OUTPUTS, VELOCITY_INPUTS, \
-    VELOCITY_OUTPUTS, VELOCITY_STATES
+    VELOCITY_OUTPUTS, VELOCITY_STATES, altitude_evaluate, velocity_evaluate
 from ahv_analysis.model.parameters import load_parameters
 from ahv_analysis.simulation.scenario import controller_params
 
@@ -66,7 +65,7 @@ def paper_forms(scenario):
     velocity = ControllerForm(
         name="velocity", inputs=VELOCITY_INPUTS, states=VELOCITY_STATES,
         outputs=VELOCITY_OUTPUTS, control_outputs=("Phi_com", "thetaphi_psi"),
-        evaluate=_paper_velocity, params=ctl["velocity"], estimates=VELOCITY_STATES,
+        evaluate=velocity_evaluate, params=ctl["velocity"], estimates=VELOCITY_STATES,
         derivatives_needed=("V_des_dot",),
         model_knowledge=("mass, S, g (regressors Psi_V, Psi_Phi)",
                          "structure of the thrust and drag model (regressors)",
@@ -75,7 +74,7 @@ def paper_forms(scenario):
     altitude = ControllerForm(
         name="altitude", inputs=("gamma", "gamma_ref", "alpha", "Q"), states=(),
         outputs=ALTITUDE_OUTPUTS, control_outputs=("delta_c", "delta_e"),
-        evaluate=_paper_altitude, params=ctl["altitude"],
+        evaluate=altitude_evaluate, params=ctl["altitude"],
         model_knowledge=("sign of C_L^dc and C_M^de",), sample_point=point)
     return {"velocity": velocity, "altitude": altitude}
 
@@ -109,18 +108,3 @@ def get_controller(name):
     if name not in CONTROLLERS:
         raise ValueError(f"controller {name!r} is unknown; known: {', '.join(CONTROLLERS)}")
     return CONTROLLERS[name]
-
-
-def _paper_velocity(t, x, u, p, ops):
-    V, V_ref, V_des_dot, V_adj, gamma, alpha, dc, de, qbar, Phi = u
-    r = laws.velocity_law(t, V, V_ref, V_des_dot, V_adj, gamma, alpha, dc, de, qbar, Phi,
-                          x[0], x[1:5], p, ops)
-    rates = (r["theta_hat_dot"],) + r["theta_phi_hat_dot"]
-    return rates, {"Phi_com": r["Phi_com"], "thetaphi_psi": r["thetaphi_psi"],
-                   "e_V": r["e_V"], "beta_V": r["beta_V"], "e_V_nor": r["e_V_nor"],
-                   "theta_hat": x[0]}
-
-
-def _paper_altitude(t, x, u, p, ops):
-    gamma, gamma_ref, alpha, Q = u
-    return (), laws.altitude_law(t, gamma, gamma_ref, alpha, Q, p, ops)

@@ -29,12 +29,16 @@ import control as ct
 import numpy as np
 
 from ahv_analysis.controllers import laws
+from ahv_analysis.controllers.performance import TANGENT
+from ahv_analysis.ops import NUMERIC
 
 __all__ = [
     "command_filter",
     "fpa_governor",
     "velocity_governor",
     "velocity_controller",
+    "velocity_evaluate",
+    "altitude_evaluate",
     "altitude_controller",
     "disturbance_source",
     "ALTITUDE_OUTPUTS",
@@ -136,6 +140,29 @@ def velocity_governor(*, k_V, name="vgovernor"):
                     params={"vgov_k_V": float(k_V)})
 
 
+def velocity_evaluate(t, x, u, p, ops=NUMERIC, *, transform=TANGENT, prefix="vel_"):
+    """The velocity law on the block's signals: ``(state rates, named outputs)``.
+
+    ``x`` holds :data:`VELOCITY_STATES`, ``u`` :data:`VELOCITY_INPUTS`; the outputs are
+    :data:`VELOCITY_OUTPUTS`.  With ``transform`` and ``prefix``, the same wiring serves
+    another error transformation (:func:`ahv_analysis.controllers.laws.velocity_law`).
+    """
+    V, V_ref, V_des_dot, V_adj, gamma, alpha, dc, de, qbar, Phi = u
+    r = laws.velocity_law(t, V, V_ref, V_des_dot, V_adj, gamma, alpha, dc, de, qbar, Phi,
+                          x[0], x[1:5], p, ops, transform=transform, prefix=prefix)
+    rates = (r["theta_hat_dot"],) + tuple(r["theta_phi_hat_dot"])
+    return rates, {"Phi_com": r["Phi_com"], "thetaphi_psi": r["thetaphi_psi"],
+                   "e_V": r["e_V"], "beta_V": r["beta_V"], "e_V_nor": r["e_V_nor"],
+                   "theta_hat": x[0]}
+
+
+def altitude_evaluate(t, x, u, p, ops=NUMERIC, *, transform=TANGENT, prefix="alt_"):
+    """The altitude law on the block's signals: ``((), outputs)`` (a static block)."""
+    gamma, gamma_ref, alpha, Q = u
+    return (), laws.altitude_law(t, gamma, gamma_ref, alpha, Q, p, ops,
+                                 transform=transform, prefix=prefix)
+
+
 def velocity_controller(params, *, name="velocity"):
     """Adaptive FER law (29) with the update laws (30), (31) and projection.
 
@@ -152,21 +179,16 @@ def velocity_controller(params, *, name="velocity"):
     p0 = dict(params)
 
     def update(t, x, u, p):
-        V, V_ref, V_des_dot, V_adj, gamma, alpha, dc, de, qbar, Phi = u
-        if not qbar > 0.0:  # unresolved first pass of the interconnection
+        if not u[8] > 0.0:  # qbar: unresolved first pass of the interconnection
             return np.zeros(5)
-        r = laws.velocity_law(t, V, V_ref, V_des_dot, V_adj, gamma, alpha, dc, de, qbar,
-                              Phi, x[0], x[1:5], p)
-        return np.array((r["theta_hat_dot"],) + r["theta_phi_hat_dot"])
+        rates, _ = velocity_evaluate(t, x, u, p)
+        return np.array(rates)
 
     def output(t, x, u, p):
-        V, V_ref, V_des_dot, V_adj, gamma, alpha, dc, de, qbar, Phi = u
-        if not qbar > 0.0:  # unresolved first pass of the interconnection
+        if not u[8] > 0.0:  # qbar: unresolved first pass of the interconnection
             return np.zeros(len(VELOCITY_OUTPUTS))
-        r = laws.velocity_law(t, V, V_ref, V_des_dot, V_adj, gamma, alpha, dc, de, qbar,
-                              Phi, x[0], x[1:5], p)
-        return np.array([r["Phi_com"], r["thetaphi_psi"], r["e_V"], r["beta_V"],
-                         r["e_V_nor"], x[0]])
+        _, out = velocity_evaluate(t, x, u, p)
+        return np.array([out[k] for k in VELOCITY_OUTPUTS])
 
     return ct.nlsys(update, output, inputs=list(VELOCITY_INPUTS),
                     outputs=list(VELOCITY_OUTPUTS), states=list(VELOCITY_STATES),
@@ -190,8 +212,7 @@ def altitude_controller(params, *, name="altitude"):
     p0 = dict(params)
 
     def output(t, x, u, p):
-        gamma, gamma_ref, alpha, Q = u
-        r = laws.altitude_law(t, gamma, gamma_ref, alpha, Q, p)
+        _, r = altitude_evaluate(t, x, u, p)
         return np.array([r[k] for k in ALTITUDE_OUTPUTS])
 
     return ct.nlsys(None, output, inputs=["gamma", "gamma_ref", "alpha", "Q"],
