@@ -12,9 +12,11 @@ dense output on the fast path) — never on the ``n_points`` output samples, so 
 not depend on the output grid:
 
 * a peak is the largest value over the steps, refined inside the steps around the
-  largest local maxima of the step values (bounded scalar minimisation of ``-value``
-  on ``[t_{i-1}, t_{i+1}]`` around each of the :data:`REFINED_PEAKS` largest, with
-  ``scipy.optimize.minimize_scalar``);
+  largest local maxima of the step values: on ``[t_{i-1}, t_{i+1}]`` around each of
+  the :data:`REFINED_PEAKS` largest, a zooming grid search (:data:`ZOOM_POINTS` times
+  a round, :data:`ZOOM_ROUNDS` rounds, every bracket of every signal in one evaluation
+  of the interpolant) and the vertex of a parabola through the last round's best
+  three values locate the largest value;
 * a crossing (a breach, the end of FER saturation, the time to ``|e_V| < 5 ft/s``) is
   located by root finding (``scipy.optimize.brentq``) on the interpolant between the
   two steps where the signal changes side, or between a step and a located peak beyond
@@ -132,12 +134,13 @@ import dataclasses
 import math
 
 import numpy as np
-from scipy.optimize import brentq, minimize_scalar
+from scipy.optimize import brentq
 
 from ahv_analysis.controllers.trajectory import sampled_trajectory
 
 __all__ = ["Metric", "METRICS", "METRIC_KEYS", "RATIO_KEYS", "PRECISION_V_FTPS",
-           "SATURATION_TOLERANCE", "REFINED_PEAKS", "RunView", "run_metrics",
+           "SATURATION_TOLERANCE", "REFINED_PEAKS", "ZOOM_POINTS", "ZOOM_ROUNDS",
+           "RunView", "run_metrics",
            "metric_columns", "signal", "signal_peak", "worse_direction"]
 
 PRECISION_V_FTPS = 5.0
@@ -146,6 +149,10 @@ PRECISION_V_FTPS = 5.0
 SATURATION_TOLERANCE = 1e-9
 # Local maxima of the step values refined inside the steps, per peak.
 REFINED_PEAKS = 3
+#: Times per bracket in each round of the peak search (:meth:`RunView._zoom_max`).
+ZOOM_POINTS = 17
+#: Grid rounds of the peak search (the bracket shrinks by 8 each), then a parabola.
+ZOOM_ROUNDS = 2
 LATE_AFTER_S = 10.0
 # max |e_x_nor| of each loop, by the loop names of the certificate.
 RATIO_KEYS = {"V": "max_ratio_eV_betaV", "gamma": "max_ratio_egamma_betagamma",
@@ -158,6 +165,10 @@ def signal(response, name):
     if name not in labels:
         return None
     return np.asarray(response.outputs[labels.index(name)], dtype=float)
+
+
+class _Deferred(Exception):
+    """A metric asked for a peak that is not located yet (see :func:`run_metrics`)."""
 
 
 class RunView:
@@ -184,6 +195,7 @@ class RunView:
         self.labels = list(self.trajectory.output_labels)
         self.scenario = result.closed_loop.scenario
         self._memo = {}
+        self._deferred = None
 
     # -- signals --------------------------------------------------------------------
 
@@ -216,36 +228,129 @@ class RunView:
     def peak(self, fn, *, after=None):
         """Largest value of ``fn`` over the run (from ``after`` on) and its time.
 
-        Returns ``(None, None)`` when no time of the run is ``>= after``.
+        Returns ``(None, None)`` when no time of the run is ``>= after``.  Inside
+        :func:`run_metrics` a peak not yet located is deferred, so that the peaks every
+        metric asks for are located together (:meth:`locate_peaks`).
         """
         key = ("peak", fn, after)
-        if key in self._memo:
-            return self._memo[key]
-        t, v = self.t, self.at_steps(fn)
-        idx = np.arange(t.size) if after is None else np.nonzero(t >= after)[0]
-        if after is not None and after > t[-1]:
-            self._memo[key] = (None, None)
-            return self._memo[key]
-        best = (-np.inf, None)
-        if idx.size:
-            k = idx[int(np.argmax(v[idx]))]
-            best = (float(v[k]), float(t[k]))
-        if after is not None and (idx.size == 0 or t[idx[0]] > after):
-            value = float(self.at(fn, after)[0])
-            if value > best[0]:
-                best = (value, float(after))
-        for i in self._local_maxima(v, idx):
-            lo = t[max(i - 1, 0)] if after is None else max(t[max(i - 1, 0)], after)
-            hi = t[min(i + 1, t.size - 1)]
-            if not hi > lo:
+        if key not in self._memo:
+            if self._deferred is not None:
+                self._deferred.append((fn, after))
+                raise _Deferred
+            self.locate_peaks([(fn, after)])
+        return self._memo[key]
+
+    def locate_peaks(self, requests):
+        """Locate the peaks ``[(fn, after), ...]`` together (then :meth:`peak` reads them).
+
+        Per request: the largest step value (from ``after`` on, and the value at
+        ``after`` itself when it falls inside a step), and the brackets
+        ``[t_{i-1}, t_{i+1}]`` around the :data:`REFINED_PEAKS` largest local maxima of
+        the step values; the brackets of every request are then searched in the same
+        rounds (:meth:`_zoom_max`), one evaluation of the interpolant per round.
+        """
+        t = self.t
+        jobs = []
+        for fn, after in dict.fromkeys(requests):
+            key = ("peak", fn, after)
+            if key in self._memo:
                 continue
-            # xatol: 1e-4 of the bracket; at a smooth peak the value is then within
-            # ~1e-8 of its own size
-            res = minimize_scalar(lambda s: -self.at(fn, s)[0], bounds=(lo, hi),
-                                  method="bounded", options={"xatol": 1e-4 * (hi - lo)})
-            if res.success and -res.fun > best[0]:
-                best = (float(-res.fun), float(res.x))
-        self._memo[key] = best
+            if after is not None and after > t[-1]:
+                self._memo[key] = (None, None)
+                continue
+            v = self.at_steps(fn)
+            idx = np.arange(t.size) if after is None else np.nonzero(t >= after)[0]
+            best = (-np.inf, None)
+            if idx.size:
+                k = idx[int(np.argmax(v[idx]))]
+                best = (float(v[k]), float(t[k]))
+            if after is not None and (idx.size == 0 or t[idx[0]] > after):
+                value = float(self.at(fn, after)[0])
+                if value > best[0]:
+                    best = (value, float(after))
+            brackets = []
+            for i in self._local_maxima(v, idx):
+                lo = t[max(i - 1, 0)] if after is None else max(t[max(i - 1, 0)], after)
+                hi = t[min(i + 1, t.size - 1)]
+                if hi > lo:
+                    brackets.append((lo, hi))
+            self._memo[key] = best
+            if brackets:
+                jobs.append((key, fn, np.array(brackets)))
+        if jobs:
+            found = self._zoom_max([fn for _, fn, _ in jobs], [b for _, _, b in jobs])
+            for (key, _, _), (value, when) in zip(jobs, found):
+                if value > self._memo[key][0]:
+                    self._memo[key] = (value, when)
+
+    def _zoom_max(self, fns, brackets):
+        """Largest value of each ``fns[j]`` inside its brackets ``(K_j, 2)``, and its time.
+
+        Every bracket of every signal is searched at once: each signal on
+        :data:`ZOOM_POINTS` equally spaced times of each of its brackets (the outputs
+        of all of them from one evaluation of the interpolant), then each bracket
+        narrows to one spacing either side of its best time, for :data:`ZOOM_ROUNDS`
+        rounds (each shrinks the bracket by ``(ZOOM_POINTS - 1) / 2 = 8``; the last
+        round's spacing ``h`` is 1/128 of the first bracket).  Last, where the best
+        time of the last round is inside its bracket and the three values around it
+        are concave, the vertex of the parabola through them is evaluated too: for a
+        smooth peak it is within ``O(h^3)`` of the true time, its value within
+        ``O(h^4)``.  The largest value found is kept, so the result is never below
+        the step values (the bracket's ends are among the first round's times) nor
+        below the grid's.
+
+        Returns
+        -------
+        list of tuple
+            ``(value, time)`` per signal.
+        """
+        sizes = [b.shape[0] for b in brackets]
+        bounds = np.concatenate([[0], np.cumsum(sizes)])
+        lo0 = np.concatenate([b[:, 0] for b in brackets])
+        hi0 = np.concatenate([b[:, 1] for b in brackets])
+        lo, hi = lo0.copy(), hi0.copy()
+        rows = np.arange(lo.size)
+        best = [(-np.inf, None)] * len(fns)
+
+        def evaluate(times):
+            # fns[j] on its rows of times (B, m), every output from one interpolation
+            m = times.shape[1]
+            outputs = self.trajectory.outputs(times.ravel())
+            values = np.empty(times.shape)
+            for j, fn in enumerate(fns):
+                a, b = bounds[j] * m, bounds[j + 1] * m
+                values[bounds[j]:bounds[j + 1]] = np.asarray(
+                    fn(times.ravel()[a:b], self._accessor(outputs[:, a:b])),
+                    dtype=float).reshape(sizes[j], m)
+            return np.where(np.isnan(values), -np.inf, values)
+
+        def keep(times, values):
+            top_j = np.argmax(values, axis=1)
+            top = values[rows, top_j]
+            for j in range(len(fns)):
+                k = bounds[j] + int(np.argmax(top[bounds[j]:bounds[j + 1]]))
+                if top[k] > best[j][0]:
+                    best[j] = (float(top[k]), float(times[k, top_j[k]]))
+            return top_j
+
+        grid = np.linspace(0.0, 1.0, ZOOM_POINTS)
+        for _ in range(ZOOM_ROUNDS):
+            times = lo[:, None] + (hi - lo)[:, None] * grid
+            values = evaluate(times)
+            j = keep(times, values)
+            spacing = (hi - lo) / (ZOOM_POINTS - 1)
+            lo = np.maximum(lo0, times[rows, j] - spacing)
+            hi = np.minimum(hi0, times[rows, j] + spacing)
+        # the parabola's vertex around each best time of the last round
+        inner = np.clip(j, 1, ZOOM_POINTS - 2)
+        y0, y1, y2 = (values[rows, inner - 1], values[rows, inner],
+                      values[rows, inner + 1])
+        with np.errstate(invalid="ignore", over="ignore", divide="ignore"):
+            curve = y0 - 2.0 * y1 + y2
+            shift = 0.5 * (y0 - y2) / curve
+        ok = (j == inner) & np.isfinite(shift) & (curve < 0.0) & (np.abs(shift) <= 1.0)
+        vertex = times[rows, inner] + np.where(ok, shift, 0.0) * spacing
+        keep(vertex[:, None], np.where(ok[:, None], evaluate(vertex[:, None]), -np.inf))
         return best
 
     @staticmethod
@@ -682,10 +787,24 @@ def run_metrics(result, keys=None, *, surface_limit_deg=None):
         raise ValueError(f"keys: unknown metrics {unknown}; known: {', '.join(METRIC_KEYS)}")
     view = RunView(result)
     options = {"surface_limit_deg": surface_limit_deg}
-    out = {}
-    for key in keys:
-        m = _BY_KEY[key]
-        out[key] = m.compute(view, options) if view.has(*m.needs) else None
+    out = dict.fromkeys(keys)
+    pending = [k for k in keys if view.has(*_BY_KEY[k].needs)]
+    # Each pass computes what it can and defers the metrics that ask for a peak not
+    # yet located; the peaks they asked for are then located together.  A pass
+    # locates at least one new peak, so the passes end.
+    while pending:
+        view._deferred, deferred = [], []
+        try:
+            for key in pending:
+                try:
+                    out[key] = _BY_KEY[key].compute(view, options)
+                except _Deferred:
+                    deferred.append(key)
+            requests = view._deferred
+        finally:
+            view._deferred = None
+        view.locate_peaks(requests)
+        pending = deferred
     return out
 
 

@@ -27,15 +27,20 @@ key                              meaning
 ``runs_per_second``              runs / ``wall_time_s``
 ``steady_runs_per_second``       runs / (``wall_time_s`` - ``startup_s``)
 ``single_run_s``                 mean integration time of one run measured alone in this
-                                 process, over ``--alone`` runs of the study [s]
-``efficiency``                   runs x ``single_run_s`` / (workers x ``wall_time_s``)
+                                 process: ``--alone`` runs spread evenly over the study,
+                                 flown before the first study and after each; the mean
+                                 of those measurements [s]
+``efficiency``                   runs x ``single_run_s`` / (workers x ``wall_time_s``),
+                                 ``single_run_s`` here the mean of the measurements just
+                                 before and just after the study (the machine drifts)
 ``simulated_s_per_wall_s``       runs x duration / ``wall_time_s``
 ``mean_run_wall_time_s``         mean integration time of a run inside the study [s]
 ``max_worker_rss_mb``            largest worker resident memory [MB]
 ``client_peak_rss_mb``           peak resident memory of this process (the client) [MB]
 ``runs_completed`` ...           outcome counts of the robustness summary
 ``scaling``                      per worker count: ``wall_time_s``, ``startup_s``,
-                                 ``runs_per_second``, ``steady_runs_per_second``,
+                                 ``runs_per_second``, ``single_run_s`` (its own, above),
+                                 ``steady_runs_per_second``,
                                  ``efficiency``, ``max_worker_rss_mb``
 ``steady_state_speedup``         ``steady_runs_per_second`` at the largest worker count over
                                  the smallest (null with one worker count)
@@ -76,8 +81,10 @@ def main(argv=None):
                         help="worker counts, comma-separated, each a study (default 1,2)")
     parser.add_argument("--engine", choices=("auto", "fast", "reference"), default="auto")
     parser.add_argument("--seed", type=int, default=2020)
-    parser.add_argument("--alone", type=int, default=20, metavar="N",
-                        help="runs flown alone in this process for single_run_s (default 20)")
+    parser.add_argument("--alone", type=int, default=50, metavar="N",
+                        help="runs flown alone in this process for single_run_s, spread "
+                             "over the study, before the first study and after each "
+                             "(default 50)")
     parser.add_argument("--out", help="study folder of the last study (default: temporary)")
     parser.add_argument("--json", action="store_true", help="print the result as JSON")
     args = parser.parse_args(argv)
@@ -91,7 +98,7 @@ def main(argv=None):
         parser.error(f"--alone {args.alone!r}: must be >= 1")
     scenario = paper_scenario(duration=args.duration, uncertainty=args.uncertainty / 100,
                               n_points=int(round(args.duration * 10)) + 1)
-    single = single_run_s(scenario, args.seed, args.alone, args.engine)
+    alone = [single_run_s(scenario, args.seed, args.runs, args.alone, args.engine)]
     scaling, last = {}, None
     with tempfile.TemporaryDirectory(prefix="bench_mc_") as tmp:
         for workers in counts:
@@ -101,8 +108,14 @@ def main(argv=None):
                                     workers=workers, engine=args.engine,
                                     progress=not args.json)
             summary = summarize_study(result.table, result.study)
-            scaling[str(workers)] = _study_record(result, summary, workers, single)
+            # the machine's speed drifts: each study is measured against the runs flown
+            # alone just before it and just after it
+            alone.append(single_run_s(scenario, args.seed, args.runs, args.alone,
+                                      args.engine))
+            scaling[str(workers)] = _study_record(result, summary, workers,
+                                                  0.5 * (alone[-2] + alone[-1]))
             last = (result, summary, workers)
+    single = float(np.mean(alone))
     result, summary, workers = last
     record = scaling[str(workers)]
     speedup = (record["steady_runs_per_second"]
@@ -151,17 +164,19 @@ def main(argv=None):
     return 0 if met else 1
 
 
-def single_run_s(scenario, seed, runs, engine):
+def single_run_s(scenario, seed, runs, alone, engine):
     """Mean integration time of one run of the study, flown alone in this process [s].
 
-    The first ``runs`` runs of the study (their seeds), one after the other in this
-    process with no study running, after one run that loads the compiled module.
+    ``alone`` runs spread evenly over the study's ``runs`` (runs cost differently:
+    the first few are not a fair sample), one after the other in this process with no
+    study running, after one run that loads the compiled module.
     """
     seeds = [int(s) for s in run_seeds(seed, runs)]
+    picked = sorted({int(i) for i in np.linspace(0, runs - 1, min(alone, runs))})
     engine = "fast" if engine == "auto" else engine
     fields = scenario.to_dict()
     run_chunk(fields, [0], seeds[:1], engine)  # load (or compile) the module
-    rows = run_chunk(fields, list(range(runs)), seeds, engine)
+    rows = run_chunk(fields, picked, [seeds[i] for i in picked], engine)
     return float(np.mean([r["wall_time_s"] for r in rows]))
 
 
@@ -171,6 +186,7 @@ def _study_record(result, summary, workers, single):
     startup = session.get("startup_s")
     runs = result.runs_computed
     return {"wall_time_s": wall, "startup_s": startup, "runs_per_second": runs / wall,
+            "single_run_s": single,
             "steady_runs_per_second": runs / (wall - startup) if startup is not None
             and wall > startup else None,
             "efficiency": runs * single / (workers * wall),

@@ -197,6 +197,62 @@ def test_default_run_reports_the_elevator_peak_between_samples(fast_runs):
     assert fine == pytest.approx(m["max_abs_delta_e_deg"], abs=1e-6)
 
 
+def test_batched_peaks_match_an_independent_optimiser(fast_runs):
+    # Source: an independent formulation of each peak, scipy's bounded scalar search
+    # (xatol 1e-7 of the bracket) on the same interpolant around every local maximum of
+    # the step values of the first 0.5 s, against the zooming grid and its parabola.
+    from scipy.optimize import minimize_scalar
+
+    from ahv_analysis.metrics import RunView, _abs_out
+
+    run = fast_runs[2501]
+    view = RunView(run)
+    t = view.t
+    for name in ("delta_e", "delta_c", "e_Q_nor", "Phi_com"):
+        fn = _abs_out(name)
+        v = view.at_steps(fn)
+        first = t <= 0.5
+        best = float(np.max(v[first]))
+        for i in np.nonzero((v[1:-1] >= v[:-2]) & (v[1:-1] >= v[2:]) & first[1:-1])[0] + 1:
+            lo, hi = t[i - 1], t[i + 1]
+            res = minimize_scalar(lambda s, fn=fn: -view.at(fn, s)[0], bounds=(lo, hi),
+                                  method="bounded", options={"xatol": 1e-7 * (hi - lo)})
+            best = max(best, -float(res.fun))
+        found, when = view.peak(fn)
+        if when <= 0.5:
+            assert found >= best * (1 - 1e-10), name
+            assert found == pytest.approx(best, rel=1e-9), name
+
+
+def test_run_metrics_locates_every_peak_in_one_batch(fast_runs, monkeypatch):
+    # The metrics ask for their peaks one by one; run_metrics defers them and locates
+    # them together: one zoom over every bracket of every signal, the same numbers as
+    # peaks located one at a time.
+    from ahv_analysis.metrics import RunView
+
+    calls = []
+    original = RunView._zoom_max
+
+    def counting(self, fns, brackets):
+        calls.append(len(fns))
+        return original(self, fns, brackets)
+
+    monkeypatch.setattr(RunView, "_zoom_max", counting)
+    run = fast_runs[2501]
+    batched = run_metrics(run)
+    assert len(calls) == 1 and calls[0] >= 10
+    calls.clear()
+    view = RunView(run)
+    one_by_one = {}
+    for m in METRICS:
+        if view.has(*m.needs):
+            one_by_one[m.key] = m.compute(view, {"surface_limit_deg": None})
+    assert len(calls) >= 10
+    for key, value in one_by_one.items():
+        if key != "wall_time_s":
+            assert batched[key] == value, key
+
+
 def test_fast_trajectory_is_the_solution_at_the_samples(fast_runs):
     run = fast_runs[2501]
     x, y = run.trajectory.evaluate(run.response.time)

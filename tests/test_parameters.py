@@ -108,6 +108,21 @@ def test_user_file_extends_a_set(tmp_path, default):
     assert load_parameters(child)["mass"] == 310.0
 
 
+def test_shipped_sets_are_read_once_and_files_every_time(tmp_path):
+    # A shipped set is package data: read and validated once per process (Monte Carlo
+    # workers ask for it every run); the set is immutable, so sharing it is safe.
+    # A file is read again at every call: an edited file gives its new values.
+    assert load_parameters("an2020-substitute") is load_parameters("an2020-substitute")
+    with pytest.raises(TypeError):
+        load_parameters("an2020-substitute").coefficients["mass"] = None
+    path = _write(tmp_path, '[meta]\nextends = "an2020-substitute"\n\n'
+                            "[coefficients.mass]\nvalue = 310.0\n")
+    assert load_parameters(path)["mass"] == 310.0
+    path.write_text('[meta]\nextends = "an2020-substitute"\n\n'
+                    "[coefficients.mass]\nvalue = 320.0\n")
+    assert load_parameters(path)["mass"] == 320.0
+
+
 @pytest.mark.parametrize("body, message", [
     ("[coefficients.mass]\nvalue = 300.0\n", r"missing coefficient\(s\) CD_0"),
     ('[meta]\nextends = "an2020-substitute"\n[coefficients.wingspan]\nvalue = 1.0\n',

@@ -238,3 +238,31 @@ def test_cache_index_finds_the_module_without_generating_equations(plan, monkeyp
     assert (again.state_labels, again.output_labels, again.param_names, again.watched,
             again.choking) == (fast.state_labels, fast.output_labels, fast.param_names,
                                fast.watched, fast.choking)
+
+
+def _worker_config():
+    import dask
+
+    from ahv_analysis.simulation.montecarlo import LOCAL_CLUSTER_CONFIG
+
+    return {k: dask.config.get(k) for k in LOCAL_CLUSTER_CONFIG}
+
+
+def test_local_cluster_runs_with_its_monitoring_slowed_and_leaves_the_config():
+    # The study's LocalCluster hands its settings to the worker processes; this
+    # process's Dask configuration is as it was afterwards.
+    import dask
+    from distributed import Client
+
+    from ahv_analysis.simulation.montecarlo import LOCAL_CLUSTER_CONFIG, _local_cluster
+
+    before = {k: dask.config.get(k) for k in LOCAL_CLUSTER_CONFIG}
+    assert before != LOCAL_CLUSTER_CONFIG  # Dask's defaults differ (10 ms profiler ...)
+    cluster = _local_cluster(1, [])
+    try:
+        with Client(cluster) as client:
+            (seen,) = client.run(_worker_config).values()
+    finally:
+        cluster.close()
+    assert seen == LOCAL_CLUSTER_CONFIG
+    assert {k: dask.config.get(k) for k in LOCAL_CLUSTER_CONFIG} == before

@@ -30,6 +30,7 @@ numbers for a coefficient whichever groups are perturbed.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 import tomllib
 import types
@@ -227,7 +228,15 @@ def load_parameters(name_or_path: PathLike = DEFAULT_SET, *,
         Unknown set, unreadable file, missing or unknown key, non-numeric or
         non-finite value, unknown provenance or group, or a sign that physics fixes.
     """
-    pset = _load(name_or_path, seen=())
+    text = str(name_or_path)
+    if Path(text).suffix != ".toml" and text in available_parameter_sets() \
+            and not Path(text).exists():
+        # package data does not change while the process runs, and a ParameterSet is
+        # immutable: a shipped set is read once per process (Monte Carlo workers load
+        # it for every run)
+        pset = _shipped(text)
+    else:
+        pset = _load(name_or_path, seen=())
     if overrides:
         pset = pset.with_overrides(overrides)
     return pset
@@ -298,6 +307,12 @@ def perturb_parameters(pset: ParameterSet, *,
         nominal=base,
         perturbation=types.MappingProxyType(deviation),
     )
+
+
+@functools.lru_cache(maxsize=None)
+def _shipped(name):
+    """A shipped set, read and validated once per process (see :func:`load_parameters`)."""
+    return _load(name, seen=())
 
 
 def _load(name_or_path, *, seen):

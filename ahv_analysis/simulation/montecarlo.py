@@ -108,7 +108,7 @@ __all__ = ["MonteCarloError", "SchedulerError", "CorruptChunkWarning", "StudyRes
            "run_montecarlo",
            "run_seeds", "read_results", "read_study", "resolve_engine", "simulator",
            "result_columns", "METRIC_COLUMNS", "TIMING_COLUMNS", "ENGINES",
-           "STUDY_FILE", "CHUNK_DIR"]
+           "STUDY_FILE", "CHUNK_DIR", "LOCAL_CLUSTER_CONFIG"]
 
 ENGINES = ("fast", "reference")
 STUDY_FILE = "study.json"
@@ -129,6 +129,17 @@ _MAX_CHUNK = 50
 _MIN_CHUNK = 4
 # Imported by each local worker as it starts, on the fast path.
 _WORKER_PRELOAD = "ahv_analysis.simulation.fast.shipping"
+# The local cluster's own monitoring, slowed down: it serves a dashboard, which a local
+# study does not start.  Dask's defaults sample every busy worker thread's stack every
+# 10 ms (the statistical profiler), wake every server's event loop every 20 ms to time
+# it, and read psutil every 0.5 s; on two cores with both workers integrating, that
+# slows each run by about a tenth.  A cluster behind ``--scheduler`` keeps its own
+# settings.
+LOCAL_CLUSTER_CONFIG = {
+    "distributed.worker.profile.enabled": False,
+    "distributed.admin.tick.interval": "1s",
+    "distributed.admin.system-monitor.interval": "5s",
+}
 
 
 class MonteCarloError(ValueError):
@@ -635,7 +646,7 @@ def _fly_one(base, fast, plan, keys, process, run, seed):
         values.update(plant_params(pset, choking=plan.choking))
         params = fast.params_vector(values)
         result = fly(fast, params, plan.x0, plan.times, rtol=plan.rtol, atol=plan.atol,
-                     monitor=plan.monitor)
+                     monitor=plan.monitor, sample_outputs=False)
     except (ValueError, RuntimeError, ArithmeticError, np.linalg.LinAlgError) as exc:
         row.update(status="error", diagnostic=f"{type(exc).__name__}: {exc}",
                    stop_time_s=0.0, wall_time_s=0.0)
@@ -732,11 +743,7 @@ def _execute(missing, seeds, payload, flown, out, study, session, *, workers,
         # The scheduler's HTTP server (health, metrics) always starts; it gets a free
         # loopback port rather than trying 8787, which another cluster may hold.
         starting = None if scheduler is not None else pool.submit(
-            LocalCluster, n_workers=workers, threads_per_worker=1, processes=True,
-            host="127.0.0.1", dashboard_address=None,
-            scheduler_kwargs={"dashboard": False, "dashboard_address": "127.0.0.1:0"},
-            silence_logs=logging.ERROR,
-            preload=[_WORKER_PRELOAD] if engine == "fast" else [])
+            _local_cluster, workers, [_WORKER_PRELOAD] if engine == "fast" else [])
         try:
             if engine == "fast":
                 plan, plugin = _fast_setup(payload, controller)
@@ -787,6 +794,22 @@ def _execute(missing, seeds, payload, flown, out, study, session, *, workers,
     finally:
         if cluster is not None:
             cluster.close()
+
+
+def _local_cluster(workers, preload):
+    """The study's ``LocalCluster`` on loopback, its monitoring slowed down.
+
+    The scheduler reads :data:`LOCAL_CLUSTER_CONFIG` as it starts here and each nanny
+    hands the configuration to its worker process.
+    """
+    import dask
+
+    with dask.config.set(LOCAL_CLUSTER_CONFIG):
+        return LocalCluster(
+            n_workers=workers, threads_per_worker=1, processes=True,
+            host="127.0.0.1", dashboard_address=None,
+            scheduler_kwargs={"dashboard": False, "dashboard_address": "127.0.0.1:0"},
+            silence_logs=logging.ERROR, preload=preload)
 
 
 def _fast_setup(payload, controller="tangent"):

@@ -618,7 +618,7 @@ class FastRun:
     trajectory: object = None
 
 
-def fly(system, params, x0, times, *, rtol, atol, monitor=True):
+def fly(system, params, x0, times, *, rtol, atol, monitor=True, sample_outputs=True):
     """One run on plain arrays: no python-control object is built (Monte Carlo workers).
 
     :func:`simulate_fast` is this with a ``TimeResponseData`` around it, so both give
@@ -637,6 +637,10 @@ def fly(system, params, x0, times, *, rtol, atol, monitor=True):
         Tolerances of the Rodas5P error control.
     monitor : bool, optional
         Refuse initial errors outside their bounds, stop at the bound.
+    sample_outputs : bool, optional
+        Compute the outputs at every sample time (``FastRun.outputs``).  ``False``
+        computes them at the last sample only, shape ``(n_outputs, 1)``: a Monte Carlo
+        row reads its metrics from the trajectory, not from the samples.
 
     Returns
     -------
@@ -658,7 +662,8 @@ def fly(system, params, x0, times, *, rtol, atol, monitor=True):
         # as solve_ivp does with a terminal event: the crossing is the last point
         t_out = np.append(t_out, sol.t_stop)
         x_out = np.column_stack([x_out, sol.state_stop])
-    outputs = system.outputs_many(t_out, x_out, params)
+    outputs = system.outputs_many(t_out if sample_outputs else t_out[-1:],
+                                  x_out if sample_outputs else x_out[:, -1:], params)
     wall = time.perf_counter() - start
     diagnostic = None
     if sol.status == STATUS_FAILED:
