@@ -233,7 +233,7 @@ SUMMARY_KEYS = {
     "worst_alpha_band_margin_deg", "worst_max_abs_delta_c_deg",
     "worst_max_abs_delta_e_deg", "worst_cases", "sensitivity", "distributions",
     "failures", "wall_time_s", "runs_per_second", "engine", "seed", "uncertainty",
-    "time_varying", "duration_s", "max_worker_rss_mb",
+    "time_varying", "duration_s", "max_worker_rss_mb", "aggregation",
 }
 
 
@@ -285,6 +285,132 @@ def test_summary_counts_and_keys_from_hand_set_outcomes():
     assert summary["runs_per_second"] == pytest.approx(5 / 15.0, rel=1e-12)
     assert summary["max_worker_rss_mb"] == 204.0
     json.dumps(summary, allow_nan=False)  # JSON-ready: no NaN anywhere
+
+
+def _random_table(runs, seed=3):
+    """``runs`` runs with random outcomes and metrics (some missing), in run order."""
+    from ahv_analysis.reporting.robustness import _DISTRIBUTED, WORST_METRICS
+
+    rng = np.random.default_rng(seed)
+    schema = result_columns(SCENARIO.params)
+    rows = []
+    for i in range(runs):
+        status = rng.choice(["completed", "stopped", "error"], p=[0.85, 0.1, 0.05])
+        row = {name: None for name in schema.names}
+        row.update(run=i, seed=1000 + i, status=str(status), engine="fast",
+                   all_bounds_held=bool(rng.random() < 0.7),
+                   surface_limit_exceeded=bool(rng.random() < 0.3),
+                   completed=status == "completed", worker_rss_mb=float(rng.uniform(300, 400)),
+                   diagnostic=None if status == "completed" else f"why {i}")
+        for name in schema.names:
+            if name.startswith("d_"):
+                row[name] = float(rng.uniform(-0.2, 0.2))
+        drawn = sorted(n for n in schema.names if n.startswith("d_"))
+        for name in sorted(set(WORST_METRICS) | set(_DISTRIBUTED)):
+            # rounded: ties, which the worst cases and the ranks must treat as a table
+            # does; each metric leans on one drawn coefficient, so correlations exist
+            lean = 5.0 * row[drawn[len(name) % len(drawn)]]
+            row[name] = None if rng.random() < 0.05 else \
+                round(float(rng.gamma(2.0)) + lean, 2)
+        rows.append(row)
+    return pa.Table.from_pylist(rows, schema=schema).to_pandas()
+
+
+def _whole_table_summary(table):
+    """The summary's statistics computed on the whole table with pandas and numpy: the
+    formulation the chunked aggregation must reproduce."""
+    from ahv_analysis.reporting.robustness import _DISTRIBUTED, WORST_METRICS
+
+    flown = table[table["status"] == "completed"]
+    worst = {}
+    for metric, direction in WORST_METRICS.items():
+        values = flown[metric].astype(float)
+        idx = values.idxmax() if direction == "max" else values.idxmin()
+        worst[metric] = (float(values[idx]), int(flown.loc[idx, "run"]))
+    dist = {}
+    for metric in _DISTRIBUTED:
+        values = flown[metric].astype(float).dropna()
+        q = np.quantile(values.to_numpy(), [0.0, 0.05, 0.5, 0.95, 1.0])
+        dist[metric] = dict(zip(("min", "p05", "p50", "p95", "max"), map(float, q)),
+                            mean=float(values.mean()))
+    drawn = [c for c in flown.columns if c.startswith("d_")]
+    rho = {m: flown[drawn].astype(float).corrwith(flown[m].astype(float),
+                                                  method="spearman")
+           for m in WORST_METRICS}
+    return worst, dist, rho
+
+
+def test_chunked_summary_is_the_whole_table_summary():
+    # Source: pandas and numpy on the whole table (_whole_table_summary); the report
+    # reads the study chunk by chunk, any chunk size, and gives the same numbers.
+    table = _random_table(600)
+    study = {"scenario": SCENARIO.to_dict(), "engine": "fast", "seed": 7, "sessions": []}
+    worst, dist, rho = _whole_table_summary(table)
+    whole = summarize_study(table, study)
+    for size in (7, 37, 600):
+        chunks = [table.iloc[k:k + size] for k in range(0, len(table), size)]
+        chunked = summarize_study(iter(chunks), study)
+        assert chunked["aggregation"] == {"chunks": len(chunks), "exact_quantiles": True,
+                                          "quantile_rank_error": 0.0,
+                                          "sensitivity_runs": chunked["runs_completed"]}
+        chunked["aggregation"] = whole["aggregation"]
+        assert chunked == whole
+    for metric, (value, run) in worst.items():
+        key = "worst_" + metric.removeprefix("max_") if metric.startswith("max_ratio") \
+            else f"worst_{metric}"
+        assert whole[key] == value and whole["worst_cases"][metric]["run"] == run
+    for metric, expected in dist.items():
+        for stat, value in expected.items():
+            assert whole["distributions"][metric][stat] == pytest.approx(value, rel=1e-12)
+    for metric, entries in whole["sensitivity"].items():
+        for entry in entries:
+            assert entry["spearman"] == pytest.approx(rho[metric][entry["coefficient"]],
+                                                      abs=1e-12)
+    assert whole["runs"] == 600
+    assert whole["failures"] == [
+        {"run": int(r.run), "seed": int(r.seed), "status": r.status,
+         "stop_time_s": None, "stop_loop": None, "diagnostic": r.diagnostic}
+        for r in table[table["status"] != "completed"].itertuples()]
+
+
+def test_summary_beyond_the_exact_runs_is_bounded_and_close():
+    # Past exact_runs completed runs the values are no longer kept: the quantiles come
+    # from the KLL sketch (a reported quantile's rank in the data is within the
+    # sketch's rank error, here also within one rank: the sketch holds these few runs
+    # exactly), the correlations from the first exact_runs completed runs, and the
+    # extremes, means, counts and worst cases stay exact.
+    from ahv_analysis.reporting.robustness import StudySummary
+
+    table = _random_table(600, seed=4)
+    study = {"scenario": SCENARIO.to_dict(), "engine": "fast", "seed": 7, "sessions": []}
+    bounded = StudySummary(study, exact_runs=100)
+    for k in range(0, 600, 50):
+        bounded.add(table.iloc[k:k + 50])
+    got = bounded.result()
+    exact = summarize_study(table, study)
+    assert got["aggregation"]["exact_quantiles"] is False
+    assert 0.0 < got["aggregation"]["quantile_rank_error"] < 1e-3
+    assert got["aggregation"]["sensitivity_runs"] == 100
+    for key in ("runs", "runs_completed", "runs_all_bounds_held", "worst_cases",
+                "failures", "worst_ratio_eV_betaV", "max_worker_rss_mb"):
+        assert got[key] == exact[key], key
+    flown = table[table["status"] == "completed"]
+    for metric, d in got["distributions"].items():
+        values = np.sort(flown[metric].astype(float).dropna().to_numpy())
+        assert d["min"] == values[0] and d["max"] == values[-1]
+        assert d["mean"] == pytest.approx(values.mean(), rel=1e-12)
+        for stat, q in (("p05", 0.05), ("p50", 0.5), ("p95", 0.95)):
+            lo = np.searchsorted(values, d[stat], side="left")
+            hi = np.searchsorted(values, d[stat], side="right")
+            assert lo - 1 <= q * (values.size - 1) <= hi, (metric, stat)
+    sample = flown.iloc[:100]
+    drawn = [c for c in sample.columns if c.startswith("d_")]
+    for metric, entries in got["sensitivity"].items():
+        rho = sample[drawn].astype(float).corrwith(sample[metric].astype(float),
+                                                   method="spearman")
+        for entry in entries:
+            assert entry["spearman"] == pytest.approx(rho[entry["coefficient"]],
+                                                      abs=1e-12)
 
 
 @pytest.mark.slow

@@ -143,7 +143,7 @@ def _run_locked(args):
     if args.json:
         print(json.dumps(summary, indent=2))
     else:
-        print(f"{result.runs_computed} runs computed, {len(result.table)} in the study")
+        print(f"{result.runs_computed} runs computed, {result.runs_in_study} in the study")
         for key in _HUMAN_KEYS:
             value = summary[key]
             print(f"{key:44s} {value:.6g}" if isinstance(value, float)

@@ -54,7 +54,23 @@ key                                             meaning
 ``time_varying``                                whether the draws vary in time
 ``duration_s``                                  the simulated duration of each run [s]
 ``max_worker_rss_mb``                           largest worker resident memory seen [MB]
+``aggregation``                                 how the summary was aggregated: ``chunks`` (tables
+                                                read one at a time), ``exact_quantiles`` (every
+                                                value kept: at most ``EXACT_RUNS`` completed
+                                                runs), ``quantile_rank_error`` (0, or the KLL
+                                                sketch's normalized rank error at 99 %),
+                                                ``sensitivity_runs`` (the completed runs the
+                                                rank correlations are over)
 ==============================================  ====================================================
+
+The report reads a study one chunk file at a time
+(:func:`~ahv_analysis.simulation.montecarlo.iter_results`, only the columns it uses)
+and aggregates as it goes (:class:`StudySummary`), so its memory does not grow with
+the number of runs: counts, worst cases, failures, extremes and means are exact;
+the quantiles and the Spearman correlations are exact up to :data:`EXACT_RUNS`
+completed runs; beyond, the quantiles come from a KLL sketch of every completed run
+(Apache DataSketches, :data:`SKETCH_K`) and the correlations from the first
+:data:`EXACT_RUNS` completed runs, each an independent draw.
 """
 
 import json
@@ -69,11 +85,12 @@ import numpy as np  # noqa: E402
 
 from ahv_analysis.outputs import atomic_savefig, atomic_write_text  # noqa: E402
 from ahv_analysis.reporting.summary import signal  # noqa: E402
-from ahv_analysis.simulation.montecarlo import (read_results, read_study,  # noqa: E402
+from ahv_analysis.simulation.montecarlo import (iter_results, read_study,  # noqa: E402
                                                 result_columns, simulator)
 from ahv_analysis.controllers.scenario import Scenario  # noqa: E402
 
-__all__ = ["summarize_study", "rerun_worst_cases", "figure_histograms", "report_columns",
+__all__ = ["summarize_study", "StudySummary", "EXACT_RUNS", "SKETCH_K",
+           "rerun_worst_cases", "figure_histograms", "report_columns",
            "figure_sensitivity", "figure_worst_cases", "write_robustness_report",
            "WORST_METRICS"]
 
@@ -105,13 +122,27 @@ _PANELS = (
 )
 
 
+#: Up to this many completed runs the quantiles and the rank correlations are exact
+#: (every run's value is kept); beyond it the quantiles come from a KLL sketch of every
+#: completed run (:data:`SKETCH_K`) and the rank correlations from the first
+#: ``EXACT_RUNS`` completed runs, a uniform sample since every run is an independent
+#: draw.  Counts, extremes, worst cases, means and failures are always exact.
+EXACT_RUNS = 50_000
+#: Size parameter ``k`` of the quantile sketches: normalized rank error 0.07 % at 99 %
+#: confidence, about 90 kB a metric.
+SKETCH_K = 4096
+
+
 def summarize_study(table, study):
     """The robustness summary of a study (keys of the module table).
 
     Parameters
     ----------
-    table : pandas.DataFrame
-        One row per run (:func:`~ahv_analysis.simulation.montecarlo.read_results`).
+    table : pandas.DataFrame or iterable of pandas.DataFrame
+        One row per run (:func:`~ahv_analysis.simulation.montecarlo.read_results`), or
+        the study's runs chunk by chunk in run order
+        (:func:`~ahv_analysis.simulation.montecarlo.iter_results`), which keeps the
+        memory bounded whatever the number of runs (:class:`StudySummary`).
     study : dict
         The study's ``study.json`` (:func:`~ahv_analysis.simulation.montecarlo.read_study`).
 
@@ -120,54 +151,180 @@ def summarize_study(table, study):
     dict
         JSON-ready (no NaN).
     """
-    scenario = study["scenario"]
-    held = _flag(table, "all_bounds_held")
-    beyond = _flag(table, "surface_limit_exceeded")
-    completed = table["status"] == "completed"
-    margin = table["alpha_band_margin_deg"].astype(float)
-    out = {
-        "runs": int(len(table)),
-        "runs_completed": int(completed.sum()),
-        "runs_all_bounds_held": int(held.sum()),
-        "runs_alpha_band_held": int((completed & (margin > 0.0)).sum()),
-        "runs_surface_limit_exceeded": int(beyond.sum()),
-        "runs_bounds_held_only_beyond_surface_limit": int((held & beyond).sum()),
-        "runs_bounds_held_within_surface_limit": int((held & ~beyond).sum()),
-        "surface_limit_deg": float(scenario["surface_limit_deg"]),
-    }
-    flown = table[completed]
-    worst = {}
-    for metric, direction in WORST_METRICS.items():
-        values = flown[metric].astype(float)
-        key = "worst_" + metric.removeprefix("max_") if metric.startswith("max_ratio") \
-            else f"worst_{metric}"
-        if values.notna().any():
+    summary = StudySummary(study)
+    for frame in _frames(table):
+        summary.add(frame)
+    return summary.result()
+
+
+class StudySummary:
+    """The summary of :func:`summarize_study`, fed one chunk of runs at a time.
+
+    Counts, worst cases, failures, minima, maxima and means are updated chunk by
+    chunk; the quantiles and the rank correlations (``sensitivity``) are exact up to
+    :data:`EXACT_RUNS` completed runs and bounded beyond (see there), so the memory
+    does not grow with the number of runs past that.  Chunks must come in run order
+    (a worst case that ties keeps the first run, as over the whole table).
+
+    Parameters
+    ----------
+    study : dict
+        The study's ``study.json``.
+    exact_runs : int, optional
+        Override of :data:`EXACT_RUNS`.
+    """
+
+    def __init__(self, study, *, exact_runs=None):
+        self.study = study
+        self.exact_runs = EXACT_RUNS if exact_runs is None else int(exact_runs)
+        self.counts = dict.fromkeys(
+            ("runs", "runs_completed", "runs_all_bounds_held", "runs_alpha_band_held",
+             "runs_surface_limit_exceeded", "runs_bounds_held_only_beyond_surface_limit",
+             "runs_bounds_held_within_surface_limit"), 0)
+        self.worst = {}             # metric -> (value, case)
+        self.failures = []
+        self.rss = None
+        self.chunks = 0
+        self.moments = {m: [0, [], math.inf, -math.inf] for m in _DISTRIBUTED}
+        self.exact = {m: [] for m in _DISTRIBUTED}
+        self.sketch = {}
+        self.sample = []            # the first exact_runs completed runs (sensitivity)
+        self.sampled = 0
+
+    def add(self, table):
+        """Take one chunk of runs (a ``pandas.DataFrame``, columns of the report)."""
+        self.chunks += 1
+        held = _flag(table, "all_bounds_held")
+        beyond = _flag(table, "surface_limit_exceeded")
+        completed = table["status"] == "completed"
+        margin = table["alpha_band_margin_deg"].astype(float)
+        c = self.counts
+        c["runs"] += int(len(table))
+        c["runs_completed"] += int(completed.sum())
+        c["runs_all_bounds_held"] += int(held.sum())
+        c["runs_alpha_band_held"] += int((completed & (margin > 0.0)).sum())
+        c["runs_surface_limit_exceeded"] += int(beyond.sum())
+        c["runs_bounds_held_only_beyond_surface_limit"] += int((held & beyond).sum())
+        c["runs_bounds_held_within_surface_limit"] += int((held & ~beyond).sum())
+        flown = table[completed]
+        for metric, direction in WORST_METRICS.items():
+            values = flown[metric].astype(float)
+            if not values.notna().any():
+                continue
             idx = values.idxmax() if direction == "max" else values.idxmin()
-            out[key] = float(values[idx])
-            worst[metric] = _case(flown.loc[idx], metric)
+            value = float(values[idx])
+            known = self.worst.get(metric)
+            if known is None or (value > known[0] if direction == "max"
+                                 else value < known[0]):
+                self.worst[metric] = (value, _case(flown.loc[idx], metric))
+        for metric in _DISTRIBUTED:
+            values = flown[metric].astype(float).dropna().to_numpy()
+            if not values.size:
+                continue
+            n, sums, lo, hi = self.moments[metric]
+            self.moments[metric] = [n + values.size, sums + [math.fsum(values)],
+                                    min(lo, float(values.min())),
+                                    max(hi, float(values.max()))]
+            if metric not in self.sketch:
+                import datasketches
+
+                self.sketch[metric] = datasketches.kll_doubles_sketch(SKETCH_K)
+            self.sketch[metric].update(np.array(values, dtype=np.float64, order="C"))
+            if self.exact[metric] is not None:
+                self.exact[metric].append(values)
+                if self.moments[metric][0] > self.exact_runs:
+                    self.exact[metric] = None       # from here on: the sketch
+        if self.sampled < self.exact_runs and len(flown):
+            take = flown.iloc[:self.exact_runs - self.sampled]
+            keep = [m for m in WORST_METRICS] + [
+                col for col in take.columns if col.startswith(("d_", "tv_amp_"))]
+            self.sample.append(take[keep])
+            self.sampled += len(take)
+        failed = table.loc[table["status"] != "completed",
+                           ["run", "seed", "status", "stop_time_s", "stop_loop",
+                            "diagnostic"]]
+        self.failures += [
+            {"run": int(r.run), "seed": int(r.seed), "status": r.status,
+             "stop_time_s": _num(r.stop_time_s), "stop_loop": _text(r.stop_loop),
+             "diagnostic": _text(r.diagnostic)} for r in failed.itertuples()]
+        rss = table["worker_rss_mb"].astype(float)
+        if rss.notna().any():
+            self.rss = max(float(rss.max()), self.rss or -math.inf)
+
+    def result(self):
+        """The summary dictionary (keys of the module table)."""
+        import pandas as pd
+
+        study, scenario = self.study, self.study["scenario"]
+        out = dict(self.counts)
+        out["surface_limit_deg"] = float(scenario["surface_limit_deg"])
+        for metric in WORST_METRICS:
+            key = "worst_" + metric.removeprefix("max_") if metric.startswith("max_ratio") \
+                else f"worst_{metric}"
+            out[key] = self.worst[metric][0] if metric in self.worst else None
+        out["worst_cases"] = {m: self.worst[m][1] for m in WORST_METRICS
+                              if m in self.worst}
+        sample = pd.concat(self.sample, ignore_index=True) if self.sample else \
+            pd.DataFrame(columns=list(WORST_METRICS))
+        out["sensitivity"] = _sensitivity(sample)
+        out["distributions"] = {m: self._quantiles(m) for m in _DISTRIBUTED}
+        out["failures"] = list(self.failures)
+        sessions = study.get("sessions", [])
+        wall = float(sum(s["wall_time_s"] for s in sessions))
+        computed = int(sum(s["runs_computed"] for s in sessions))
+        out["wall_time_s"] = wall
+        out["runs_per_second"] = computed / wall if computed and wall > 0 else None
+        out["engine"] = study["engine"]
+        out["seed"] = int(study["seed"])
+        out["uncertainty"] = float(scenario["uncertainty"])
+        out["time_varying"] = bool(scenario["time_varying"])
+        out["duration_s"] = float(scenario["duration"])
+        out["max_worker_rss_mb"] = self.rss
+        exact = all(v is not None for v in self.exact.values())
+        out["aggregation"] = {
+            "chunks": self.chunks,
+            "exact_quantiles": exact,
+            "quantile_rank_error": 0.0 if exact else
+            _rank_error(),
+            "sensitivity_runs": int(len(sample)),
+        }
+        return out
+
+    def _quantiles(self, metric):
+        n, sums, lo, hi = self.moments[metric]
+        if n == 0:
+            return None
+        exact = self.exact[metric]
+        if exact is not None:
+            values = np.concatenate(exact)
+            q = np.quantile(values, [0.0, 0.05, 0.5, 0.95, 1.0])
+            mean = float(_mean(values))
         else:
-            out[key] = None
-    out["worst_cases"] = worst
-    out["sensitivity"] = _sensitivity(flown)
-    out["distributions"] = {m: _quantiles(flown[m].astype(float)) for m in _DISTRIBUTED}
-    failed = table[table["status"] != "completed"]
-    out["failures"] = [
-        {"run": int(r.run), "seed": int(r.seed), "status": r.status,
-         "stop_time_s": _num(r.stop_time_s), "stop_loop": _text(r.stop_loop),
-         "diagnostic": _text(r.diagnostic)} for r in failed.itertuples()]
-    sessions = study.get("sessions", [])
-    wall = float(sum(s["wall_time_s"] for s in sessions))
-    computed = int(sum(s["runs_computed"] for s in sessions))
-    out["wall_time_s"] = wall
-    out["runs_per_second"] = computed / wall if computed and wall > 0 else None
-    out["engine"] = study["engine"]
-    out["seed"] = int(study["seed"])
-    out["uncertainty"] = float(scenario["uncertainty"])
-    out["time_varying"] = bool(scenario["time_varying"])
-    out["duration_s"] = float(scenario["duration"])
-    rss = table["worker_rss_mb"].astype(float)
-    out["max_worker_rss_mb"] = float(rss.max()) if rss.notna().any() else None
-    return out
+            q = [lo, *self.sketch[metric].get_quantiles([0.05, 0.5, 0.95]), hi]
+            mean = math.fsum(sums) / n
+        return {"min": float(q[0]), "p05": float(q[1]), "p50": float(q[2]),
+                "p95": float(q[3]), "max": float(q[4]), "mean": mean}
+
+
+def _mean(values):
+    """The mean as ``pandas.Series.mean`` gives it (the exact summaries use it)."""
+    import pandas as pd
+
+    return pd.Series(values).mean()
+
+
+def _rank_error():
+    import datasketches
+
+    return float(datasketches.kll_doubles_sketch.get_normalized_rank_error(SKETCH_K,
+                                                                           False))
+
+
+def _frames(table):
+    """A table, or an iterable of chunk tables, as an iterable of tables."""
+    import pandas as pd
+
+    return [table] if isinstance(table, pd.DataFrame) else table
 
 
 def rerun_worst_cases(summary, study, *, engine=None, max_failures=3):
@@ -213,8 +370,11 @@ def figure_histograms(table, *, surface_limit_deg):
 
     Parameters
     ----------
-    table : pandas.DataFrame
-        One row per run.
+    table : pandas.DataFrame or callable
+        One row per run, or a function returning the study's runs chunk by chunk
+        (``lambda: iter_results(folder, columns)``): it is called twice, once for the
+        range of each metric and once for the counts, so the memory stays bounded
+        whatever the number of runs.
     surface_limit_deg : float
         Stated physical deflection limit [deg], drawn on the deflection panels.
 
@@ -222,25 +382,52 @@ def figure_histograms(table, *, surface_limit_deg):
     -------
     matplotlib.figure.Figure
     """
+    chunks = table if callable(table) else (lambda: [table])
+    # pass 1: per panel, the number of values, their range and smallest positive one
+    ranges = {metric: [0, math.inf, -math.inf, math.inf] for metric, *_ in _PANELS}
+    runs = completed = 0
+    for frame in chunks():
+        runs += len(frame)
+        flown = frame[frame["status"] == "completed"]
+        completed += len(flown)
+        for metric, r in ranges.items():
+            data = flown[metric].astype(float).dropna().to_numpy()
+            if data.size:
+                r[0] += data.size
+                r[1], r[2] = min(r[1], data.min()), max(r[2], data.max())
+                positive = data[data > 0]
+                if positive.size:
+                    r[3] = min(r[3], positive.min())
+    bins = {metric: _bins(ranges[metric], scale) for metric, _, _, scale in _PANELS
+            if ranges[metric][0] and ranges[metric][1] < ranges[metric][2]}
+    # pass 2: the counts, within the surface limit and beyond it
+    counts = {metric: np.zeros((2, b.size - 1)) for metric, b in bins.items()}
+    if bins:
+        for frame in chunks():
+            flown = frame[frame["status"] == "completed"]
+            beyond = _flag(flown, "surface_limit_exceeded")
+            for metric, edges in bins.items():
+                values = flown[metric].astype(float)
+                for row, part in enumerate((values[~beyond], values[beyond])):
+                    counts[metric][row] += np.histogram(part.dropna().to_numpy(),
+                                                        edges)[0]
     fig, axes = plt.subplots(2, 4, figsize=(14.0, 6.4), layout="constrained")
-    flown = table[table["status"] == "completed"]
-    beyond = _flag(flown, "surface_limit_exceeded")
     for ax, (metric, label, ref, scale) in zip(axes.flat, _PANELS):
-        values = flown[metric].astype(float)
-        within, over = values[~beyond].dropna(), values[beyond].dropna()
         line = surface_limit_deg if ref == "limit" else ref
-        data = np.concatenate([within.to_numpy(), over.to_numpy()])
         ax.set_xlabel(label)
-        if data.size == 0:
+        n, lo, hi, _ = ranges[metric]
+        if n == 0:
             ax.text(0.5, 0.5, "no completed run", ha="center", va="center",
                     transform=ax.transAxes)
             continue
-        if np.ptp(data) == 0.0:
-            ax.text(0.5, 0.5, f"all {data.size} runs: {data[0]:.4g}", ha="center",
+        if metric not in bins:
+            ax.text(0.5, 0.5, f"all {n} runs: {lo:.4g}", ha="center",
                     va="center", transform=ax.transAxes)
             ax.set_yticks([])
             continue
-        ax.hist([within, over], bins=_bins(data, scale), stacked=True,
+        edges = bins[metric]
+        left = edges[:-1]
+        ax.hist([left, left], bins=edges, weights=list(counts[metric]), stacked=True,
                 color=["C0", "C3"], edgecolor="white", linewidth=0.4,
                 label=["within surface limit", "beyond surface limit"])
         ax.set_xscale(scale)
@@ -252,7 +439,7 @@ def figure_histograms(table, *, surface_limit_deg):
     handles, labels = axes[0, 0].get_legend_handles_labels()
     if handles:
         fig.legend(handles, labels, loc="outside lower center", ncols=2)
-    fig.suptitle(f"Monte Carlo: the {len(flown)} completed runs of {len(table)} (dashed: "
+    fig.suptitle(f"Monte Carlo: the {completed} completed runs of {runs} (dashed: "
                  f"bound, band edge or ±{surface_limit_deg:g}° limit)")
     return fig
 
@@ -354,16 +541,22 @@ def write_robustness_report(out_dir, *, rerun_worst=True, engine=None):
     """
     out = Path(out_dir)
     study = read_study(out)
-    table = read_results(out, columns=report_columns(study["scenario"]["params"]))
-    if table.empty:
+    columns = report_columns(study["scenario"]["params"])
+
+    def chunks():
+        # the runs one chunk file at a time: the report's memory does not grow with
+        # the number of runs (StudySummary)
+        return iter_results(out, columns=columns)
+
+    summary = summarize_study(chunks(), study)
+    if summary["runs"] == 0:
         raise ValueError(f"out_dir = {str(out)!r} holds no finished runs yet; run or "
                          "resume the study first")
-    summary = summarize_study(table, study)
     # Each file is renamed into place whole: the study folder is written incrementally
     # (ahv_analysis.outputs.hold_study_folder), so its report is replaced file by file.
     atomic_write_text(out / "summary.json", json.dumps(summary, indent=2))
     limit = summary["surface_limit_deg"]
-    figures = {"histograms": figure_histograms(table, surface_limit_deg=limit),
+    figures = {"histograms": figure_histograms(chunks, surface_limit_deg=limit),
                "sensitivity": figure_sensitivity(summary)}
     if rerun_worst:
         figures["worst_cases"] = figure_worst_cases(
@@ -374,13 +567,16 @@ def write_robustness_report(out_dir, *, rerun_worst=True, engine=None):
     return summary
 
 
-def _bins(data, scale):
-    """About ``sqrt(n)`` bins (8 to 30) over the data alone, so bars stay readable."""
-    n = int(np.clip(round(math.sqrt(data.size)), 8, 30))
+def _bins(extent, scale):
+    """About ``sqrt(n)`` bins (8 to 30) over the data alone, so bars stay readable.
+
+    ``extent`` is ``(n, min, max, smallest positive)`` of the data.
+    """
+    size, lo, hi, positive = extent
+    n = int(np.clip(round(math.sqrt(size)), 8, 30))
     if scale == "log":
-        positive = data[data > 0]
-        return np.geomspace(float(np.min(positive)), float(np.max(positive)), n + 1)
-    return np.linspace(float(np.min(data)), float(np.max(data)), n + 1)
+        return np.geomspace(float(positive), float(hi), n + 1)
+    return np.linspace(float(lo), float(hi), n + 1)
 
 
 def _include(ax, value, scale):
@@ -437,15 +633,6 @@ def _sensitivity(table):
         out[metric] = [{"coefficient": name, "spearman": float(rho[name])}
                        for name in top]
     return out
-
-
-def _quantiles(values):
-    values = values.dropna()
-    if values.empty:
-        return None
-    q = np.quantile(values.to_numpy(), [0.0, 0.05, 0.5, 0.95, 1.0])
-    return {"min": float(q[0]), "p05": float(q[1]), "p50": float(q[2]),
-            "p95": float(q[3]), "max": float(q[4]), "mean": float(values.mean())}
 
 
 def _num(value):

@@ -106,7 +106,7 @@ from ahv_analysis._types import PathLike
 
 __all__ = ["MonteCarloError", "SchedulerError", "CorruptChunkWarning", "StudyResult",
            "run_montecarlo",
-           "run_seeds", "read_results", "read_study", "resolve_engine", "simulator",
+           "run_seeds", "read_results", "iter_results", "read_study", "resolve_engine", "simulator",
            "result_columns", "METRIC_COLUMNS", "TIMING_COLUMNS", "ENGINES",
            "STUDY_FILE", "CHUNK_DIR", "LOCAL_CLUSTER_CONFIG"]
 
@@ -156,8 +156,6 @@ class StudyResult:
 
     Attributes
     ----------
-    table : pandas.DataFrame
-        Every run of the study, one row each, sorted by ``run``.
     out_dir : pathlib.Path
         The study folder.
     study : dict
@@ -168,14 +166,27 @@ class StudyResult:
         Wall time of this session [s], from connecting to the last chunk written.
     engine : str
         Simulator used (``fast`` or ``reference``).
+    table : pandas.DataFrame
+        Every run of the study, one row each, sorted by ``run``: read from the
+        study folder when first asked for (:func:`read_results`), so that a study of
+        any size runs and reports (:func:`iter_results`) in bounded client memory.
+    runs_in_study : int
+        Runs the study folder holds (its ``run`` column alone is read).
     """
 
-    table: object
     out_dir: Path
     study: dict
     runs_computed: int
     wall_time_s: float
     engine: str
+
+    @functools.cached_property
+    def table(self):
+        return read_results(self.out_dir)
+
+    @functools.cached_property
+    def runs_in_study(self):
+        return int(sum(len(f) for f in iter_results(self.out_dir, columns=["run"])))
 
 
 def run_seeds(seed, runs):
@@ -371,7 +382,7 @@ def run_montecarlo(scenario: Scenario, *, runs: int, seed: int, out_dir: PathLik
                          engine=engine, controller=controller)
     engine = study["engine"]
     seeds = run_seeds(seed, runs)
-    done = set(read_results(out)["run"]) if resume else set()
+    done = set(read_results(out, columns=["run"])["run"]) if resume else set()
     missing = [i for i in range(runs) if i not in done]
     session = {
         "started_utc": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
@@ -393,9 +404,8 @@ def run_montecarlo(scenario: Scenario, *, runs: int, seed: int, out_dir: PathLik
         if session["runs_computed"]:
             study["sessions"].append(session)
             _write_json(out / STUDY_FILE, study)
-    table = read_results(out)
-    return StudyResult(table, out, study, session["runs_computed"],
-                       session["wall_time_s"], engine)
+    return StudyResult(out, study, session["runs_computed"], session["wall_time_s"],
+                       engine)
 
 
 def read_study(out_dir: PathLike) -> dict[str, Any]:
@@ -418,7 +428,9 @@ def read_results(out_dir, columns=None):
     """Every run written in a study folder, one row per run, sorted by ``run``.
 
     A run found in more than one chunk file (possible only if files were copied in
-    by hand) is kept once, from the first file in name order.
+    by hand) is kept once, from the first file in name order.  The whole table is in
+    memory: a report over a study of any size reads it chunk by chunk instead
+    (:func:`iter_results`).
 
     Parameters
     ----------
@@ -434,30 +446,67 @@ def read_results(out_dir, columns=None):
         Columns of :func:`result_columns` (or ``columns``); empty when nothing was
         written yet.
     """
+    import pandas as pd
+
+    frames = list(iter_results(out_dir, columns))
+    if not frames:
+        empty = result_columns(_study_params(out_dir)).empty_table().to_pandas()
+        return empty if columns is None else empty[["run"] + [c for c in columns
+                                                              if c != "run"]]
+    frame = pd.concat(frames, ignore_index=True)
+    return frame.sort_values("run", kind="stable").reset_index(drop=True)
+
+
+def iter_results(out_dir, columns=None):
+    """The runs of a study folder, one chunk file at a time (bounded memory).
+
+    Yields one ``pandas.DataFrame`` per readable chunk file, in file-name order (the
+    chunks hold disjoint ranges of runs, named by their first run, so this is the
+    order of the runs), each sorted by ``run``; a run already yielded from an earlier
+    file is dropped.  A file that cannot be read is set aside as
+    :func:`read_results` does (:class:`CorruptChunkWarning`).
+
+    Parameters
+    ----------
+    out_dir : path-like
+        The study folder.
+    columns : list of str, optional
+        Read only these columns (``run`` is always read).
+    """
     if columns is not None:
         columns = ["run"] + [c for c in columns if c != "run"]
     folder = Path(out_dir) / CHUNK_DIR
     files = sorted(folder.glob("runs-*.parquet")) if folder.is_dir() else []
     if not files:
-        empty = result_columns(_study_params(out_dir)).empty_table().to_pandas()
-        return empty if columns is None else empty[columns]
-    import pandas as pd
+        return
     import pyarrow.parquet as pq
 
-    frames = []
+    seen = np.zeros(0, dtype=bool)   # one flag per run index: the runs yielded so far
     for f in files:
         try:
-            frames.append(pq.read_table(f, columns=columns).to_pandas())
+            frame = pq.ParquetFile(f).read(columns=columns).to_pandas()
         except Exception as exc:    # pyarrow raises ArrowInvalid, OSError, ...
-            frames.append(None)
             _set_aside(f, exc)
-    frames = [f for f in frames if f is not None]
-    if not frames:
-        empty = result_columns(_study_params(out_dir)).empty_table().to_pandas()
-        return empty if columns is None else empty[columns]
-    frame = pd.concat(frames, ignore_index=True)
-    frame = frame.drop_duplicates(subset="run", keep="first")
-    return frame.sort_values("run", kind="stable").reset_index(drop=True)
+            continue
+        runs = frame["run"].to_numpy(dtype=np.int64)
+        if runs.size and runs.max() >= seen.size:
+            seen = np.concatenate([seen, np.zeros(int(runs.max()) + 1 - seen.size,
+                                                  dtype=bool)])
+        fresh = ~seen[runs]
+        # a run twice in one file is kept once too (its first row)
+        fresh &= ~_repeated(runs)
+        seen[runs[fresh]] = True
+        if not fresh.all():
+            frame = frame[fresh]
+        yield frame.sort_values("run", kind="stable").reset_index(drop=True)
+
+
+def _repeated(values):
+    """``True`` where a value already occurred earlier in the 1-D array ``values``."""
+    _, first = np.unique(values, return_index=True)
+    out = np.ones(values.size, dtype=bool)
+    out[first] = False
+    return out
 
 
 def _study_params(out_dir):
