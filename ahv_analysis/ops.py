@@ -23,7 +23,6 @@ with it.
 
 import math
 
-import sympy as sp
 from flint import arb
 
 __all__ = ["NUMERIC", "SYMBOLIC", "BALL", "NumericOps", "SymbolicOps", "TracingOps",
@@ -108,35 +107,52 @@ class NumericOps:
         return any(conds)
 
 
+def _sympy(name):
+    """The operation ``sympy.<name>`` as a static method; sympy is imported at its call.
+
+    A process that evaluates the formulations only numerically (a Monte Carlo worker on
+    the fast path) imports this module and never pays for sympy.
+    """
+    def operation(*args):
+        import sympy
+
+        return getattr(sympy, name)(*args)
+
+    operation.__name__ = operation.__qualname__ = name
+    return staticmethod(operation)
+
+
 class SymbolicOps:
     """The same operations on sympy expressions."""
 
     name = "symbolic"
-    pi = sp.pi
-    sin = staticmethod(sp.sin)
-    cos = staticmethod(sp.cos)
-    tan = staticmethod(sp.tan)
-    asin = staticmethod(sp.asin)
-    acos = staticmethod(sp.acos)
-    atan = staticmethod(sp.atan)
-    tanh = staticmethod(sp.tanh)
-    exp = staticmethod(sp.exp)
-    log = staticmethod(sp.log)
-    sqrt = staticmethod(sp.sqrt)
-    sign = staticmethod(sp.sign)
+    sin = _sympy("sin")
+    cos = _sympy("cos")
+    tan = _sympy("tan")
+    asin = _sympy("asin")
+    acos = _sympy("acos")
+    atan = _sympy("atan")
+    tanh = _sympy("tanh")
+    exp = _sympy("exp")
+    log = _sympy("log")
+    sqrt = _sympy("sqrt")
+    sign = _sympy("sign")
+    max = _sympy("Max")
+    min = _sympy("Min")
+    number = _sympy("sympify")  # a numeric constant as an exact-enough Float (or Integer)
+    abs = _sympy("Abs")
+    lt = _sympy("Lt")
+    gt = _sympy("Gt")
+    le = _sympy("Le")
+    ge = _sympy("Ge")
+    and_ = _sympy("And")
+    or_ = _sympy("Or")
 
-    @staticmethod
-    def max(a, b):
-        return sp.Max(a, b)
+    @property
+    def pi(self):
+        import sympy
 
-    @staticmethod
-    def min(a, b):
-        return sp.Min(a, b)
-
-    @staticmethod
-    def number(x):
-        """A numeric constant as an exact-enough sympy Float (or Integer)."""
-        return sp.sympify(x)
+        return sympy.pi
 
     @staticmethod
     def signal(name, value):
@@ -144,37 +160,15 @@ class SymbolicOps:
 
     @staticmethod
     def clip(x, lo, hi):
-        return sp.Min(sp.Max(x, lo), hi)
+        import sympy
+
+        return sympy.Min(sympy.Max(x, lo), hi)
 
     @staticmethod
     def where(cond, a, b):
-        return sp.Piecewise((a, cond), (b, True))
+        import sympy
 
-    abs = staticmethod(sp.Abs)
-
-    @staticmethod
-    def lt(a, b):
-        return sp.Lt(a, b)
-
-    @staticmethod
-    def gt(a, b):
-        return sp.Gt(a, b)
-
-    @staticmethod
-    def le(a, b):
-        return sp.Le(a, b)
-
-    @staticmethod
-    def ge(a, b):
-        return sp.Ge(a, b)
-
-    @staticmethod
-    def and_(*conds):
-        return sp.And(*conds)
-
-    @staticmethod
-    def or_(*conds):
-        return sp.Or(*conds)
+        return sympy.Piecewise((a, cond), (b, True))
 
 
 class TracingOps(SymbolicOps):
@@ -219,7 +213,9 @@ class LocalSymbolicOps(SymbolicOps):
         self._point = point
 
     def _value(self, expr):
-        return float(sp.sympify(expr).xreplace(self._point))
+        import sympy
+
+        return float(sympy.sympify(expr).xreplace(self._point))
 
     def lt(self, a, b):
         return self._value(a) < self._value(b)
