@@ -19,7 +19,6 @@ import dataclasses
 import functools
 from collections.abc import Mapping
 
-import control as ct
 import numpy as np
 
 from ahv_analysis.ops import NUMERIC
@@ -118,6 +117,8 @@ def block_from_form(form, *, name=None):
     control.NonlinearIOSystem
         Inputs, states and outputs named as in ``form``; parameters ``form.params``.
     """
+    import control as ct
+
     if not isinstance(form, ControllerForm):
         raise TypeError(f"form must be a ControllerForm, got {type(form).__name__}")
     names = form.outputs

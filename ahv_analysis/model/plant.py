@@ -44,10 +44,10 @@ evaluates on symbols.
 from __future__ import annotations
 
 from collections.abc import Callable
+from typing import TYPE_CHECKING
 import functools
 import numbers
 
-import control as ct
 import numpy as np
 
 from ahv_analysis.forms import ControllerForm, attach_form
@@ -57,6 +57,9 @@ from ahv_analysis.model.propulsion import CONSTANT, RAYLEIGH, ChokingModel
 from ahv_analysis.ops import NUMERIC
 
 from ahv_analysis.model.aliases import ChokingLike, ParamsLike
+
+if TYPE_CHECKING:
+    import control as ct
 
 __all__ = ["ahv_plant", "plant_params", "plant_rhs", "plant_output", "plant_evaluate"]
 
@@ -166,6 +169,8 @@ def ahv_plant(params: ParamsLike = None, *, choking: ChokingLike = "rayleigh",
     control.NonlinearIOSystem
         Inputs :data:`INPUTS`, states :data:`STATES`, outputs :data:`OUTPUTS`.
     """
+    import control as ct
+
     cache = _ConditionCache()
 
     def update(t, x, u, params):
