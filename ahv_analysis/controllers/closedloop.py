@@ -62,8 +62,11 @@ from ahv_analysis.forms import relabel
 from ahv_analysis.model.domain import explain_domain_error
 from ahv_analysis.model.dynamics import STATES
 from ahv_analysis.model.plant import ahv_plant, plant_params
+from ahv_analysis.controllers.monitor import (
+    BOUND_THRESHOLD, NORMALIZED_ERRORS, check_initial_errors, failure_diagnostic,
+    stop_diagnostic, watched_errors)
 from ahv_analysis.controllers.scenario import (
-    ScenarioError, controller_params, initial_references, parameter_sets)
+    controller_params, initial_references, parameter_sets)
 from ahv_analysis.progress import progress_bar
 
 if TYPE_CHECKING:
@@ -72,17 +75,6 @@ if TYPE_CHECKING:
 __all__ = ["ClosedLoop", "RunResult", "build_closed_loop", "simulate", "run_scenario",
            "check_initial_errors", "stop_diagnostic", "failure_diagnostic",
            "watched_errors", "NORMALIZED_ERRORS", "BOUND_THRESHOLD"]
-
-# (loop name, normalized-error output, error output, bound output, unit)
-NORMALIZED_ERRORS = (
-    ("velocity", "e_V_nor", "e_V", "beta_V", "ft/s"),
-    ("flight-path angle", "e_gamma_nor", "e_gamma", "beta_gamma", "rad"),
-    ("angle of attack", "e_alpha_nor", "e_alpha", "beta_alpha", "rad"),
-    ("pitch rate", "e_Q_nor", "e_Q", "beta_Q", "rad/s"),
-)
-# A run stops when a normalized error reaches this magnitude: the tangent transform
-# is then within 0.1 % of its pole, and the laws are no longer defined beyond it.
-BOUND_THRESHOLD = 0.999
 
 
 @dataclasses.dataclass
@@ -327,78 +319,6 @@ def simulate(closed_loop: ClosedLoop, *, duration: float | None = None,
                                      watched)
     trajectory = _recorded_trajectory(system, resp, steps)
     return RunResult(resp, completed, diagnostic, wall, cl.counter.nfev, cl, trajectory)
-
-
-def watched_errors(labels):
-    """The entries of :data:`NORMALIZED_ERRORS` whose normalized error is in ``labels``."""
-    return [w for w in NORMALIZED_ERRORS if w[1] in labels]
-
-
-def check_initial_errors(labels, y0, watched=None):
-    """Refuse a run whose initial error is outside its bound in any watched loop.
-
-    Both paths call it before integrating.
-
-    Parameters
-    ----------
-    labels : sequence of str
-        Output labels of the closed loop.
-    y0 : array_like
-        Outputs at ``t = 0``, in the order of ``labels``.
-    watched : sequence, optional
-        Entries of :data:`NORMALIZED_ERRORS` to check (default: every one in ``labels``).
-
-    Raises
-    ------
-    ScenarioError
-        ``|e_nor(0)| >= 1``, with the loop, ``|e(0)|`` and ``beta(0)``.
-    """
-    labels = list(labels)
-    for loop, nor, err, bnd, unit in watched_errors(labels) if watched is None else watched:
-        if not abs(y0[labels.index(nor)]) < 1.0:
-            raise ScenarioError(
-                f"{loop} loop: initial error |{err}(0)| = {abs(y0[labels.index(err)]):.6g} "
-                f"{unit} is not below its bound {bnd}(0) = {y0[labels.index(bnd)]:.6g} "
-                f"{unit}; the tangent transform needs |e(0)| < beta(0)")
-
-
-def stop_diagnostic(labels, t_stop, y, watched=None):
-    """Diagnostic of a run stopped by :data:`BOUND_THRESHOLD` (both paths).
-
-    Parameters
-    ----------
-    labels : sequence of str
-        Output labels.
-    t_stop : float
-        The located crossing [s].
-    y : array_like
-        Outputs there (the last point of the response).
-    watched : sequence, optional
-        Entries of :data:`NORMALIZED_ERRORS` watched (default: every one in ``labels``).
-
-    Returns
-    -------
-    dict
-        ``time``, ``loop``, ``signal``, ``value``, ``bound``, ``message``: the watched
-        loop with the largest ``|e_nor|``.
-    """
-    labels = list(labels)
-    watched = watched_errors(labels) if watched is None else watched
-    loop, nor, err, bnd, unit = max(watched, key=lambda w: abs(y[labels.index(w[1])]))
-    value, bound = float(y[labels.index(err)]), float(y[labels.index(bnd)])
-    return {
-        "time": float(t_stop), "loop": loop, "signal": nor, "value": value,
-        "bound": bound,
-        "message": (f"{loop} loop: |{nor}| reached {abs(y[labels.index(nor)]):.4f} at "
-                    f"t = {t_stop:.4f} s ({err} = {value:.6g} {unit}, {bnd} = "
-                    f"{bound:.6g} {unit}); run stopped, results kept up to this time"),
-    }
-
-
-def failure_diagnostic(t, message):
-    """Diagnostic of a run that ended early without reaching a bound (solver failure)."""
-    return {"time": float(t), "loop": None, "signal": None, "value": None, "bound": None,
-            "message": message}
 
 
 def _domain_detail(exc, system, cl, steps):
