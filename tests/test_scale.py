@@ -221,18 +221,18 @@ def test_default_chunks_shrink_and_cover_every_run_once():
 
 
 def test_cache_index_finds_the_module_without_generating_equations(plan, monkeypatch):
-    from ahv_analysis.simulation.fast import system
+    from ahv_analysis.simulation.fast import system, wiring
 
     _, fast = plan
     cl = build_closed_loop(SCENARIO)
-    assert system._index_path(cl.system, system.structure_key(cl.system)).is_file()
+    assert system._index_path(cl.system, wiring.structure_key(cl.system)).is_file()
 
     def refuse(*args, **kwargs):
         raise AssertionError("the equations were generated again")
 
     # a fresh process: nothing compiled in memory, and no sympy generation allowed
     monkeypatch.setattr(system, "_COMPILED", {})
-    monkeypatch.setattr(system, "closed_loop_equations", refuse)
+    monkeypatch.setattr(wiring, "closed_loop_equations", refuse)
     again = system.compile_closed_loop(cl.system)
     assert again.source == fast.source
     assert (again.state_labels, again.output_labels, again.param_names, again.watched,

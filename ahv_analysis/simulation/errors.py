@@ -1,10 +1,13 @@
-"""Errors of the simulation layer that the command line maps to their own exit status.
+"""Errors of the simulation layer, kept apart from the modules that raise them.
 
-Kept apart from :mod:`ahv_analysis.simulation.montecarlo` so that the command line can
-name them without importing Dask.
+A caller names them without importing what raises them: the command line maps
+:class:`SchedulerError` to its own exit status without importing Dask
+(:mod:`ahv_analysis.simulation.montecarlo`), and :class:`FastPathError` is importable from
+:mod:`ahv_analysis.simulation.fast` without sympy (:mod:`ahv_analysis.simulation.fast.wiring`
+raises it).
 """
 
-__all__ = ["SchedulerError"]
+__all__ = ["SchedulerError", "FastPathError"]
 
 
 class SchedulerError(RuntimeError):
@@ -13,3 +16,7 @@ class SchedulerError(RuntimeError):
     The study could not finish; the chunks already written stay and ``--resume``
     completes it.
     """
+
+
+class FastPathError(ValueError):
+    """A closed loop (or one of its blocks) that the fast path cannot compile."""

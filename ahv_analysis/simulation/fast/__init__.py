@@ -52,7 +52,7 @@ Solver
     ``atol + rtol max(|y_n|, |y_n+1|)`` (scipy's norm).  The closed loop is stiff
     (eigenvalues near ``-300 +- 1270j`` and down to ``-2.3e4`` as the bounds tighten),
     which rules out explicit methods.  The run stops as the reference path does
-    (:data:`~ahv_analysis.controllers.closedloop.BOUND_THRESHOLD`): the crossing is
+    (:data:`~ahv_analysis.controllers.monitor.BOUND_THRESHOLD`): the crossing is
     located on the dense output by bisection, the samples up to it are kept and the
     crossing is the response's last point, as ``solve_ivp`` does with a terminal
     event.
@@ -67,7 +67,9 @@ Cache index
 Other processes
     :mod:`ahv_analysis.simulation.fast.shipping` carries a module to other processes
     (its source, cache key and numba's machine code) and installs it there; its
-    ``ShipModule`` worker plugin does so on every Dask worker of a study.
+    ``ShipModule`` worker plugin does so on every Dask worker of a study.  A process
+    that flies installed modules only (:func:`fly`) imports neither python-control nor
+    sympy: the functions that build systems or generate code import them.
 
 Public interface: :func:`simulate_fast` (a scenario in, a
 :class:`~ahv_analysis.controllers.closedloop.RunResult` out, as
@@ -78,11 +80,11 @@ thousands of runs), :func:`compiled_iosys` (the compiled closed loop as one
 """
 
 
-from ahv_analysis.simulation.fast.codegen import cache_dir
+from ahv_analysis.simulation.errors import FastPathError
+from ahv_analysis.simulation.fast.cache import cache_dir
 from ahv_analysis.simulation.fast.system import (
     STATUS_COMPLETED, STATUS_FAILED, STATUS_STOPPED, FastRun, FastSolution, FastSystem,
     compile_closed_loop, compiled_iosys, fast_inputs, fast_system, fly, simulate_fast)
-from ahv_analysis.simulation.fast.wiring import FastPathError
 
 __all__ = ["FastSystem", "FastSolution", "FastRun", "FastPathError", "fast_system",
            "fast_inputs", "compile_closed_loop", "compiled_iosys", "simulate_fast", "fly",

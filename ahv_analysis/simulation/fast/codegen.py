@@ -5,15 +5,13 @@ See :mod:`ahv_analysis.simulation.fast` for how the code is generated and cached
 
 import dataclasses
 import hashlib
-import importlib.util
 import os
-import sys
-from pathlib import Path
 
 import numba
 import sympy as sp
 from sympy.printing.pycode import PythonCodePrinter
 
+from ahv_analysis.simulation.fast.cache import cache_dir, import_module
 from ahv_analysis.simulation.fast.rodas import solver_source
 
 __all__ = ["cache_dir", "Signals", "Equations", "dependency_order", "generated_module",
@@ -22,17 +20,6 @@ __all__ = ["cache_dir", "Signals", "Equations", "dependency_order", "generated_m
 _CODEGEN_VERSION = "1"
 # Lines per compiled part of a generated function (see _function).
 _PART_LINES = 250
-
-
-def cache_dir():
-    """Folder of the generated modules (see the module docstring)."""
-    root = os.environ.get("AHV_ANALYSIS_CACHE")
-    if root:
-        return Path(root) / "fast"
-    xdg = os.environ.get("XDG_CACHE_HOME")
-    base = Path(xdg) if xdg else Path.home() / ".cache"
-    return base / "ahv_analysis" / "fast"
-
 
 
 # -------------------------------------------------------------------------------------
@@ -168,17 +155,6 @@ def generated_module(eqs):
         tmp.write_text(text)
         os.replace(tmp, path)
     return path
-
-
-def import_module(path):
-    name = f"ahv_fast_{path.stem}"
-    if name in sys.modules:
-        return sys.modules[name]
-    spec = importlib.util.spec_from_file_location(name, path)
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[name] = module
-    spec.loader.exec_module(module)
-    return module
 
 
 def _module_source(eqs):

@@ -1,7 +1,7 @@
 """The compiled closed loop carried to other processes: a bundle and a Dask worker plugin.
 
 A generated module is a file ``closed_loop_<hash>.py`` of the cache folder
-(:func:`~ahv_analysis.simulation.fast.codegen.cache_dir`), named by the hash of its
+(:func:`~ahv_analysis.simulation.fast.cache.cache_dir`), named by the hash of its
 equations, with numba's machine code beside it (``__pycache__``).  A
 :class:`ModuleBundle` is that file's text, its cache key (the name), the machine code
 files the sending process found, and what a :class:`~ahv_analysis.simulation.fast.system.FastSystem`
@@ -31,7 +31,7 @@ from pathlib import Path
 import numpy as np
 from distributed import WorkerPlugin
 
-from ahv_analysis.simulation.fast.codegen import cache_dir, import_module
+from ahv_analysis.simulation.fast.cache import cache_dir, import_module
 from ahv_analysis.simulation.fast.system import FastSystem
 
 __all__ = ["ModuleBundle", "ShipModule", "bundle", "install", "installed"]

@@ -15,20 +15,21 @@ import time
 import types
 from pathlib import Path
 
-import control as ct
 import numpy as np
 
-from ahv_analysis.controllers.closedloop import (
-    BOUND_THRESHOLD, NORMALIZED_ERRORS, ClosedLoop, RunResult, build_closed_loop,
-    check_initial_errors, failure_diagnostic, stop_diagnostic, watched_errors)
+from ahv_analysis.controllers.monitor import (
+    BOUND_THRESHOLD, NORMALIZED_ERRORS, check_initial_errors, failure_diagnostic,
+    stop_diagnostic, watched_errors)
 from ahv_analysis.controllers.scenario import paper_scenario
 from ahv_analysis.controllers.trajectory import Trajectory
 from ahv_analysis.model.propulsion import ChokingModel
-from ahv_analysis.simulation.fast.codegen import cache_dir, generated_module, import_module
+from ahv_analysis.simulation.fast.cache import cache_dir, import_module
 from ahv_analysis.simulation.fast.rodas import CODE_COMPLETED, CODE_EVENT, CODE_MESSAGES
-from ahv_analysis.simulation.fast.wiring import closed_loop_equations, structure_key
 
 from ahv_analysis.model.aliases import ChokingLike
+
+# python-control, sympy and the code generator are imported by the functions that use
+# them: fly on a module compiled elsewhere (a Monte Carlo worker) needs none of them.
 
 if TYPE_CHECKING:
     import control as ct
@@ -294,6 +295,8 @@ def fast_system(*, choking: ChokingLike = "rayleigh") -> FastSystem:
     ValueError
         Unknown ``choking``.
     """
+    from ahv_analysis.controllers.closedloop import build_closed_loop
+
     if choking not in ("rayleigh", "constant"):
         raise ValueError(f"choking = {choking!r}: the fast path has 'rayleigh' and "
                          "'constant' (a ChokingTable runs on the reference path only)")
@@ -325,6 +328,9 @@ def compile_closed_loop(system, *, monitor=True):
         A block that cannot be evaluated on symbols (the message names it), or external
         inputs.
     """
+    from ahv_analysis.simulation.fast.codegen import generated_module
+    from ahv_analysis.simulation.fast.wiring import closed_loop_equations, structure_key
+
     key = structure_key(system, monitor=monitor)
     cached = _COMPILED.get(key)
     if cached is not None:
@@ -476,6 +482,8 @@ def compiled_iosys(closed_loop, *, monitor=True, name=None):
     FastPathError
         A block that cannot be compiled (see :func:`fast_inputs`).
     """
+    import control as ct
+
     fast, vector, _ = fast_inputs(closed_loop, monitor=monitor)
     n, m = len(fast.state_labels), len(fast.output_labels)
     module = fast.module
@@ -555,6 +563,10 @@ def simulate_fast(scenario: Scenario | ClosedLoop, *,
     FastPathError
         A block that cannot be compiled (see :func:`fast_inputs`).
     """
+    import control as ct
+
+    from ahv_analysis.controllers.closedloop import ClosedLoop, RunResult, build_closed_loop
+
     if isinstance(scenario, ClosedLoop):
         if replace:
             raise ValueError("replace: give the replacement blocks to build_closed_loop, "

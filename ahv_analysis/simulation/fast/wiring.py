@@ -32,16 +32,13 @@ import types
 import numpy as np
 import sympy as sp
 
-from ahv_analysis.controllers.closedloop import NORMALIZED_ERRORS
+from ahv_analysis.controllers.monitor import NORMALIZED_ERRORS
 from ahv_analysis.model.propulsion import ChokingModel
 from ahv_analysis.ops import TracingOps
+from ahv_analysis.simulation.errors import FastPathError
 from ahv_analysis.simulation.fast.codegen import Equations, Signals, dependency_order
 
 __all__ = ["FastPathError", "closed_loop_equations", "numeric_param_names", "structure_key"]
-
-
-class FastPathError(ValueError):
-    """A closed loop (or one of its blocks) that the fast path cannot compile."""
 
 
 def numeric_param_names(params):
