@@ -12,7 +12,9 @@ What is checked, and against what:
 * :func:`compiled_iosys` is the block-by-block interconnection: the same outputs at a
   state, and the same trajectory from ``control.input_output_response``;
 * the default chunks shrink and hold every missing run once; the cache index gives a
-  fresh process the same module without generating the equations.
+  fresh process the same module without generating the equations;
+* a worker process that installs a shipped module and flies a chunk imports neither
+  python-control, sympy nor matplotlib (each costs a worker start seconds of CPU).
 
 The compiled module comes from the disk cache (generated and compiled once, on a clean
 cache, by whichever test needs it first).
@@ -266,3 +268,38 @@ def test_local_cluster_runs_with_its_monitoring_slowed_and_leaves_the_config():
         cluster.close()
     assert seen == LOCAL_CLUSTER_CONFIG
     assert {k: dask.config.get(k) for k in LOCAL_CLUSTER_CONFIG} == before
+
+
+_WORKER = """
+import pickle, sys
+import ahv_analysis.simulation.fast.shipping, ahv_analysis.simulation.montecarlo
+from ahv_analysis.simulation.fast.shipping import install
+from ahv_analysis.simulation.montecarlo import run_chunk
+with open(sys.argv[1], "rb") as f:
+    shipped, fields, seeds, the_plan = pickle.load(f)
+imported = sorted(sys.modules)
+install(shipped)
+rows = run_chunk(fields, list(range(len(seeds))), seeds, "fast", the_plan)
+with open(sys.argv[1], "wb") as f:
+    pickle.dump((imported, sorted(sys.modules), rows), f)
+"""
+
+
+def test_a_worker_flies_a_shipped_module_without_control_sympy_or_matplotlib(
+        plan, rows_here, tmp_path):
+    # What a local worker does, in a fresh process: the cluster's preload and the task's
+    # module, then the plugin's install and one chunk on the fast path.
+    import pickle
+
+    the_plan, fast = plan
+    seeds = [int(s) for s in run_seeds(SEED, RUNS)][:1]
+    exchange = tmp_path / "worker.pickle"
+    exchange.write_bytes(pickle.dumps((bundle(fast), SCENARIO.to_dict(), seeds, the_plan)))
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join(p for p in sys.path if p))
+    subprocess.run([sys.executable, "-c", _WORKER, str(exchange)], env=env, check=True,
+                   timeout=300)
+    imported, after_chunk, rows = pickle.loads(exchange.read_bytes())
+    heavy = ("control", "sympy", "matplotlib")
+    for stage, modules in (("imports", imported), ("chunk", after_chunk)):
+        assert not [m for m in modules if m.split(".")[0] in heavy], stage
+    pd.testing.assert_frame_equal(_frame(rows), _frame(rows_here[:1]))
