@@ -18,9 +18,10 @@ not depend on the output grid:
   of the interpolant) and the vertex of a parabola through the last round's best
   three values locate the largest value;
 * a crossing (a breach, the end of FER saturation, the time to ``|e_V| < 5 ft/s``) is
-  located by root finding (``scipy.optimize.brentq``) on the interpolant between the
-  two steps where the signal changes side, or between a step and a located peak beyond
-  the level;
+  located on the interpolant between the two steps where the signal changes side, or
+  between a step and a located peak beyond the level: a narrowing grid over every
+  bracket of the signal at once (:data:`ROOT_POINTS`, :data:`ROOT_ROUNDS`), then the
+  straight line through the last sub-interval's ends;
 * totals (RMS, total variation) are over the steps (trapezoidal rule for the RMS).
 
 A crossing pair inside one step that no step value and no refined peak reveals is not
@@ -134,12 +135,12 @@ import dataclasses
 import math
 
 import numpy as np
-from scipy.optimize import brentq
 
 from ahv_analysis.controllers.trajectory import sampled_trajectory
 
 __all__ = ["Metric", "METRICS", "METRIC_KEYS", "RATIO_KEYS", "PRECISION_V_FTPS",
            "SATURATION_TOLERANCE", "REFINED_PEAKS", "ZOOM_POINTS", "ZOOM_ROUNDS",
+           "ROOT_POINTS", "ROOT_ROUNDS",
            "RunView", "run_metrics",
            "metric_columns", "signal", "signal_peak", "worse_direction"]
 
@@ -151,6 +152,10 @@ SATURATION_TOLERANCE = 1e-9
 REFINED_PEAKS = 3
 #: Times per bracket in each round of the peak search (:meth:`RunView._zoom_max`).
 ZOOM_POINTS = 17
+#: Times per bracket in each round of the crossing search (:meth:`RunView.roots`).
+ROOT_POINTS = 17
+#: Rounds of the crossing search: the bracket shrinks by 16 each round.
+ROOT_ROUNDS = 5
 #: Grid rounds of the peak search (the bracket shrinks by 8 each), then a parabola.
 ZOOM_ROUNDS = 2
 LATE_AFTER_S = 10.0
@@ -365,15 +370,47 @@ class RunView:
         return [int(idx[j]) for j in order]
 
     def root(self, fn, level, lo, hi):
-        """The time in ``[lo, hi]`` where ``fn`` crosses ``level`` (``brentq``)."""
-        g_lo = self.at(fn, lo)[0] - level
-        g_hi = self.at(fn, hi)[0] - level
-        if g_lo == 0.0:
-            return float(lo)
-        if g_hi == 0.0 or np.sign(g_lo) == np.sign(g_hi):
-            return float(hi)
-        return float(brentq(lambda s: self.at(fn, s)[0] - level, lo, hi,
-                            xtol=1e-10 * max(1.0, abs(hi))))
+        """The time in ``[lo, hi]`` where ``fn`` crosses ``level`` (see :meth:`roots`)."""
+        return float(self.roots(fn, level, np.array([[lo, hi]], dtype=float))[0])
+
+    def roots(self, fn, level, brackets):
+        """The times where ``fn`` crosses ``level``, one in each bracket ``(K, 2)``.
+
+        Every bracket is searched at once: ``fn`` on :data:`ROOT_POINTS` equally spaced
+        times of each (one evaluation of the interpolant for all), the bracket narrowed
+        to the first sub-interval where ``fn - level`` changes sign, for
+        :data:`ROOT_ROUNDS` rounds (each shrinks it by ``ROOT_POINTS - 1 = 16``: the last
+        is 1e-6 of the first), then the straight line through its two ends.  For a
+        smooth crossing the time is within ``O(w^2)`` of the true one, ``w`` the last
+        width.  A bracket with ``fn = level`` at its start gives its start; one without
+        a change of sign, its end.
+        """
+        lo = np.asarray(brackets[:, 0], dtype=float)
+        hi = np.asarray(brackets[:, 1], dtype=float)
+        if not lo.size:
+            return lo
+        ends = self.at(fn, np.concatenate([lo, hi])) - level
+        g_lo, g_hi = ends[:lo.size], ends[lo.size:]
+        out = np.where(g_lo == 0.0, lo, hi)
+        active = (g_lo != 0.0) & (g_hi != 0.0) & (np.sign(g_lo) != np.sign(g_hi))
+        if not active.any():
+            return out
+        a, b, side = lo[active], hi[active], np.sign(g_lo[active])
+        ga, gb = g_lo[active], g_hi[active]
+        grid = np.linspace(0.0, 1.0, ROOT_POINTS)
+        rows = np.arange(a.size)
+        for _ in range(ROOT_ROUNDS):
+            times = a[:, None] + (b - a)[:, None] * grid
+            g = self.at(fn, times.ravel()).reshape(times.shape) - level
+            g[:, 0], g[:, -1] = ga, gb          # the ends, as the round before found them
+            # first time where fn - level is no longer on the start's side
+            j = np.maximum(np.argmax(g * side[:, None] <= 0.0, axis=1), 1)
+            a, b = times[rows, j - 1], times[rows, j]
+            ga, gb = g[rows, j - 1], g[rows, j]
+        with np.errstate(invalid="ignore", divide="ignore"):
+            line = a - ga * (b - a) / (gb - ga)
+        out[active] = np.where(np.isfinite(line) & (line >= a) & (line <= b), line, b)
+        return out
 
     def first_reach(self, fn, level):
         """First time ``fn >= level`` (``None`` if never)."""
@@ -405,8 +442,10 @@ class RunView:
         on = v > 0.0
         out = []
         start = float(t[0]) if on[0] else None
-        for i in np.nonzero(on[1:] != on[:-1])[0]:
-            when = self.root(fn, 0.0, t[i], t[i + 1])
+        changes = np.nonzero(on[1:] != on[:-1])[0]
+        whens = self.roots(fn, 0.0, np.column_stack([t[changes], t[changes + 1]]))
+        for i, when in zip(changes, whens):
+            when = float(when)
             if on[i + 1]:
                 start = when
             else:

@@ -303,3 +303,20 @@ def test_a_worker_flies_a_shipped_module_without_control_sympy_or_matplotlib(
     for stage, modules in (("imports", imported), ("chunk", after_chunk)):
         assert not [m for m in modules if m.split(".")[0] in heavy], stage
     pd.testing.assert_frame_equal(_frame(rows), _frame(rows_here[:1]))
+
+
+def test_a_workers_draw_is_the_draw_of_the_runs_scenario():
+    # Source: the scenario of run i, scenario.replace(seed=s), drawn by the closed
+    # loop's own parameter_sets; a worker draws with the seed override instead.
+    from ahv_analysis.controllers.scenario import parameter_sets
+
+    scenario = SCENARIO.replace(time_varying=True, uncertainty_thrust=0.1)
+    for seed in (0, 7, 123456):
+        here = parameter_sets(scenario, seed=seed)
+        there = parameter_sets(scenario.replace(seed=seed))
+        for a, b in zip(here, there):
+            assert a.name == b.name
+            assert dict(a.coefficients) == dict(b.coefficients)
+            assert dict(a.variation) == dict(b.variation)
+    assert parameter_sets(scenario, seed=1)[1]["CL_alpha"] != \
+        parameter_sets(scenario, seed=2)[1]["CL_alpha"]

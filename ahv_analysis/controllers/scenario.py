@@ -302,7 +302,7 @@ def load_scenario(path: PathLike, **overrides: Any) -> Scenario:
         raise ScenarioError(f"scenario file {str(path)!r}: {exc}") from exc
 
 
-def parameter_sets(scenario):
+def parameter_sets(scenario, *, seed=None):
     """The designer's nominal set and the simulated plant's set of ``scenario``.
 
     The nominal set is ``scenario.params`` with ``choke_scale`` applied when the
@@ -310,6 +310,14 @@ def parameter_sets(scenario):
     :func:`~ahv_analysis.model.parameters.perturb_parameters` with
     :meth:`Scenario.uncertainty_fractions` and the scenario's seed (the nominal set
     itself when no group is perturbed).
+
+    Parameters
+    ----------
+    scenario : Scenario
+    seed : int, optional
+        Draw with this seed instead of ``scenario.seed``: the sets of
+        ``scenario.replace(seed=seed)``, without validating a new scenario (a Monte
+        Carlo worker draws thousands).
 
     Returns
     -------
@@ -326,8 +334,9 @@ def parameter_sets(scenario):
     fractions = scenario.uncertainty_fractions()
     if not fractions:
         return nominal, nominal
-    return nominal, perturb_parameters(nominal, uncertainty=fractions, seed=scenario.seed,
-                                       time_varying=scenario.time_varying)
+    return nominal, perturb_parameters(
+        nominal, uncertainty=fractions, seed=scenario.seed if seed is None else seed,
+        time_varying=scenario.time_varying)
 
 
 def controller_params(scenario, nominal_set):

@@ -203,8 +203,14 @@ class ParameterSet:
 
 def available_parameter_sets() -> list[str]:
     """Names of the parameter sets shipped with the package."""
+    return list(_shipped_names())
+
+
+@functools.lru_cache(maxsize=None)
+def _shipped_names():
+    # package data: listed once per process
     folder = resources.files("ahv_analysis.model") / "data"
-    return sorted(p.name[:-5] for p in folder.iterdir() if p.name.endswith(".toml"))
+    return tuple(sorted(p.name[:-5] for p in folder.iterdir() if p.name.endswith(".toml")))
 
 
 def load_parameters(name_or_path: PathLike = DEFAULT_SET, *,

@@ -689,7 +689,7 @@ def _fly_one(base, fast, plan, keys, process, run, seed):
 
     row = {"run": int(run), "seed": int(seed), "engine": "fast"}
     # Drawn as the closed loop draws it (every group of the scenario, its choke_scale).
-    pset = parameter_sets(base.replace(seed=int(seed)))[1]
+    pset = parameter_sets(base, seed=int(seed))[1]
     try:
         values = dict(plan.base_params)
         values.update(plant_params(pset, choking=plan.choking))
@@ -752,7 +752,7 @@ def _outcome_columns(completed, diag, wall_time_s, summary):
 
 
 def _draw_columns(scenario, seed, keys):
-    pset = parameter_sets(scenario.replace(seed=int(seed)))[1]
+    pset = parameter_sets(scenario, seed=int(seed))[1]
     return _perturbation_columns(pset, keys)
 
 
