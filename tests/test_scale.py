@@ -320,3 +320,32 @@ def test_a_workers_draw_is_the_draw_of_the_runs_scenario():
             assert dict(a.variation) == dict(b.variation)
     assert parameter_sets(scenario, seed=1)[1]["CL_alpha"] != \
         parameter_sets(scenario, seed=2)[1]["CL_alpha"]
+
+
+def test_finished_waits_on_each_chunk_once(monkeypatch):
+    # The client waits on each chunk's future through one callback: re-waiting on the
+    # pending set at every completion left a waiter per pending future per call, and the
+    # client's memory grew with the study's length (measured: +160 MB over 400 tasks).
+    import threading
+
+    import ahv_analysis.simulation.montecarlo as mc
+
+    class Future:
+        def __init__(self, i):
+            self.i, self.callbacks = i, []
+
+        def add_done_callback(self, fn):
+            self.callbacks.append(fn)
+
+    futures = {Future(i): [i] for i in range(6)}
+    monkeypatch.setattr(mc, "_worker_count", lambda client, timeout: 1)
+
+    def finish():
+        for future in reversed(list(futures)):
+            for fn in future.callbacks:
+                fn(future)
+
+    threading.Timer(0.2, finish).start()
+    got = list(mc._finished(None, futures, 1.0, "out"))
+    assert [f.i for f in got] == [5, 4, 3, 2, 1, 0]
+    assert all(len(f.callbacks) == 1 for f in futures)

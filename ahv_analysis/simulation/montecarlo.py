@@ -88,7 +88,7 @@ from typing import Any
 
 import numpy as np
 import psutil
-from distributed import Client, LocalCluster, wait
+from distributed import Client, LocalCluster
 from threadpoolctl import threadpool_limits
 
 from ahv_analysis.outputs import MARKER
@@ -873,23 +873,38 @@ def _fast_setup(payload, controller="tangent"):
 def _finished(client, futures, patience, out):
     """Yield the futures as they finish; stop when no worker has been there for a while.
 
+    Each future reports its end once, to a queue (``add_done_callback``): waiting on
+    the pending set again and again (``distributed.wait`` with ``FIRST_COMPLETED``)
+    would leave a waiter on every pending future at every call, and the client's
+    memory would grow with the study's length times its pending chunks.
+
     The watchdog: every ``patience / 4`` seconds (between 0.25 and 1 s) the
     scheduler is asked for its workers; when none has been connected for ``patience`` seconds (the
     ``connect_timeout``), a :class:`SchedulerError` ends the study (the chunks written
     so far stay, and a resume finishes it).  Without it a study on a scheduler with no
     worker, or whose last worker died, would wait for ever.
     """
+    import queue
+
+    ended = queue.SimpleQueue()
     pending = set(futures)
+    for future in futures:
+        future.add_done_callback(ended.put)
     poll = min(1.0, max(0.25, patience / 4.0))
-    seen = time.monotonic()
+    seen = checked = time.monotonic()
     while pending:
         try:
-            done, pending = wait(pending, timeout=poll, return_when="FIRST_COMPLETED")
-        except TimeoutError:
-            done = set()
-        yield from done
+            future = ended.get(timeout=poll)
+        except queue.Empty:
+            future = None
+        if future is not None and future in pending:
+            pending.discard(future)
+            yield future
         if not pending:
             return
+        if time.monotonic() - checked < poll:
+            continue
+        checked = time.monotonic()
         # A slow answer from a busy scheduler is not "no worker": give it 2 s at least.
         if _worker_count(client, max(2.0, poll)) > 0:
             seen = time.monotonic()
