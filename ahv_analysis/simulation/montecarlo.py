@@ -72,6 +72,7 @@ from __future__ import annotations
 
 import asyncio
 import concurrent.futures
+import contextlib
 import dataclasses
 import datetime
 import functools
@@ -834,11 +835,14 @@ def _execute(missing, seeds, payload, flown, out, study, session, *, workers,
                             f"chunk of runs {c[0]}-{c[-1]} failed on a worker "
                             f"({type(exc).__name__}: {exc}); the finished chunks are in "
                             f"{str(out)!r}: resume to finish") from exc
-                    _write_chunk(folder, rows, schema)
+                    # The chunk on disk and the session's count of it go together: a
+                    # Ctrl-C or SIGTERM arriving in between is delivered after both.
+                    with _signals_held():
+                        _write_chunk(folder, rows, schema)
+                        session["runs_computed"] += len(rows)
                     # Written: the worker may forget the result (a future held until the
                     # end of the study keeps its rows in the worker's memory).
                     future.release()
-                    session["runs_computed"] += len(rows)
                     bar.update(len(rows))
     finally:
         if cluster is not None:
@@ -1008,6 +1012,23 @@ def _identity(address, timeout):
         f"scheduler = {address!r}: cannot connect within {timeout} s ({detail}); "
         "give the address of a running Dask scheduler, e.g. tcp://host:8786, or "
         "omit --scheduler for a LocalCluster") from exc
+
+
+@contextlib.contextmanager
+def _signals_held():
+    """Hold SIGINT and SIGTERM for the block (POSIX, main thread); delivered after it."""
+    import signal
+
+    held = {signal.SIGINT, signal.SIGTERM}
+    if not hasattr(signal, "pthread_sigmask") or \
+            threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    before = signal.pthread_sigmask(signal.SIG_BLOCK, held)
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, before)
 
 
 def _write_chunk(folder, rows, schema):
