@@ -236,7 +236,7 @@ class StudySummary:
                     self.exact[metric] = None       # from here on: the sketch
         if self.sampled < self.exact_runs and len(flown):
             take = flown.iloc[:self.exact_runs - self.sampled]
-            keep = [m for m in WORST_METRICS] + [
+            keep = list(WORST_METRICS) + [
                 col for col in take.columns if col.startswith(("d_", "tv_amp_"))]
             self.sample.append(take[keep])
             self.sampled += len(take)
@@ -284,8 +284,7 @@ class StudySummary:
         out["aggregation"] = {
             "chunks": self.chunks,
             "exact_quantiles": exact,
-            "quantile_rank_error": 0.0 if exact else
-            _rank_error(),
+            "quantile_rank_error": 0.0 if exact else _rank_error(),
             "sensitivity_runs": int(len(sample)),
         }
         return out
