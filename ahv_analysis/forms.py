@@ -57,8 +57,11 @@ class ControllerForm:
         Inputs that are > 0 in any real evaluation (``qbar``, ``V``).  The first,
         unresolved pass of ``control.interconnect`` evaluates every block with all
         inputs zero, and the next passes may still carry zeros for signals not yet
-        resolved; the block returns zeros for such a pass (all inputs zero, or one of
-        these not positive) instead of dividing by zero or leaving a transform's domain.
+        resolved; the block returns zeros when one of these is not positive instead of
+        dividing by zero (such a state is outside the model's domain, where the plant
+        itself is not defined).  Nothing else is guarded: a block evaluated with all
+        inputs zero computes its law there, as the fast path does, and the values of
+        an unresolved pass are discarded once the signals are resolved.
     sample_point : mapping of str to float, optional
         A valid evaluation point (``t`` and every state and input) for timing.
     """
@@ -94,10 +97,15 @@ class ControllerForm:
             raise TypeError(f"ControllerForm evaluate = {self.evaluate!r} must be callable")
 
     def evaluate_numeric(self, t, x, u, p=None):
-        """``(rates, outputs)`` in floats, zeros on the first unresolved pass."""
+        """``(rates, outputs)`` in floats; zeros when a positive input is not positive.
+
+        Any other input values, all zeros included, are evaluated as they are, so the
+        python-control block gives what the compiled fast path gives at every state
+        (an initial error the closed loop starts with is seen by both initial-error
+        checks alike).
+        """
         p = self.params if p is None else p
-        if (self.inputs and not any(u)) or any(
-                not u[self.inputs.index(k)] > 0.0 for k in self.positive_inputs):
+        if any(not u[self.inputs.index(k)] > 0.0 for k in self.positive_inputs):
             return (0.0,) * len(self.states), dict.fromkeys(self.outputs, 0.0)
         return self.evaluate(t, x, u, p, NUMERIC)
 

@@ -7,6 +7,9 @@ tight matched tolerances over a 2-s horizon (Radau 1e-9, Rodas5P 1e-10), where t
 paths agree to ~1e-6 of each signal's scale (``test_fast_path.py``: the default loop).
 """
 
+import math
+import re
+
 import control as ct
 import numpy as np
 import pytest
@@ -14,7 +17,8 @@ import pytest
 from ahv_analysis.controllers import blocks, laws
 from ahv_analysis.controllers.closedloop import build_closed_loop, simulate
 from ahv_analysis.controllers.scenario import controller_params, paper_scenario
-from ahv_analysis.forms import ControllerForm, block_from_form
+from ahv_analysis.controllers.scenario import ScenarioError
+from ahv_analysis.forms import ControllerForm, block_from_form, relabel
 from ahv_analysis.model.parameters import load_parameters
 from ahv_analysis.simulation.fast import FastPathError, fast_inputs, simulate_fast
 
@@ -102,6 +106,26 @@ def test_loop_with_an_added_sensor_filter_flies_on_both_paths():
     assert ref.completed and fast.completed
     assert np.max(_scaled_difference(fast.response.states, ref.response.states)) < 2e-6
     assert np.max(_scaled_difference(fast.response.outputs, ref.response.outputs)) < 2e-6
+
+
+def test_added_sensor_starting_at_zero_is_refused_alike_by_both_paths():
+    # An AoA sensor whose state starts at 0 (not at the trim AoA): the altitude law
+    # reads alpha_meas = 0 at t = 0, so e_alpha(0) = 0 - alpha_ref(0), and alpha_ref(0)
+    # is the trim AoA alpha0 = 3.5 deg (gamma = gamma_ref = 0, Q = 0 at the trim).
+    # Every input of the altitude block is then exactly 0: both paths must see the
+    # real outputs there and refuse with the same reason.
+    sensor = ct.nlsys(lambda t, x, u, p: (u[0] - x[0]) / p["asens_tau"],
+                      lambda t, x, u, p: x, inputs=["alpha"], states=["alpha_meas"],
+                      outputs=["alpha_meas"], name="asensor", params={"asens_tau": 0.02})
+    altitude = relabel(build_closed_loop(SHORT).blocks["altitude"],
+                       inputs={"alpha": "alpha_meas"})
+    cl = build_closed_loop(SHORT, replace={"altitude": altitude}, add={"asensor": sensor})
+    expected = (r"angle of attack loop: initial error \|e_alpha\(0\)\| = "
+                + re.escape(f"{math.radians(SHORT.alpha0_deg):.6g}") + r" rad is not below")
+    with pytest.raises(ScenarioError, match=expected):
+        simulate_fast(cl)
+    with pytest.raises(ScenarioError, match=expected):
+        simulate(cl)
 
 
 def test_added_block_refusals():
