@@ -128,6 +128,57 @@ def test_added_sensor_starting_at_zero_is_refused_alike_by_both_paths():
         simulate(cl)
 
 
+def _relay(t, x, u, p, ops):
+    # z follows alpha at the rate +-relay_K: a relay that chatters once it reaches it
+    (alpha,), (z,) = u, x
+    return (ops.where(ops.gt(alpha - z, 0.0), p["relay_K"], -p["relay_K"]),), \
+        {"alpha_relay": z}
+
+
+def test_a_loop_too_stiff_for_the_solvers_stops_on_both_paths():
+    # The relay starts at z = 0 and reaches alpha(0) = alpha0 = 3.5 deg at
+    # t = radians(3.5) / relay_K = 6.1e-11 s; from there every step chatters across
+    # the switch.  The fast path stops at its step-size floor; Radau keeps going
+    # (in a trial, 100,000 evaluations, 35 s, did not take it past t = 6.2e-11 s), so
+    # the python-control path stops on its budget, results kept.
+    relay = block_from_form(ControllerForm(
+        name="relay", inputs=("alpha",), states=("z",), outputs=("alpha_relay",),
+        control_outputs=(), evaluate=_relay, params={"relay_K": 1e9}))
+    scenario = SHORT.replace(rtol=1e-6, atol=1e-6, max_evaluations=2000)
+    cl = build_closed_loop(scenario, add={"relay": relay})
+    reach = math.radians(scenario.alpha0_deg) / 1e9
+    fast = simulate_fast(cl)
+    assert not fast.completed
+    assert fast.diagnostic["message"].endswith("the step size fell below 1e-12 s")
+    assert fast.diagnostic["time"] == pytest.approx(reach, rel=0.05)
+    ref = simulate(cl)
+    assert not ref.completed and ref.diagnostic["loop"] is None
+    assert re.fullmatch(r"integration failed at t = 0\.0000 s: the evaluation budget was "
+                        r"reached \(max_evaluations = 2000 right-hand-side evaluations; "
+                        r"the scenario field max_evaluations sets it\)",
+                        ref.diagnostic["message"])
+    assert ref.nfev == 2001
+    assert ref.diagnostic["time"] == pytest.approx(reach, rel=0.05)
+    # the results are kept up to the stop: the last sample is the last accepted step
+    assert ref.response.time[-1] == ref.diagnostic["time"]
+    # the wall-clock budget ends it alike (any run takes longer than 1 ns)
+    late = simulate(build_closed_loop(scenario.replace(max_wall_s=1e-9),
+                                      add={"relay": relay}))
+    assert not late.completed
+    assert "the wall-clock budget was reached (max_wall_s = 1e-09 s" \
+        in late.diagnostic["message"]
+
+
+def test_budget_fields_are_refused_out_of_range():
+    with pytest.raises(ScenarioError, match=r"max_evaluations = 0 must be an integer >= 1"):
+        SHORT.replace(max_evaluations=0)
+    with pytest.raises(ScenarioError, match=r"max_wall_s = 0.0 must be a finite number "
+                                            r"of seconds > 0"):
+        SHORT.replace(max_wall_s=0.0)
+    with pytest.raises(ScenarioError, match=r"max_evaluations = 1.5 must be"):
+        SHORT.replace(max_evaluations=1.5)
+
+
 def test_added_block_refusals():
     sensor = ct.nlsys(None, lambda t, x, u, p: u, inputs=["h"], outputs=["h_meas"],
                       name="other")

@@ -73,6 +73,7 @@ if TYPE_CHECKING:
     from ahv_analysis.controllers.scenario import Scenario
 
 __all__ = ["ClosedLoop", "RunResult", "build_closed_loop", "simulate", "run_scenario",
+           "BudgetExceeded",
            "check_initial_errors", "stop_diagnostic", "failure_diagnostic",
            "watched_errors", "NORMALIZED_ERRORS", "BOUND_THRESHOLD"]
 
@@ -245,6 +246,11 @@ def simulate(closed_loop: ClosedLoop, *, duration: float | None = None,
     everywhere, such as a linear baseline), runs unmonitored: no initial-error refusal
     and no stop at a bound.
 
+    The run also stops, with a failure diagnostic and the accepted steps kept, after
+    the scenario's ``max_evaluations`` right-hand-side evaluations (counted by the
+    default plant) or ``max_wall_s`` seconds: the budget that ends a loop too stiff
+    for the solver, as the fast path's step-size floor does.
+
     Raises
     ------
     ScenarioError
@@ -278,7 +284,9 @@ def simulate(closed_loop: ClosedLoop, *, duration: float | None = None,
     def record_step(t, x):
         # solve_ivp evaluates events once per accepted step (and at the start), in
         # increasing time; root finding revisits earlier times, which are skipped.
-        # The record lets a failed run keep the states it reached.
+        # The record lets a failed run keep the states it reached.  The wall-clock
+        # budget is checked here too (a replaced plant may not count evaluations).
+        cl.counter.check_wall()
         if not steps["t"] or t > steps["t"][-1]:
             steps["t"].append(float(t))
             steps["x"].append(np.array(x))
@@ -286,7 +294,7 @@ def simulate(closed_loop: ClosedLoop, *, duration: float | None = None,
 
     events = [record_step] + ([bound_event] if watched else [])
     timepts = np.linspace(0.0, duration, n_points)
-    cl.counter.reset(duration)
+    cl.counter.reset(duration, max_evaluations=s.max_evaluations, max_wall_s=s.max_wall_s)
     start = time.perf_counter()
     diagnostic = None
     try:
@@ -298,6 +306,16 @@ def simulate(closed_loop: ClosedLoop, *, duration: float | None = None,
             diagnostic = failure_diagnostic(
                 cl.counter.last_t, f"integration failed at t = {cl.counter.last_t:.4f} s "
                 f"(last sample kept: t = {resp.time[-1]:.4f} s): {resp.message}")
+    except BudgetExceeded as exc:
+        # The budget ends the run as the fast path's step-size floor does: a failure
+        # diagnostic, the accepted steps kept.
+        resp = None
+        if not steps["t"]:
+            steps["t"].append(0.0)
+            steps["x"].append(np.array(cl.x0, dtype=float))
+        t_last = steps["t"][-1]
+        diagnostic = failure_diagnostic(
+            t_last, f"integration failed at t = {t_last:.4f} s: {exc}")
     except (ValueError, RuntimeError, ArithmeticError) as exc:
         resp = None
         diagnostic = failure_diagnostic(
@@ -342,18 +360,30 @@ def run_scenario(scenario: Scenario, *,
     return simulate(cl, duration=duration)
 
 
+class BudgetExceeded(RuntimeError):
+    """A python-control run reached its ``max_evaluations`` or ``max_wall_s`` budget."""
+
+
 class _Progress:
-    """Counts right-hand-side evaluations and drives an optional progress bar."""
+    """Counts right-hand-side evaluations, holds the run's budget, drives a progress bar.
+
+    The default plant calls it at every evaluation of its right-hand side; past the
+    scenario's ``max_evaluations`` or ``max_wall_s`` it raises :class:`BudgetExceeded`,
+    which :func:`simulate` turns into the run's diagnostic.
+    """
 
     def __init__(self, duration, enabled):
         self.enabled = enabled
         self.bar = None
         self.reset(duration)
 
-    def reset(self, duration):
+    def reset(self, duration, *, max_evaluations=None, max_wall_s=None):
         self.nfev = 0
         self.last_t = 0.0
         self.duration = duration
+        self.max_evaluations = max_evaluations
+        self.max_wall_s = max_wall_s
+        self.started = time.perf_counter()
         if self.bar is not None:
             self.bar.close()
         self.bar = progress_bar(total=duration, desc="simulating", leave=False, unit="s",
@@ -361,8 +391,24 @@ class _Progress:
                                    "simulated [{elapsed}<{remaining}]") \
             if self.enabled else None
 
+    def check_wall(self):
+        """Raise :class:`BudgetExceeded` once the run has used ``max_wall_s``."""
+        if self.max_wall_s is not None \
+                and time.perf_counter() - self.started > self.max_wall_s:
+            raise BudgetExceeded(
+                f"the wall-clock budget was reached (max_wall_s = {self.max_wall_s:g} s, "
+                f"after {self.nfev} right-hand-side evaluations; the scenario field "
+                "max_wall_s sets it)")
+
     def __call__(self, t):
         self.nfev += 1
+        if self.max_evaluations is not None and self.nfev > self.max_evaluations:
+            raise BudgetExceeded(
+                f"the evaluation budget was reached (max_evaluations = "
+                f"{self.max_evaluations} right-hand-side evaluations; the scenario "
+                "field max_evaluations sets it)")
+        if not self.nfev & 1023:
+            self.check_wall()
         if t > self.last_t:
             if self.bar is not None:
                 self.bar.update(t - self.last_t)

@@ -56,6 +56,15 @@ Choices the paper leaves open (see also ``README.md``):
   ``fer_time_constant_s`` [s] (0: no lag).  With ``"ideal"`` the servo and lag fields
   are not used.  Defaults 40 rad/s, 0.7, 60 deg/s, 0.1 s are assumptions (reasons in
   :mod:`ahv_analysis.controllers.actuators`).
+* Solver: ``method`` (``Radau``), ``rtol``, ``atol`` (1e-6) of the python-control
+  path (the fast path always integrates with Rodas5P at ``rtol``, ``atol``), and the
+  python-control path's budget: a run stops after ``max_evaluations`` right-hand-side
+  evaluations (default 1,000,000, about 23 times the 43,165 of the 250-s paper run;
+  raise it for much longer runs) or ``max_wall_s`` seconds of wall time (default
+  1800), with a failure diagnostic ("integration failed at t = ... s: the evaluation
+  budget was reached ...") and the results kept up to there, as the fast path stops
+  a loop whose step size falls below its floor.  A stiff loop then ends instead of
+  running for hours.
 """
 
 from __future__ import annotations
@@ -193,6 +202,10 @@ class Scenario:
     method: str = "Radau"
     rtol: float = 1e-6
     atol: float = 1e-6
+    # budget of a python-control run: it stops (a failure diagnostic, results kept)
+    # after this many right-hand-side evaluations or this much wall time [s]
+    max_evaluations: int = 1_000_000
+    max_wall_s: float = 1800.0
 
     def __post_init__(self):
         _validate(self)
@@ -529,6 +542,8 @@ FIELD_RULES = {
     "choking": Rule(text="a string: 'rayleigh' or a constant FER limit such as '0.9'"),
     "rtol": Rule(low=0.0, high=1.0, open_low=True, open_high=True),
     "atol": _POS,
+    "max_evaluations": Rule(low=1, text="an integer >= 1 (right-hand-side evaluations)"),
+    "max_wall_s": Rule(low=0.0, open_low=True, text="a finite number of seconds > 0"),
 }
 
 
