@@ -51,6 +51,24 @@ loop sets for states it does not know) and the three filter states (``T_f`` as i
 deviation from the thrust at the initial trim).  The law is defined
 everywhere, so its runs are not bound-monitored; it reports ``e_V``, ``e_gamma`` with
 the scenario's bounds for the comparison.
+
+The two simulation paths agree on this law less closely than on the others, and only
+in the estimates that sit on a projection edge.  The projection switches an
+estimate's rate off once it is beyond its edge, so where it stops is the overshoot of
+the step that crossed the edge: a few ``atol`` under each solver's error control, and
+not the same for Radau and Rodas5P.  The estimate then stays there until its rate
+turns inward.  Most boxes are wide against ``atol = 1e-6``, but ``CD_de`` and ``CD_dc``
+(nominal 2.77e-4) have half-widths of 1.385e-4, so the same overshoot is a percent of
+the box.  On the seed-2020 draw over 20 s at ``rtol = atol = 1e-6`` the three states
+that differ most between the paths are the three on an edge: ``d_CD_de`` by 2.2 % of
+its largest value (the fast path ended at 1.417e-4, 2.3 % beyond the edge, Radau at
+1.387e-4), ``d_CD_dc`` 0.6 %, ``d_CT_0`` 0.4 %; every other state agrees within 5e-4.
+At ``rtol = atol = 1e-9`` the ``d_CD_de`` difference falls to 0.045 %, so it is
+tolerance, not a difference in the formulation; over the 250-s run the edge is
+reached again and again and the difference grows to about 0.11.  Both results are
+within the tolerance of the switched dynamics; compare this law's estimates across
+the paths at tight tolerances (measured on 2026-12-24 with both paths on the closed
+loop of ``backstepping_blocks``, ``duration=20``).
 """
 
 import dataclasses
