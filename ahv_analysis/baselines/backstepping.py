@@ -158,7 +158,7 @@ def backstepping_params(scenario, gains=None):
         raise TypeError(f"gains must be a BacksteppingGains, got {type(gains).__name__}")
     n = load_parameters(scenario.params)
     s = scenario
-    choking = "rayleigh" if s.choking == "rayleigh" else float(s.choking)
+    choking = s.choking_model
     trim = find_trim(s.V0, s.h0, math.radians(s.gamma0_deg),
                      alpha=math.radians(s.alpha0_deg),
                      params=plant_params(n, choking=choking))

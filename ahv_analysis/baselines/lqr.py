@@ -202,7 +202,7 @@ def design_lqr(scenario, *, weights=None, V=None, h=None):
     if not isinstance(weights, LQRWeights):
         raise TypeError(f"weights must be an LQRWeights, got {type(weights).__name__}")
     nominal = load_parameters(scenario.params)
-    choking = "rayleigh" if scenario.choking == "rayleigh" else float(scenario.choking)
+    choking = scenario.choking_model
     c = plant_params(nominal, choking=choking)
     V = scenario.V0 if V is None else float(V)
     h = scenario.h0 if h is None else float(h)

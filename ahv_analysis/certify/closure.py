@@ -532,7 +532,7 @@ def initial_elastic_state(envelope: Envelope) -> dict[str, float]:
     from ahv_analysis.model.plant import plant_params
 
     s = envelope.to_scenario()
-    choking = "rayleigh" if s.choking == "rayleigh" else float(s.choking)
+    choking = s.choking_model
     trim = find_trim(s.V0, s.h0, math.radians(s.gamma0_deg), alpha=math.radians(s.alpha0_deg),
                      params=plant_params(load_parameters(s.params), choking=choking))
     x = dict(zip(STATES, map(float, trim.states)))

@@ -78,6 +78,7 @@ import numpy as np
 from threadpoolctl import threadpool_limits
 
 from ahv_analysis.controllers.scenario import ACTUATOR_MODELS, Scenario
+from ahv_analysis.metrics import RATIO_KEYS as _RATIO_BY_LOOP
 from ahv_analysis.simulation.montecarlo import (MonteCarloError, resolve_engine,
                                                 run_chunk, run_montecarlo, run_seeds)
 
@@ -89,8 +90,9 @@ MAP_FILE = "map.json"
 TIMING_FILE = "timing.json"
 DEFAULT_UNCERTAINTY_PCT = (5.0, 10.0, 15.0, 20.0, 25.0, 30.0)
 DEFAULT_LIMITS_DEG = (15.0, 20.0, 30.0, 45.0, 60.0)
-RATIO_KEYS = ("max_ratio_eV_betaV", "max_ratio_egamma_betagamma",
-              "max_ratio_ealpha_betaalpha", "max_ratio_eQ_betaQ")
+#: The four bound ratios of a cell's ``worst_ratio_<loop>`` and of a corner's run
+#: (:data:`ahv_analysis.metrics.RATIO_KEYS`, in loop order V, gamma, alpha, Q).
+RATIO_KEYS = tuple(_RATIO_BY_LOOP.values())
 _FORMAT = 1
 
 
@@ -569,17 +571,6 @@ def _search_keys(scenario):
     return [k for k, c in pset.coefficients.items() if c.group in AERO_GROUPS]
 
 
-@functools.lru_cache(maxsize=8)
-def _search_loop(fields_json, controller, engine):
-    """Closed loop of a search (built once per process): ``(closed_loop, spec)``."""
-    from ahv_analysis.baselines.registry import get_controller
-    from ahv_analysis.controllers.closedloop import build_closed_loop
-
-    scenario = Scenario(**json.loads(fields_json))
-    spec = get_controller(controller)
-    return build_closed_loop(scenario, replace=spec.blocks(scenario)), spec
-
-
 def _search_objective(deviations, *, fields, controller, keys, engine):
     summary = _fly_summary(fields, controller, dict(zip(keys, deviations)), engine)
     return run_score(summary, duration=fields["duration"])
@@ -591,47 +582,25 @@ def _fly_summary(fields, controller, deviations, engine):
     from ahv_analysis.controllers.scenario import ScenarioError
 
     try:
-        if engine == "fast":
-            return summarize_run(_fly_fast(fields, controller, deviations))
-        return summarize_run(_fly_reference(fields, controller, deviations))
+        return summarize_run(_fly_deviated(fields, controller, deviations, engine))
     except (ScenarioError, ValueError, ArithmeticError, np.linalg.LinAlgError):
         return None
 
 
-def _fly_fast(fields, controller, deviations):
-    """The compiled run, with the deviations written into the plant's parameter entries."""
-    from ahv_analysis.simulation.fast import simulate_fast
-
-    cl, spec = _search_loop(json.dumps(fields, sort_keys=True), controller, "fast")
-    nominal = cl.nominal_set
-    params = cl.system.params
-    saved = {k: params[k] for k in deviations}
-    try:
-        for key, d in deviations.items():
-            params[key] = nominal[key] * (1.0 + d)
-        return simulate_fast(cl, monitor=spec.monitored)
-    finally:
-        params.update(saved)
-
-
-def _fly_reference(fields, controller, deviations):
-    """The python-control run of a plant built from the deviated coefficients."""
-    from ahv_analysis.baselines.registry import get_controller
-    from ahv_analysis.controllers.closedloop import build_closed_loop, simulate
-    from ahv_analysis.model.parameters import load_parameters
-    from ahv_analysis.model.plant import ahv_plant
+def _fly_deviated(fields, controller, deviations, engine):
+    """The run with the plant's coefficients deviated from the scenario's nominal set."""
+    from ahv_analysis.controllers.scenario import parameter_sets
+    from ahv_analysis.simulation.run import fly
 
     scenario = Scenario(**fields)
-    nominal = load_parameters(scenario.params)
+    nominal = parameter_sets(scenario)[0]
     pset = nominal.with_overrides({k: nominal[k] * (1.0 + d) for k, d in deviations.items()},
                                   source="worst-corner search")
-    choking = "rayleigh" if scenario.choking == "rayleigh" else float(scenario.choking)
-    spec = get_controller(controller)
-    replace = dict(spec.blocks(scenario), plant=ahv_plant(pset, choking=choking))
-    cl = build_closed_loop(scenario, replace=replace)
+    if engine == "fast":
+        return fly(scenario, controller=controller, engine=engine, plant_set=pset)
     # one BLAS thread, as the Monte Carlo tasks: the same numbers in any process
     with threadpool_limits(limits=1):
-        return simulate(cl, monitor=spec.monitored)
+        return fly(scenario, controller=controller, engine=engine, plant_set=pset)
 
 
 def _fly(fields, controller, deviations, engine):

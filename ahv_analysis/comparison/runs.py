@@ -1,8 +1,7 @@
 """Closed-loop runs of the comparison: nominal and seeded perturbed plants.
 
-A run is :func:`ahv_analysis.controllers.closedloop.build_closed_loop` with the
-controller's blocks swapped in by ``replace=`` (the scenario is not touched), then one
-of two integrations:
+A run is :func:`ahv_analysis.simulation.run.fly` with the controller's blocks swapped
+in by ``replace=`` (the scenario is not touched), with one of two integrations:
 
 * ``monitored`` (prescribed-performance laws): the toolkit's
   :func:`~ahv_analysis.controllers.closedloop.simulate`, whose bound monitor stops a
@@ -25,7 +24,7 @@ can replace the serial loop.
 
 import dataclasses
 
-from ahv_analysis.controllers.closedloop import build_closed_loop, simulate
+from ahv_analysis.simulation.run import ENGINES, fly, resolve_engine
 
 __all__ = ["Case", "case_list", "run_case", "run_cases", "resolve_engine", "ENGINES"]
 
@@ -70,22 +69,6 @@ def case_list(scenario, *, runs=0, seed=None):
     return cases
 
 
-ENGINES = ("auto", "fast", "reference")
-
-
-def resolve_engine(engine):
-    """``"fast"`` or ``"reference"`` for ``engine`` (``"auto"``: fast when it imports)."""
-    if engine not in ENGINES:
-        raise ValueError(f"engine = {engine!r} must be one of {', '.join(ENGINES)}")
-    if engine != "auto":
-        return engine
-    try:
-        import ahv_analysis.simulation.fast  # noqa: F401
-    except ImportError:
-        return "reference"
-    return "fast"
-
-
 def run_case(case, blocks_factory, *, monitored=True, engine="auto"):
     """One run of one controller.
 
@@ -103,12 +86,8 @@ def run_case(case, blocks_factory, *, monitored=True, engine="auto"):
     -------
     RunResult
     """
-    cl = build_closed_loop(case.scenario, replace=blocks_factory(case.scenario))
-    if resolve_engine(engine) == "fast":
-        from ahv_analysis.simulation.fast import simulate_fast
-
-        return simulate_fast(cl, monitor=monitored)
-    return simulate(cl, monitor=monitored)
+    return fly(case.scenario, engine=engine, replace=blocks_factory(case.scenario),
+               monitor=monitored)
 
 
 def run_cases(cases, blocks_factory, *, monitored=True, runner=None, engine="auto"):

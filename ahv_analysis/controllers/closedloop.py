@@ -48,106 +48,41 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from typing import TYPE_CHECKING
-import dataclasses
-import math
 import time
 
 import control as ct
 import numpy as np
 
-from ahv_analysis.analysis.trim import find_trim
 from ahv_analysis.controllers import actuators, blocks
 from ahv_analysis.controllers.trajectory import hermite_trajectory
 from ahv_analysis.forms import relabel
 from ahv_analysis.model.domain import explain_domain_error
-from ahv_analysis.model.dynamics import STATES
-from ahv_analysis.model.plant import ahv_plant, plant_params
+from ahv_analysis.model.plant import ahv_plant
 from ahv_analysis.controllers.monitor import (
     BOUND_THRESHOLD, NORMALIZED_ERRORS, check_initial_errors, failure_diagnostic,
     stop_diagnostic, watched_errors)
 from ahv_analysis.controllers.scenario import (
     controller_params, initial_references, parameter_sets)
+from ahv_analysis.controllers.initial import _nominal_trim, initial_state
+from ahv_analysis.controllers.result import ClosedLoop, RunResult
 from ahv_analysis.progress import progress_bar
 
 if TYPE_CHECKING:
     from ahv_analysis.controllers.scenario import Scenario
+    from ahv_analysis.model.parameters import ParameterSet
 
 __all__ = ["ClosedLoop", "RunResult", "build_closed_loop", "simulate", "run_scenario",
-           "BudgetExceeded",
+           "BudgetExceeded", "initial_state",
            "check_initial_errors", "stop_diagnostic", "failure_diagnostic",
            "watched_errors", "NORMALIZED_ERRORS", "BOUND_THRESHOLD"]
-
-
-@dataclasses.dataclass
-class ClosedLoop:
-    """An assembled closed loop ready to simulate.
-
-    Attributes
-    ----------
-    system : control.InterconnectedSystem
-        The interconnection (no external inputs).
-    blocks : dict of str to control.NonlinearIOSystem
-        The blocks by name.
-    x0 : ndarray
-        Initial state, in the order of ``system.state_labels``.
-    scenario : Scenario
-    trim : TrimResult
-        The initial trim (nominal model).
-    nominal_set, plant_set : ParameterSet
-        The designer's nominal set and the (perturbed) set of the simulated plant.
-    counter : _Progress
-        Right-hand-side evaluation counter (and progress bar).
-    """
-
-    system: object
-    blocks: dict
-    x0: np.ndarray
-    scenario: object
-    trim: object
-    nominal_set: object
-    plant_set: object
-    counter: object
-
-
-@dataclasses.dataclass
-class RunResult:
-    """Outcome of one closed-loop run.
-
-    Attributes
-    ----------
-    response : control.TimeResponseData
-        Every signal by name; ends at the stop time when a run stopped early.
-    completed : bool
-        True when the run reached the scenario's duration.
-    diagnostic : dict or None
-        Why the run stopped early: ``time``, ``loop``, ``signal``, ``value``,
-        ``bound``, ``message``.
-    wall_time_s : float
-        Wall time of the integration.
-    nfev : int
-        Right-hand-side evaluations of the closed loop.
-    closed_loop : ClosedLoop
-    trajectory : Trajectory or None
-        Every accepted solver step and the interpolant between them
-        (:mod:`ahv_analysis.controllers.trajectory`): what the run metrics read, so
-        they do not depend on the output grid.  ``None`` when the run has no step
-        record (the metrics then use the samples of ``response``).
-    """
-
-    response: object
-    completed: bool
-    diagnostic: dict | None
-    wall_time_s: float
-    nfev: int
-    closed_loop: ClosedLoop
-    trajectory: object = None
 
 
 def build_closed_loop(scenario: Scenario, *,
                       replace: Mapping[str, ct.InputOutputSystem] | None = None,
                       add: Mapping[str, ct.InputOutputSystem] | None = None,
                       initial: Mapping[str, float] | None = None,
-                      progress: bool = False) -> ClosedLoop:
+                      progress: bool = False,
+                      plant_set: ParameterSet | None = None) -> ClosedLoop:
     """Assemble the closed loop of ``scenario``.
 
     Parameters
@@ -166,17 +101,20 @@ def build_closed_loop(scenario: Scenario, *,
         scenario says, any other state 0).
     progress : bool, optional
         Show a progress bar over simulated time while it runs.
+    plant_set : ParameterSet, optional
+        The coefficients of the simulated plant (default: the scenario's draw,
+        :func:`~ahv_analysis.controllers.scenario.parameter_sets`); the controller is
+        designed on the scenario's nominal set either way.
 
     Returns
     -------
     ClosedLoop
     """
     s = scenario
-    nominal, plant_set = parameter_sets(s)
-    choking = "rayleigh" if s.choking == "rayleigh" else float(s.choking)
-    trim = find_trim(s.V0, s.h0, math.radians(s.gamma0_deg),
-                     alpha=math.radians(s.alpha0_deg),
-                     params=plant_params(nominal, choking=choking))
+    nominal, drawn = parameter_sets(s)
+    plant_set = drawn if plant_set is None else plant_set
+    choking = s.choking_model
+    trim = _nominal_trim(s)
     ctl = controller_params(s, nominal)
     V_des0, h_ref0 = initial_references(s)
     counter = _Progress(s.duration, progress)
@@ -223,14 +161,7 @@ def build_closed_loop(scenario: Scenario, *,
         outputs.extend(name for name in block.output_labels if name not in outputs)
     system = ct.interconnect(list(default.values()), inputs=[], outputs=outputs,
                              name="closed_loop", warn_duplicate=False)
-    x0 = _initial_state(system, default, trim, ctl, s)
-    for label, value in (initial or {}).items():
-        if label not in system.state_labels:
-            raise ValueError(f"initial: {label!r} is not a state of the closed loop; states "
-                             f"are {', '.join(system.state_labels)}")
-        if not np.isfinite(value):
-            raise ValueError(f"initial[{label!r}] = {value!r} must be a finite number")
-        x0[list(system.state_labels).index(label)] = float(value)
+    x0 = initial_state(s, plant_set, system.state_labels, initial=initial)
     return ClosedLoop(system, default, x0, s, trim, nominal, plant_set, counter)
 
 
@@ -455,30 +386,6 @@ def _add_actuators(blocks_by_name, scenario, *, replaced):
         blocks_by_name["plant"] = relabel(blocks_by_name["plant"],
                                           inputs={"Phi_com": "Phi_lag"})
         blocks_by_name["fer_lag"] = actuators.fer_lag(time_constant=s.fer_time_constant_s)
-
-
-def _initial_state(system, blocks_by_name, trim, ctl, scenario):
-    values = {}
-    for name, value in zip(STATES, trim.states):
-        values[f"plant_{name}"] = value
-    # Actuators start where the trim holds the vehicle, at rest.
-    values["canard_actuator_delta_c"] = trim.inputs[1]
-    values["elevator_actuator_delta_e"] = trim.inputs[2]
-    values["fer_lag_Phi_lag"] = trim.inputs[0]
-    # The plant is at its trim; the references start offset by the initial errors.
-    V_des0, h_ref0 = initial_references(scenario)
-    values["vfilter_V_des"] = V_des0
-    values["vfilter_V_des_dot"] = 0.0
-    values["hfilter_h_ref"] = h_ref0
-    values["hfilter_h_ref_dot"] = 0.0
-    values["vgovernor_V_adj"] = 0.0
-    values["velocity_theta_hat"] = scenario.theta_hat0
-    for label, v in zip(blocks.VELOCITY_STATES[1:], ctl["theta_phi0"]):
-        values[f"velocity_{label}"] = v
-    x0 = np.zeros(system.nstates)
-    for i, label in enumerate(system.state_labels):
-        x0[i] = values.get(label, 0.0)
-    return x0
 
 
 def _append_sample(resp, t, x, y):

@@ -222,6 +222,15 @@ class Scenario:
         """All fields as a JSON-ready dictionary."""
         return dataclasses.asdict(self)
 
+    @property
+    def choking_model(self):
+        """The plant's choking setting: ``"rayleigh"`` or the constant FER limit (float).
+
+        The one place the ``choking`` field is read: every plant, trim and compiled
+        structure of the scenario takes this value.
+        """
+        return "rayleigh" if self.choking == "rayleigh" else float(self.choking)
+
     def uncertainty_fractions(self):
         """Largest relative deviation per perturbed coefficient group [fraction].
 

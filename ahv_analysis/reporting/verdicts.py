@@ -57,6 +57,8 @@ from __future__ import annotations
 from collections.abc import Mapping
 from typing import Any
 
+from ahv_analysis.metrics import RATIO_KEYS
+
 __all__ = ["attach_attribution", "claim_verdicts", "VERDICT_KEYS"]
 
 VERDICT_KEYS = ("precision_time_V", "final_abs_eV", "fer_saturation_end",
@@ -66,8 +68,6 @@ VERDICT_KEYS = ("precision_time_V", "final_abs_eV", "fer_saturation_end",
 _ATTRIBUTED = {"precision_time_V": "t_precision_V_s", "final_abs_eV": "final_abs_eV_ftps",
                "fer_saturation_end": "fer_saturation_end_s"}
 
-_RATIO_KEYS = ("max_ratio_eV_betaV", "max_ratio_egamma_betagamma",
-               "max_ratio_ealpha_betaalpha", "max_ratio_eQ_betaQ")
 
 
 def claim_verdicts(summary: Mapping[str, Any]) -> dict[str, dict[str, Any]]:
@@ -93,7 +93,7 @@ def claim_verdicts(summary: Mapping[str, Any]) -> dict[str, dict[str, Any]]:
     if not isinstance(paper, Mapping):
         raise ValueError("summary: has no 'paper' object (the paper's reported values); "
                          "pass the dictionary written to summary.json")
-    ratios = [float(summary[k]) for k in _RATIO_KEYS if summary.get(k) is not None]
+    ratios = [float(summary[k]) for k in RATIO_KEYS.values() if summary.get(k) is not None]
     max_ratio = max(ratios) if ratios else None
     if max_ratio is not None and summary.get("completed") is False:
         max_ratio = max(max_ratio, 1.0)     # a stopped run did not keep its bounds

@@ -82,7 +82,6 @@ import math
 import os
 import threading
 import time
-import types
 import warnings
 from pathlib import Path
 from typing import Any
@@ -96,7 +95,9 @@ from ahv_analysis.outputs import MARKER
 from ahv_analysis.model.parameters import PERTURBABLE_GROUPS, load_parameters
 from ahv_analysis.metrics import metric_columns, run_metrics
 from ahv_analysis.controllers.scenario import Scenario, parameter_sets
+from ahv_analysis.simulation import run as _run
 from ahv_analysis.simulation.errors import SchedulerError
+from ahv_analysis.simulation.run import ENGINES
 from ahv_analysis.progress import progress_bar
 
 from ahv_analysis._types import PathLike
@@ -111,7 +112,6 @@ __all__ = ["MonteCarloError", "SchedulerError", "CorruptChunkWarning", "StudyRes
            "result_columns", "METRIC_COLUMNS", "TIMING_COLUMNS", "ENGINES",
            "STUDY_FILE", "CHUNK_DIR", "LOCAL_CLUSTER_CONFIG"]
 
-ENGINES = ("fast", "reference")
 STUDY_FILE = "study.json"
 CHUNK_DIR = "chunks"
 # 2: metrics located on the trajectory (1: on the output samples)
@@ -215,7 +215,7 @@ def run_seeds(seed, runs):
 
 
 def resolve_engine(engine="auto"):
-    """The simulator name for ``engine``.
+    """:func:`ahv_analysis.simulation.run.resolve_engine`, refusing with :class:`MonteCarloError`.
 
     Parameters
     ----------
@@ -226,52 +226,22 @@ def resolve_engine(engine="auto"):
     Returns
     -------
     str
-        ``fast`` or ``reference``.
+        A name of :data:`ENGINES`.
     """
-    if engine not in ("auto",) + ENGINES:
-        raise MonteCarloError(f"engine = {engine!r} must be 'auto', 'fast' or 'reference'")
-    if engine == "reference":
-        return engine
-    try:
-        import ahv_analysis.simulation.fast  # noqa: F401
-    except ImportError as exc:
-        if engine == "fast":
-            raise MonteCarloError(f"engine = 'fast': ahv_analysis.simulation.fast does "
-                                  f"not import ({exc}); use engine 'reference'") from exc
-        return "reference"
-    return "fast"
+    return _run.resolve_engine(engine, error=MonteCarloError)
 
 
 def simulator(engine, controller="tangent"):
     """The function ``scenario -> RunResult`` of a resolved engine name.
 
-    ``controller`` names a controller of :mod:`ahv_analysis.comparison.controllers`
-    (default the paper's, ``tangent``); another one flies its replacement blocks with
-    its bound monitor setting, on the same engine.
+    :func:`ahv_analysis.simulation.run.fly` with ``engine`` and ``controller`` (a name
+    of :mod:`ahv_analysis.baselines.registry`, default the paper's ``tangent``, flown
+    through its registry entry like every other, with its bound-monitor setting).
     """
-    if controller != "tangent":
-        return functools.partial(_simulate_controller, engine=engine, controller=controller)
-    if engine == "fast":
-        from ahv_analysis.simulation.fast import simulate_fast
-        return simulate_fast
-    if engine == "reference":
-        from ahv_analysis.controllers.closedloop import run_scenario
-        return run_scenario
-    raise MonteCarloError(f"engine = {engine!r} must be 'fast' or 'reference'")
-
-
-def _simulate_controller(scenario, *, engine, controller):
-    from ahv_analysis.baselines.registry import get_controller
-    from ahv_analysis.controllers.closedloop import build_closed_loop, simulate
-
-    spec = get_controller(controller)
-    cl = build_closed_loop(scenario, replace=spec.blocks(scenario))
-    if engine == "fast":
-        from ahv_analysis.simulation.fast import simulate_fast
-        return simulate_fast(cl, monitor=spec.monitored)
-    if engine == "reference":
-        return simulate(cl, monitor=spec.monitored)
-    raise MonteCarloError(f"engine = {engine!r} must be 'fast' or 'reference'")
+    if engine not in ENGINES:
+        raise MonteCarloError(f"engine = {engine!r} must be "
+                              + " or ".join(repr(n) for n in ENGINES))
+    return functools.partial(_run.fly, engine=engine, controller=controller)
 
 
 def result_columns(params="an2020-substitute"):
@@ -376,9 +346,8 @@ def run_montecarlo(scenario: Scenario, *, runs: int, seed: int, out_dir: PathLik
         raise MonteCarloError(f"connect_timeout = {connect_timeout!r} must be a number "
                               "of seconds > 0")
     out = Path(out_dir)
-    if controller != "tangent":
-        from ahv_analysis.baselines.registry import get_controller
-        get_controller(controller)
+    from ahv_analysis.baselines.registry import get_controller
+    get_controller(controller)
     study = _check_study(out, scenario, runs=runs, seed=seed, resume=resume,
                          engine=engine, controller=controller)
     engine = study["engine"]
@@ -592,18 +561,12 @@ def plan_study(scenario_fields, controller="tangent"):
     tuple
         ``(StudyPlan, FastSystem)``.
     """
-    from ahv_analysis.controllers.closedloop import build_closed_loop
+    from ahv_analysis.baselines.registry import get_controller
     from ahv_analysis.simulation.fast import compile_closed_loop
 
     scenario = Scenario(**scenario_fields)
-    if controller == "tangent":
-        cl, monitor = build_closed_loop(scenario), True
-    else:
-        from ahv_analysis.baselines.registry import get_controller
-
-        spec = get_controller(controller)
-        cl = build_closed_loop(scenario, replace=spec.blocks(scenario))
-        monitor = spec.monitored
+    cl = _run.run_loop(scenario, controller=controller)
+    monitor = get_controller(controller).monitored
     fast = compile_closed_loop(cl.system, monitor=monitor)
     plan = StudyPlan(
         key=Path(fast.source).stem,
@@ -611,7 +574,7 @@ def plan_study(scenario_fields, controller="tangent"):
         x0=np.array(cl.x0, dtype=float),
         times=np.linspace(0.0, scenario.duration, scenario.n_points),
         rtol=scenario.rtol, atol=scenario.atol,
-        choking="rayleigh" if scenario.choking == "rayleigh" else float(scenario.choking),
+        choking=scenario.choking_model,
         surface_limit_deg=float(scenario.surface_limit_deg),
         surface_rate_limit_deg_s=float(scenario.surface_rate_limit_deg_s), monitor=monitor)
     return plan, fast
@@ -685,31 +648,20 @@ def _fast_plan(scenario_fields, plan, controller="tangent"):
 
 def _fly_one(base, fast, plan, keys, process, run, seed):
     """One fast-path run of a chunk as a result row, on plain arrays."""
-    from ahv_analysis.model.plant import plant_params
-    from ahv_analysis.simulation.fast.system import fly
-
     row = {"run": int(run), "seed": int(seed), "engine": "fast"}
     # Drawn as the closed loop draws it (every group of the scenario, its choke_scale).
     pset = parameter_sets(base, seed=int(seed))[1]
     try:
-        values = dict(plan.base_params)
-        values.update(plant_params(pset, choking=plan.choking))
-        params = fast.params_vector(values)
-        result = fly(fast, params, plan.x0, plan.times, rtol=plan.rtol, atol=plan.atol,
-                     monitor=plan.monitor, sample_outputs=False)
+        result = _run.fly_compiled(fast, base, pset, base_params=plan.base_params,
+                                   times=plan.times, monitor=plan.monitor)
     except (ValueError, RuntimeError, ArithmeticError, np.linalg.LinAlgError) as exc:
         row.update(status="error", diagnostic=f"{type(exc).__name__}: {exc}",
                    stop_time_s=0.0, wall_time_s=0.0)
     else:
         # The metrics read the run's trajectory (every accepted step and the dense
         # output), its scenario and the plant's Phi_cool: no python-control object.
-        view = types.SimpleNamespace(
-            trajectory=result.trajectory, completed=result.completed,
-            diagnostic=result.diagnostic, nfev=result.nfev, wall_time_s=result.wall_time_s,
-            closed_loop=types.SimpleNamespace(scenario=base,
-                                              plant_set=pset))
         row.update(_outcome_columns(result.completed, result.diagnostic,
-                                    result.wall_time_s, run_metrics(view, METRIC_COLUMNS)))
+                                    result.wall_time_s, run_metrics(result, METRIC_COLUMNS)))
     row.update(_perturbation_columns(pset, keys))
     row["worker_rss_mb"] = process.memory_info().rss / 2 ** 20
     return row

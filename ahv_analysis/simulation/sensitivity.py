@@ -155,9 +155,9 @@ def headline_numbers(scenario):
         ``t_precision_resolution_s`` added.
     """
     from ahv_analysis.metrics import PRECISION_V_FTPS, run_metrics
-    from ahv_analysis.simulation.fast import simulate_fast
+    from ahv_analysis.simulation.run import fly
 
-    summary = run_metrics(simulate_fast(scenario))
+    summary = run_metrics(fly(scenario, engine="fast"))
     coarse = summary.get("t_precision_V_s")
     step = scenario.duration / max(1, scenario.n_points - 1)
     summary["t_precision_resolution_s"] = step
@@ -172,7 +172,7 @@ def headline_numbers(scenario):
     elif coarse is not None and coarse <= window - step:
         fine = scenario.replace(duration=window,
                                 n_points=int(round(window / FINE_STEP_S)) + 1)
-        fine_summary = run_metrics(simulate_fast(fine))
+        fine_summary = run_metrics(fly(fine, engine="fast"))
         summary["t_precision_V_s"] = fine_summary["t_precision_V_s"]
         summary["t_precision_resolution_s"] = FINE_STEP_S
     return summary

@@ -1,0 +1,220 @@
+"""Flying one closed-loop run: the one entry point every caller goes through.
+
+:func:`fly` takes a scenario and says which controller flies it (a name of the
+controller registry, :data:`~ahv_analysis.baselines.registry.CONTROLLERS`; the paper's
+``tangent`` is an entry like the baselines), on which engine (:data:`ENGINES`), and
+optionally the plant's coefficients (``plant_set=``), blocks replaced or added and
+initial values.  The closed loop is assembled by
+:func:`~ahv_analysis.controllers.closedloop.build_closed_loop` (whose start is
+:func:`~ahv_analysis.controllers.closedloop.initial_state`) and integrated by the
+engine; the result is a :class:`~ahv_analysis.controllers.closedloop.RunResult` on
+every engine.  :func:`fly_compiled` is the same run on plain arrays, for a Monte Carlo
+worker that has the compiled system and builds no python-control object.
+
+Callers: the Monte Carlo worker and :func:`~ahv_analysis.simulation.montecarlo.simulator`,
+the robustness map's worst-corner search, the comparison's runs, the robustness
+report's reruns, the sensitivity study and (through it) the calibration.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping
+from typing import TYPE_CHECKING
+import functools
+
+import numpy as np
+
+from ahv_analysis.controllers.initial import initial_state
+from ahv_analysis.controllers.result import ClosedLoop, RunResult
+
+# python-control and the controller registry are imported by the functions that build
+# a closed loop: fly_compiled (a Monte Carlo worker) needs neither.
+
+if TYPE_CHECKING:
+    import control as ct
+
+    from ahv_analysis.controllers.scenario import Scenario
+    from ahv_analysis.model.parameters import ParameterSet
+    from ahv_analysis.simulation.fast import FastSystem
+
+__all__ = ["fly", "fly_compiled", "run_loop", "resolve_engine", "ENGINES",
+           "initial_state"]
+
+
+def _fly_reference(closed_loop, *, monitor, duration):
+    from ahv_analysis.controllers.closedloop import simulate
+
+    return simulate(closed_loop, monitor=monitor, duration=duration)
+
+
+def _fly_fast(closed_loop, *, monitor, duration):
+    from ahv_analysis.simulation.fast import simulate_fast
+
+    return simulate_fast(closed_loop, monitor=monitor, duration=duration)
+
+
+#: The engines by name: ``(closed_loop, *, monitor, duration) -> RunResult``.
+#: ``fast`` is the compiled path (:mod:`ahv_analysis.simulation.fast`, Rodas5P),
+#: ``reference`` python-control (``input_output_response``, the scenario's method).
+ENGINES: dict[str, Callable[..., RunResult]] = {
+    "fast": _fly_fast,
+    "reference": _fly_reference,
+}
+
+
+def resolve_engine(engine: str = "auto", *, error: type[Exception] = ValueError) -> str:
+    """The engine name for ``engine``: ``"auto"`` is ``fast`` when it imports.
+
+    Parameters
+    ----------
+    engine : {"auto", "fast", "reference"}
+        A name of :data:`ENGINES`, or ``"auto"``: ``fast`` when
+        :mod:`ahv_analysis.simulation.fast` imports, else ``reference``.
+    error : type, optional
+        The exception raised for a bad name (a caller's own ``ValueError`` subclass).
+
+    Returns
+    -------
+    str
+        A key of :data:`ENGINES`.
+
+    Raises
+    ------
+    ValueError
+        (or ``error``) An unknown name, or ``fast`` when the fast path does not import.
+    """
+    names = ("auto",) + tuple(ENGINES)
+    if engine not in names:
+        raise error(f"engine = {engine!r} must be "
+                    + ", ".join(repr(n) for n in names[:-1]) + f" or {names[-1]!r}")
+    if engine not in ("auto", "fast"):
+        return engine
+    try:
+        import ahv_analysis.simulation.fast  # noqa: F401
+    except ImportError as exc:
+        if engine == "fast":
+            raise error(f"engine = 'fast': ahv_analysis.simulation.fast does not import "
+                        f"({exc}); use engine 'reference'") from exc
+        return "reference"
+    return "fast"
+
+
+@functools.lru_cache(maxsize=16)
+def _controller_blocks(controller, scenario):
+    # A controller's blocks depend on the scenario alone (an LQR design takes 0.1 s):
+    # made once per scenario, shared read-only by the closed loops built from them.
+    from ahv_analysis.baselines.registry import get_controller
+
+    return get_controller(controller).blocks(scenario)
+
+
+def run_loop(scenario: Scenario, *, controller: str = "tangent",
+             plant_set: ParameterSet | None = None,
+             replace: Mapping[str, ct.InputOutputSystem] | None = None,
+             add: Mapping[str, ct.InputOutputSystem] | None = None,
+             initial: Mapping[str, float] | None = None,
+             progress: bool = False) -> ClosedLoop:
+    """The closed loop :func:`fly` flies (parameters as :func:`fly`'s)."""
+    from ahv_analysis.controllers.closedloop import build_closed_loop
+
+    blocks = dict(_controller_blocks(controller, scenario))
+    blocks.update(replace or {})
+    return build_closed_loop(scenario, replace=blocks, add=add, initial=initial,
+                             progress=progress, plant_set=plant_set)
+
+
+def fly(scenario: Scenario, *, controller: str = "tangent", engine: str = "auto",
+        plant_set: ParameterSet | None = None,
+        replace: Mapping[str, ct.InputOutputSystem] | None = None,
+        add: Mapping[str, ct.InputOutputSystem] | None = None,
+        initial: Mapping[str, float] | None = None, monitor: bool | None = None,
+        duration: float | None = None, progress: bool = False) -> RunResult:
+    """Fly one run of ``scenario``.
+
+    Parameters
+    ----------
+    scenario : Scenario
+    controller : str, optional
+        A name of :data:`~ahv_analysis.baselines.registry.CONTROLLERS` (default the
+        paper's ``tangent``); its blocks replace the defaults.
+    engine : {"auto", "fast", "reference"}, optional
+        See :func:`resolve_engine`.
+    plant_set : ParameterSet, optional
+        The plant's coefficients (default: the scenario's draw).  This is how a run
+        flies given coefficients (a worst-corner draw, a Monte Carlo run).
+    replace, add, initial : mapping, optional
+        Blocks over the controller's, more blocks, initial values by state label
+        (:func:`~ahv_analysis.controllers.closedloop.build_closed_loop`).
+    monitor : bool, optional
+        Use the bound monitor (default: the controller's setting, ``monitored``).
+    duration : float, optional
+        Simulated time [s] (default the scenario's).
+    progress : bool, optional
+        A progress bar on the reference engine.
+
+    Returns
+    -------
+    RunResult
+
+    Raises
+    ------
+    ValueError
+        An unknown controller or engine.
+    ScenarioError
+        An initial error outside its bound (a monitored run).
+    FastPathError
+        A block the fast engine cannot compile.
+    """
+    from ahv_analysis.baselines.registry import get_controller
+
+    spec = get_controller(controller)
+    name = resolve_engine(engine)
+    cl = run_loop(scenario, controller=controller, plant_set=plant_set, replace=replace,
+                  add=add, initial=initial, progress=progress)
+    return ENGINES[name](cl, monitor=spec.monitored if monitor is None else bool(monitor),
+                         duration=duration)
+
+
+def fly_compiled(fast: FastSystem, scenario: Scenario, plant_set: ParameterSet, *,
+                 base_params: Mapping[str, object], times: np.ndarray, monitor: bool,
+                 sample_outputs: bool = False) -> RunResult:
+    """One fast-path run on plain arrays: no python-control object is built.
+
+    The run :func:`fly` makes on the ``fast`` engine, for a process that holds the
+    compiled system already (a Monte Carlo worker): the parameter vector is
+    ``base_params`` with the plant's entries of ``plant_set``, the initial state is
+    :func:`~ahv_analysis.controllers.closedloop.initial_state`.
+
+    Parameters
+    ----------
+    fast : FastSystem
+    scenario : Scenario
+    plant_set : ParameterSet
+    base_params : mapping
+        Every parameter of the compiled closed loop (``closed_loop.system.params``).
+    times : ndarray
+        Sample times [s].
+    monitor : bool
+    sample_outputs : bool, optional
+        See :func:`ahv_analysis.simulation.fast.fly`.
+
+    Returns
+    -------
+    RunResult
+        Without ``response`` (``None``): the metrics read its ``trajectory``; its
+        ``closed_loop`` holds the scenario, the plant set and the initial state, no
+        system.
+    """
+    from ahv_analysis.model.plant import plant_params
+    from ahv_analysis.simulation.fast.system import fly as fly_arrays
+
+    values = dict(base_params)
+    values.update(plant_params(plant_set, choking=scenario.choking_model))
+    params = fast.params_vector(values)
+    x0 = initial_state(scenario, plant_set, fast.state_labels)
+    run = fly_arrays(fast, params, x0, times, rtol=scenario.rtol, atol=scenario.atol,
+                     monitor=monitor, sample_outputs=sample_outputs)
+    record = ClosedLoop(system=None, blocks={}, x0=x0, scenario=scenario, trim=None,
+                        nominal_set=None, plant_set=plant_set, counter=None)
+    return RunResult(None, run.completed, run.diagnostic, run.wall_time_s, run.nfev,
+                     record, run.trajectory)
