@@ -102,7 +102,18 @@ key                                     unit  meaning                           
                                               outside: where ``max(Phi_com -
                                               Phi_choke, Phi_cool - Phi_com) > 1e-9``
 ``fer_saturation_end_s``                s     end of the last interval (``None``:       crossing
-                                              never saturated)
+                                              never saturated, or saturated to the
+                                              run's end: "never ended")
+``fer_saturated_at_end``                --    ``Phi_com`` outside the limits at the     intervals
+                                              run's last time (saturation never ended)
+``mission_completed``                   --    the run completed, its saturation ended,  last step
+                                              and ``|V - V_des|``, ``|h - h_ref|`` at
+                                              the end are within 1 % of the commanded
+                                              change (20 ft/s, 100 ft in Sect. 4;
+                                              ``mission_tolerances``); the filtered
+                                              commands are the reference, since the
+                                              filters are still 25 ft/s and 125 ft
+                                              short of ``V_cmd``, ``h_cmd`` at 250 s
 ``fer_saturation_time_s``               s     total time outside the limits             sum of the intervals
 ``nfev``                                --    right-hand-side evaluations of the        the run result
                                               closed loop
@@ -139,12 +150,18 @@ import numpy as np
 from ahv_analysis.controllers.trajectory import sampled_trajectory
 
 __all__ = ["Metric", "METRICS", "METRIC_KEYS", "RATIO_KEYS", "PRECISION_V_FTPS",
+           "MISSION_TOLERANCE_FRACTION", "MISSION_H_FLOOR_FT", "mission_tolerances",
            "SATURATION_TOLERANCE", "REFINED_PEAKS", "ZOOM_POINTS", "ZOOM_ROUNDS",
            "ROOT_POINTS", "ROOT_ROUNDS",
            "RunView", "run_metrics",
            "metric_columns", "signal", "signal_peak", "worse_direction"]
 
 PRECISION_V_FTPS = 5.0
+#: ``mission_completed``: V and h end within this fraction of the commanded change of
+#: the filtered commands ``V_des(t)``, ``h_ref(t)`` (:func:`mission_tolerances`).
+MISSION_TOLERANCE_FRACTION = 0.01
+#: Smallest altitude tolerance of ``mission_completed`` [ft] (a hold with no change).
+MISSION_H_FLOOR_FT = 50.0
 # Phi_com counts as saturated when it is outside the limits by more than this (a
 # command exactly at a limit is not clipped).
 SATURATION_TOLERANCE = 1e-9
@@ -656,9 +673,35 @@ def _intervals(r, o):
     return r.intervals(_signals(r).saturation)
 
 
-def _sat_end(r, o):
+def _saturated_at_end(r, o):
     iv = _intervals(r, o)
-    return iv[-1][1] if iv else None
+    return bool(iv) and iv[-1][1] >= float(r.t[-1])
+
+
+def _sat_end(r, o):
+    # A saturation that lasts to the run's last time has no end: None, as for a run
+    # that never saturated (fer_saturated and fer_saturated_at_end tell them apart).
+    iv = _intervals(r, o)
+    return None if not iv or _saturated_at_end(r, o) else iv[-1][1]
+
+
+def mission_tolerances(scenario):
+    """``(V, h)`` tolerances of ``mission_completed`` [ft/s, ft] for ``scenario``.
+
+    :data:`MISSION_TOLERANCE_FRACTION` of the commanded change (``V_cmd - V0``,
+    ``h_cmd - h0``), at least :data:`PRECISION_V_FTPS` and :data:`MISSION_H_FLOOR_FT`:
+    20 ft/s and 100 ft for Sect. 4's 2,000-ft/s and 10,000-ft commands.
+    """
+    s = scenario
+    return (max(MISSION_TOLERANCE_FRACTION * abs(s.V_cmd - s.V0), PRECISION_V_FTPS),
+            max(MISSION_TOLERANCE_FRACTION * abs(s.h_cmd - s.h0), MISSION_H_FLOOR_FT))
+
+
+def _mission_completed(r, o):
+    if not r.result.completed or _saturated_at_end(r, o):
+        return False
+    tol_V, tol_h = mission_tolerances(r.scenario)
+    return bool(abs(r.final(_V_minus_V_des)) <= tol_V and abs(r.final(_e_h)) <= tol_h)
 
 
 def _diag(name):
@@ -780,8 +823,13 @@ METRICS = (
       lambda r, o: bool(_intervals(r, o)), "bool_", None, ("Phi_com", "Phi_choke")),
     M("fer_saturation_intervals_s", "s", "intervals with Phi_com outside the limits",
       _intervals, None, None, ("Phi_com", "Phi_choke")),
-    M("fer_saturation_end_s", "s", "end of the last saturation interval", _sat_end,
-      worse=None, needs=("Phi_com", "Phi_choke")),
+    M("fer_saturation_end_s", "s", "end of the last saturation interval (null: none "
+      "or saturated to the end)", _sat_end, worse=None, needs=("Phi_com", "Phi_choke")),
+    M("fer_saturated_at_end", "", "Phi_com outside its limits at the run's last time",
+      _saturated_at_end, "bool_", None, ("Phi_com", "Phi_choke")),
+    M("mission_completed", "", "completed, saturation over, V and h at the filtered "
+      "commands within the mission tolerances at the end", _mission_completed, "bool_",
+      None, ("V", "V_des", "h", "h_ref", "Phi_com", "Phi_choke")),
     M("fer_saturation_time_s", "s", "time with Phi_com outside the limits",
       lambda r, o: float(sum(b - a for a, b in _intervals(r, o))),
       needs=("Phi_com", "Phi_choke")),

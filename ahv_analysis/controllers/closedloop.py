@@ -57,10 +57,10 @@ import numpy as np
 
 from ahv_analysis.analysis.trim import find_trim
 from ahv_analysis.controllers import actuators, blocks
+from ahv_analysis.controllers.start import run_start
 from ahv_analysis.controllers.trajectory import hermite_trajectory
 from ahv_analysis.forms import relabel
 from ahv_analysis.model.domain import explain_domain_error
-from ahv_analysis.model.dynamics import STATES
 from ahv_analysis.model.plant import ahv_plant, plant_params
 from ahv_analysis.controllers.monitor import (
     BOUND_THRESHOLD, NORMALIZED_ERRORS, check_initial_errors, failure_diagnostic,
@@ -91,11 +91,15 @@ class ClosedLoop:
         Initial state, in the order of ``system.state_labels``.
     scenario : Scenario
     trim : TrimResult
-        The initial trim (nominal model).
+        The trim the plant starts at: of the plant it flies (``start = "consistent"``)
+        or of the nominal model (``"zero-error"``).
     nominal_set, plant_set : ParameterSet
         The designer's nominal set and the (perturbed) set of the simulated plant.
     counter : _Progress
         Right-hand-side evaluation counter (and progress bar).
+    start : Start
+        How ``x0`` was found (:mod:`ahv_analysis.controllers.start`): the mode, the
+        offsets from the trim, the commands at ``t = 0`` against the trim's inputs.
     """
 
     system: object
@@ -106,6 +110,7 @@ class ClosedLoop:
     nominal_set: object
     plant_set: object
     counter: object
+    start: object = None
 
 
 @dataclasses.dataclass
@@ -173,9 +178,12 @@ def build_closed_loop(scenario: Scenario, *,
     s = scenario
     nominal, plant_set = parameter_sets(s)
     choking = "rayleigh" if s.choking == "rayleigh" else float(s.choking)
+    # The plant starts at the trim of the plant it flies ("consistent") or, as before,
+    # at the nominal trim ("zero-error"): ahv_analysis.controllers.start.
     trim = find_trim(s.V0, s.h0, math.radians(s.gamma0_deg),
                      alpha=math.radians(s.alpha0_deg),
-                     params=plant_params(nominal, choking=choking))
+                     params=plant_params(plant_set if s.start == "consistent" else nominal,
+                                         choking=choking))
     ctl = controller_params(s, nominal)
     V_des0, h_ref0 = initial_references(s)
     counter = _Progress(s.duration, progress)
@@ -188,7 +196,7 @@ def build_closed_loop(scenario: Scenario, *,
                                          zeta=s.filter_zeta, omega_n=s.filter_omega_n,
                                          prefix="hfilt_", name="hfilter"),
         "fpa_governor": blocks.fpa_governor(k_h=s.k_h),
-        "vgovernor": blocks.velocity_governor(k_V=s.k_V_governor),
+        "vgovernor": blocks.velocity_governor(k_V=s.k_V),
         "velocity": blocks.velocity_controller(ctl["velocity"]),
         "altitude": blocks.altitude_controller(ctl["altitude"]),
         "disturbance": blocks.disturbance_source(amplitude=s.disturbance_amplitude,
@@ -222,15 +230,17 @@ def build_closed_loop(scenario: Scenario, *,
         outputs.extend(name for name in block.output_labels if name not in outputs)
     system = ct.interconnect(list(default.values()), inputs=[], outputs=outputs,
                              name="closed_loop", warn_duplicate=False)
-    x0 = _initial_state(system, default, trim, ctl, s)
     for label, value in (initial or {}).items():
         if label not in system.state_labels:
             raise ValueError(f"initial: {label!r} is not a state of the closed loop; states "
                              f"are {', '.join(system.state_labels)}")
         if not np.isfinite(value):
             raise ValueError(f"initial[{label!r}] = {value!r} must be a finite number")
-        x0[list(system.state_labels).index(label)] = float(value)
-    return ClosedLoop(system, default, x0, s, trim, nominal, plant_set, counter)
+    start = run_start(s, system.state_labels, system.output_labels,
+                      lambda x: system.output(0.0, x, np.zeros(0)), trim=trim,
+                      theta_phi0=ctl["theta_phi0"], initial=initial)
+    return ClosedLoop(system, default, start.x0, s, trim, nominal, plant_set, counter,
+                      start)
 
 
 def simulate(closed_loop: ClosedLoop, *, duration: float | None = None,
@@ -409,30 +419,6 @@ def _add_actuators(blocks_by_name, scenario, *, replaced):
         blocks_by_name["plant"] = relabel(blocks_by_name["plant"],
                                           inputs={"Phi_com": "Phi_lag"})
         blocks_by_name["fer_lag"] = actuators.fer_lag(time_constant=s.fer_time_constant_s)
-
-
-def _initial_state(system, blocks_by_name, trim, ctl, scenario):
-    values = {}
-    for name, value in zip(STATES, trim.states):
-        values[f"plant_{name}"] = value
-    # Actuators start where the trim holds the vehicle, at rest.
-    values["canard_actuator_delta_c"] = trim.inputs[1]
-    values["elevator_actuator_delta_e"] = trim.inputs[2]
-    values["fer_lag_Phi_lag"] = trim.inputs[0]
-    # The plant is at its trim; the references start offset by the initial errors.
-    V_des0, h_ref0 = initial_references(scenario)
-    values["vfilter_V_des"] = V_des0
-    values["vfilter_V_des_dot"] = 0.0
-    values["hfilter_h_ref"] = h_ref0
-    values["hfilter_h_ref_dot"] = 0.0
-    values["vgovernor_V_adj"] = 0.0
-    values["velocity_theta_hat"] = scenario.theta_hat0
-    for label, v in zip(blocks.VELOCITY_STATES[1:], ctl["theta_phi0"]):
-        values[f"velocity_{label}"] = v
-    x0 = np.zeros(system.nstates)
-    for i, label in enumerate(system.state_labels):
-        x0[i] = values.get(label, 0.0)
-    return x0
 
 
 def _append_sample(resp, t, x, y):

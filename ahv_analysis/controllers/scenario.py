@@ -31,6 +31,10 @@ Choices the paper leaves open (see also ``README.md``):
   ``nominal ± 50 %`` per component, checked at construction to keep
   ``Theta_Phi_hat^T Psi_Phi > 0`` for every AoA in ``[proj_alpha_min_deg,
   proj_alpha_max_deg]``.  ``c = 0.2785``.
+* Start (``start``): ``"consistent"`` (default) puts the plant at the trim of the plant it
+  flies and moves ``gamma(0)``, ``alpha(0)`` and the governor state ``V_adj(0)`` until the
+  laws command that trim at ``t = 0`` (:mod:`ahv_analysis.controllers.start`);
+  ``"zero-error"`` is the former start (nominal trim, zero errors, zero commands).
 * Initial errors ``e_V0 = V(0) - V_ref(0)`` [ft/s] and ``e_h0 = h(0) - h_ref(0)`` [ft]
   (0): the plant starts at its trim and the references start offset
   (``V_des(0) = V0 - e_V0``, ``h_ref(0) = h0 - e_h0``).  ``|e_V0| < beta_V(0)`` is
@@ -128,7 +132,9 @@ class Scenario:
     beta_V_winf: float = 4.0
     beta_V_tau: float = 0.8
     k_V: float = 5.0
-    k_V_governor: float = 5.0
+    # the governor (14) decays at k_V, the gain the law (29) cancels it with: None (the
+    # default) is k_V itself; any other value is refused (it would break (20))
+    k_V_governor: float | None = None
     rho_V1: float = 0.5
     rho_V2: float = 0.05
     kappa_V1: float = 5.0
@@ -161,6 +167,10 @@ class Scenario:
     # surfaces: the laws assume unlimited deflection; limits are an option
     limit_surfaces: bool = False
     surface_limit_deg: float = 30.0
+    # where a run starts (ahv_analysis.controllers.start): "consistent", the plant at its
+    # own trim with the laws commanding that trim at t = 0 (the paper's Sect. 4), or
+    # "zero-error", the nominal trim with zero errors (the former start)
+    start: str = "consistent"
     # initial errors: the references start offset, the plant at its trim (Sect. 3.1)
     e_V0: float = 0.0
     e_h0: float = 0.0
@@ -509,6 +519,7 @@ FIELD_RULES = {
     "alpha_min_deg": _AOA, "alpha_max_deg": _AOA,
     "surface_limit_deg": Rule(low=0.0, high=90.0, open_low=True),
     "actuators": Rule(choices=ACTUATOR_MODELS),
+    "start": Rule(choices=("consistent", "zero-error")),
     "surface_omega_n": _POS, "surface_zeta": _POS, "surface_rate_limit_deg_s": _POS,
     "fer_time_constant_s": _NONNEG,
     "uncertainty": _FRACTION,
@@ -645,6 +656,11 @@ def _validate(s):
         if rule is not None and isinstance(value, (int, float, str)) \
                 and not rule.holds(value):
             raise ScenarioError(f"{field.name} = {value!r} must be {rule.describe()}")
+    if s.k_V_governor is not None and s.k_V_governor != s.k_V:
+        raise ScenarioError(
+            f"k_V_governor = {s.k_V_governor!r} must equal k_V = {s.k_V!r} (or be None): "
+            "the FER law (29) cancels the governor's decay -k_V V_adj of (14) with k_V, "
+            "and the error dynamics (20) hold only when the two are one gain")
     scale = s.theta_phi_hat0_scale
     if not abs(scale - 1.0) <= s.projection_halfwidth:
         raise ScenarioError(

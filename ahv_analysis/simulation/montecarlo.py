@@ -685,6 +685,7 @@ def _fast_plan(scenario_fields, plan, controller="tangent"):
 
 def _fly_one(base, fast, plan, keys, process, run, seed):
     """One fast-path run of a chunk as a result row, on plain arrays."""
+    from ahv_analysis.controllers.start import compiled_start
     from ahv_analysis.model.plant import plant_params
     from ahv_analysis.simulation.fast.system import fly
 
@@ -695,7 +696,10 @@ def _fly_one(base, fast, plan, keys, process, run, seed):
         values = dict(plan.base_params)
         values.update(plant_params(pset, choking=plan.choking))
         params = fast.params_vector(values)
-        result = fly(fast, params, plan.x0, plan.times, rtol=plan.rtol, atol=plan.atol,
+        # The run starts where its own plant is (Scenario.start): the draw's trim.
+        x0 = compiled_start(base, fast, params, pset, template=plan.x0,
+                            choking=plan.choking).x0
+        result = fly(fast, params, x0, plan.times, rtol=plan.rtol, atol=plan.atol,
                      monitor=plan.monitor, sample_outputs=False)
     except (ValueError, RuntimeError, ArithmeticError, np.linalg.LinAlgError) as exc:
         row.update(status="error", diagnostic=f"{type(exc).__name__}: {exc}",
