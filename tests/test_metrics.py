@@ -167,7 +167,9 @@ def test_signal_peak_after_a_time():
 @pytest.fixture(scope="module")
 def fast_runs():
     fast = pytest.importorskip("ahv_analysis.simulation.fast")
-    return {n: fast.simulate_fast(paper_scenario(n_points=n)) for n in (26, 2501)}
+    # the zero-error start: its millisecond transient is a peak between samples
+    return {n: fast.simulate_fast(paper_scenario(n_points=n, start="zero-error"))
+            for n in (26, 2501)}
 
 
 def test_fast_path_metrics_do_not_depend_on_the_output_grid(fast_runs):

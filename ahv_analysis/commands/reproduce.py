@@ -124,6 +124,16 @@ def _read_sensitivity(folder):
     return study, str(path)
 
 
+def _preset_record(args):
+    """``summary.json``'s ``preset`` object of a ``--preset`` run, else None."""
+    name = getattr(args, "preset", None)
+    if not name:
+        return None
+    from ahv_analysis.simulation.calibration import preset_record
+
+    return preset_record(name)
+
+
 def run(args):
     from ahv_analysis.controllers.closedloop import build_closed_loop, simulate
     from ahv_analysis.reporting.report import write_run
@@ -140,7 +150,7 @@ def run(args):
             result = simulate(build_closed_loop(scenario, progress=not args.no_progress))
         summary = write_run(result, staging,
                             formats=("csv", "parquet") if args.parquet else ("csv",),
-                            sensitivity=sensitivity)
+                            sensitivity=sensitivity, preset=_preset_record(args))
     if args.json:
         print(json.dumps(summary, indent=2, default=str))
     else:

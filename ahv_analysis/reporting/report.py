@@ -3,7 +3,9 @@
 ``summary.json`` holds the keys of :func:`ahv_analysis.reporting.summary.summarize_run`
 (with its ``paper`` object) and, added here, ``scenario`` (every field of the run's
 scenario), ``parameter_set`` (its name), ``perturbation`` (the drawn relative deviation
-per coefficient) and ``verdicts`` (the paper's headline claims judged against this run,
+per coefficient), ``preset`` (``None``, or for a ``--preset`` run ``{"name",
+"fitted", "objective", "residuals", "source"}``: the scenario is a fit to the paper's
+numbers, not its defaults) and ``verdicts`` (the paper's headline claims judged against this run,
 :func:`ahv_analysis.reporting.verdicts.claim_verdicts`).
 
 ``index.html`` shows the verdict table (``#verdicts``), the figures in a grid with a
@@ -60,7 +62,7 @@ def comparison_rows(summary, trim=None):
     return rows
 
 
-def write_run(result, out_dir, *, formats=("csv",), sensitivity=None):
+def write_run(result, out_dir, *, formats=("csv",), sensitivity=None, preset=None):
     """Write figures (PNG), the time series, ``summary.json`` and ``index.html``.
 
     Parameters
@@ -74,6 +76,11 @@ def write_run(result, out_dir, *, formats=("csv",), sensitivity=None):
         ``(study, source)``: a ``sensitivity.json`` loaded and where it came from; its
         attribution fills the verdicts
         (:func:`~ahv_analysis.reporting.verdicts.attach_attribution`).
+    preset : dict, optional
+        The shipped preset the scenario came from
+        (:func:`~ahv_analysis.simulation.calibration.preset_record`): written as
+        ``summary.json``'s ``preset`` (``None`` otherwise) and said at the top of the
+        page.
 
     Returns
     -------
@@ -87,6 +94,7 @@ def write_run(result, out_dir, *, formats=("csv",), sensitivity=None):
     summary["scenario"] = cl.scenario.to_dict()
     summary["parameter_set"] = cl.plant_set.name
     summary["perturbation"] = dict(cl.plant_set.perturbation)
+    summary["preset"] = preset
     summary["verdicts"] = claim_verdicts(summary)
     if sensitivity is not None:
         study, source = sensitivity
@@ -175,13 +183,9 @@ def _verdict_table(verdicts):
     rows = [head]
     for key, v in verdicts.items():
         unit = f" {v['unit']}" if v["unit"] else ""
-        if v["met"] is None:
-            cls, text = "unknown", "no value"
-        elif v["met"]:
-            cls, text = "met", f"met, by {v['margin']:.3g}{unit}"
-        else:
-            cls, text = "missed", f"missed, by {-v['margin']:.3g}{unit}"
-        op = {"at_most": "≤", "below": "<", "above": ">"}[v["rule"]]
+        cls, text = _verdict_text(v, unit)
+        op = {"at_most": "≤", "below": "<", "above": ">", "within": "≈",
+              "true": ""}[v["rule"]]
         extra = ""
         if explained:
             why = v.get("attribution") or ""
@@ -197,6 +201,29 @@ def _verdict_table(verdicts):
     return "<table id=\"verdicts\">\n" + "\n".join(rows) + "\n</table>"
 
 
+def _verdict_text(v, unit):
+    """``(css class, text)`` of a verdict by its status (:mod:`.verdicts`)."""
+    status = v.get("status")
+    if status == "not_exercised":
+        return "unknown", "not exercised" + (f": {v['note']}" if v.get("note") else "")
+    if status in ("reproduced", "not_reproduced"):
+        word = "reproduced" if status == "reproduced" else "not reproduced"
+        if v.get("deviation") is None:
+            return ("met" if v["met"] else "missed"), word + (
+                f": {v['note']}" if v.get("note") else "")
+        pct = 100.0 * v["tolerance"]
+        return ("met" if v["met"] else "missed"), (
+            f"{word} ({100.0 * v['deviation']:+.1f} % against ±{pct:g} %)")
+    if v["met"] is None:
+        return "unknown", "no value"
+    if v.get("margin") is None:
+        return ("met", "met") if v["met"] else ("missed", "missed" + (
+            f": {v['note']}" if v.get("note") else ""))
+    if v["met"]:
+        return "met", f"met, by {v['margin']:.3g}{unit}"
+    return "missed", f"missed, by {-v['margin']:.3g}{unit}"
+
+
 def _settings_rows(summary):
     scenario = summary.get("scenario") or {}
     items = [("parameter set", summary.get("parameter_set"))]
@@ -205,6 +232,19 @@ def _settings_rows(summary):
     return "\n".join(f"<tr><td><code>{html.escape(str(k))}</code></td>"
                      f"<td>{html.escape(json.dumps(v, default=str))}</td></tr>"
                      for k, v in items)
+
+
+def _preset_note(summary):
+    """The line at the top of a preset run's page (fitted values are not the paper's)."""
+    preset = summary.get("preset")
+    if not preset:
+        return ""
+    fitted = "fitted " if preset.get("fitted") else ""
+    return (f"<p class='warn' id='preset'>Scenario preset "
+            f"<code>{html.escape(str(preset.get('name')))}</code>: {fitted}settings "
+            f"({html.escape(str(preset.get('objective') or ''))}), not the paper's "
+            "defaults; its verdicts measure the fit, not an independent "
+            "reproduction.</p>")
 
 
 def _html(summary, rows, figures, *, files):
@@ -250,6 +290,7 @@ The paper's own coefficient table is not public: its numbers come from a differe
 table (see the trim rows), so the comparison is of behaviour, not of digits.</p>
 <p>Data: {links}</p>
 {note}
+{_preset_note(summary)}
 <h2>The paper's claims</h2>
 {_verdict_table(summary['verdicts'])}
 <h2>Figures</h2>

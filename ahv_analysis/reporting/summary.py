@@ -10,7 +10,19 @@ the paper reports for its own run (Sect. 4).  Its keys before the metrics module
 ``max_abs_delta_e_deg``, ``surface_limit_deg``, ``surface_limit_exceeded``,
 ``all_bounds_held``, ``completed``, ``diagnostic``, ``duration_s``, ``nfev``,
 ``wall_time_s``, ``paper``) are kept with their meaning.  It adds the scenario's initial
-errors ``e_V0_ftps`` (``V(0) - V_ref(0)``) and ``e_h0_ft`` (``h(0) - h_ref(0)``).
+errors ``e_V0_ftps`` (``V(0) - V_ref(0)``) and ``e_h0_ft`` (``h(0) - h_ref(0)``), and
+where the run started (:mod:`ahv_analysis.controllers.start`):
+
+``start``
+    ``"consistent"`` (the plant at its own trim, the laws commanding that trim at
+    ``t = 0``) or ``"zero-error"`` (the former start).
+``initial_offsets``
+    What the consistent start added to the trim, by quantity with its unit in the key
+    (``gamma_deg``, ``alpha_deg``, ``V_adj_ftps``; a controller's own state by its
+    label); ``{}`` for ``zero-error``.
+``initial_commands``
+    Each matched command at ``t = 0`` beside the trim's input: ``{name: {"run":
+    value, "trim": value}}`` [rad, FER]; ``{}`` for ``zero-error``.
 """
 
 from ahv_analysis.controllers.scenario import PAPER_REPORTED
@@ -37,5 +49,11 @@ def summarize_run(result, *, surface_limit_deg=None):
     scenario = result.closed_loop.scenario
     out["e_V0_ftps"] = float(scenario.e_V0)
     out["e_h0_ft"] = float(scenario.e_h0)
+    start = getattr(result.closed_loop, "start", None)
+    out["start"] = scenario.start
+    out["initial_offsets"] = dict(start.offsets) if start is not None else {}
+    out["initial_commands"] = {k: {"run": v[0], "trim": v[1]}
+                               for k, v in (start.commands if start is not None
+                                            else {}).items()}
     out["paper"] = dict(PAPER_REPORTED)
     return out

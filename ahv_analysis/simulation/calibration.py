@@ -35,7 +35,8 @@ import numpy as np
 
 from ahv_analysis.controllers.scenario import PAPER_REPORTED, paper_scenario
 
-__all__ = ["VARIABLES", "TARGETS", "OBJECTIVE_TEXT", "available_presets", "preset_path",
+__all__ = ["preset_record", "VARIABLES", "TARGETS", "OBJECTIVE_TEXT", "available_presets",
+           "preset_path",
            "load_preset", "objective_terms", "fit_preset", "evaluate_draws",
            "precision_tradeoff", "write_preset"]
 
@@ -52,8 +53,11 @@ TARGETS = {
 }
 OBJECTIVE_TEXT = (
     "J = ((t_prec - 0.71)/0.71)^2 + (max(0, final|e_V| - 0.15)/0.15)^2 "
-    "+ ((t_sat_end - 113)/113)^2 + 100 if a bound is not held or the run stopped; "
+    "+ ((t_sat_end - 113)/113)^2 + 100 if a bound is not held, the run stopped, the "
+    "mission was not completed or a peak surface deflection exceeds 30 deg; "
     "variables choke_scale, e_V0, log10(kappa_V1) with rho_V1 = kappa_V1 / (2 k_V)")
+#: The surface limit the fit keeps (deg): the peak located |delta_c|, |delta_e|.
+SURFACE_LIMIT_DEG = 30.0
 PRESETS = ("paper-calibrated",)
 
 
@@ -79,6 +83,24 @@ def load_preset(name, **overrides):
     path = preset_path(name)
     doc = json.loads(path.read_text())
     return paper_scenario().replace(**{**doc["scenario"], **overrides})
+
+
+def preset_record(name):
+    """What a run's ``summary.json`` says of the preset it came from.
+
+    Returns
+    -------
+    dict
+        ``name``, ``fitted`` (True: the fields were fitted to the paper's reported
+        numbers), ``objective`` (the fit's objective in words), ``residuals`` (of the
+        recorded fit), ``source`` (the preset file's name) and ``description``.
+    """
+    path = preset_path(name)
+    doc = json.loads(path.read_text())
+    fit = doc.get("fit") or {}
+    return {"name": name, "fitted": bool(fit), "objective": fit.get("objective"),
+            "residuals": fit.get("residuals"), "source": path.name,
+            "description": doc.get("description")}
 
 
 def scenario_at(x, base):
@@ -107,12 +129,16 @@ def objective_terms(summary):
         / TARGETS["final_abs_eV_ftps"]
     r_s = ((0.0 if sat is None else sat) - TARGETS["fer_saturation_end_s"]) \
         / TARGETS["fer_saturation_end_s"]
-    penalty = 0.0 if summary.get("all_bounds_held") and summary.get("completed") else 100.0
+    surfaces = [summary.get(k) for k in ("max_abs_delta_c_deg", "max_abs_delta_e_deg")]
+    feasible = (summary.get("all_bounds_held") and summary.get("completed")
+                and summary.get("mission_completed") is not False
+                and all(v is not None and v <= SURFACE_LIMIT_DEG for v in surfaces))
+    penalty = 0.0 if feasible else 100.0
     return {"t_precision": r_t, "final_eV": r_f, "saturation_end": r_s,
             "penalty": penalty, "J": r_t * r_t + r_f * r_f + r_s * r_s + penalty}
 
 
-def fit_preset(*, base=None, grid=5, maxfev=150):
+def fit_preset(*, base=None, grid=5, maxfev=2000):
     """Fit the preset's variables (see the module docstring).
 
     Parameters
@@ -123,14 +149,17 @@ def fit_preset(*, base=None, grid=5, maxfev=150):
     grid : int, optional
         Points per variable of the coarse grid (``scipy.optimize.brute``).
     maxfev : int, optional
-        Objective evaluations of the Nelder-Mead polish.
+        Largest number of objective evaluations of the Nelder-Mead polish; it stops
+        earlier on its tolerances (``xatol`` 1e-4 of each variable's range, ``fatol``
+        1e-6), and the record says which (``optimizer_status``, ``converged``).
 
     Returns
     -------
     dict
         ``objective``, ``variables`` (bounds), ``x``, ``scenario_changes``,
-        ``headline`` (the fitted run's summary numbers), ``residuals``, ``nfev``,
-        ``wall_time_s``, ``optimizer`` (the message of ``scipy.optimize.minimize``).
+        ``headline`` (the fitted run's located metrics, :mod:`ahv_analysis.metrics`),
+        ``residuals``, ``nfev``, ``wall_time_s``, ``optimizer`` (the message of
+        ``scipy.optimize.minimize``), ``optimizer_status``, ``converged``.
     """
     from scipy import optimize
 
@@ -176,6 +205,8 @@ def fit_preset(*, base=None, grid=5, maxfev=150):
         "nfev": count["n"],
         "optimizer": f"scipy.optimize.brute ({grid}^{len(bounds)} grid) then "
                      f"Nelder-Mead: {res.message}",
+        "optimizer_status": int(res.status),
+        "converged": bool(res.success),
         "wall_time_s": time.perf_counter() - start,
         "remark_5_kept": bool(math.isclose(changes["rho_V1"],
                                            changes["kappa_V1"] / (2 * base.k_V))
@@ -270,7 +301,8 @@ def _headline(summary):
     keys = ("t_precision_V_s", "final_abs_eV_ftps", "fer_saturation_end_s",
             "max_ratio_eV_betaV", "max_ratio_egamma_betagamma",
             "max_ratio_ealpha_betaalpha", "max_ratio_eQ_betaQ", "max_abs_delta_c_deg",
-            "max_abs_delta_e_deg", "all_bounds_held", "completed")
+            "max_abs_delta_e_deg", "t_max_abs_delta_e_s", "all_bounds_held", "completed",
+            "mission_completed", "fer_saturated_at_end")
     return {k: summary.get(k) for k in keys}
 
 
