@@ -123,7 +123,7 @@ def test_ideal_run_equals_the_path_before_actuators(monkeypatch):
     from ahv_analysis.simulation.fast import simulate_fast
     from ahv_analysis.simulation.fast.wiring import structure_key
 
-    s = paper_scenario(duration=20.0, n_points=201)
+    s = paper_scenario(duration=20.0, n_points=201, start="zero-error")
     cl = build_closed_loop(s)
     r = simulate_fast(cl)
     # the closed loop without the actuator step at all: the same structure and the

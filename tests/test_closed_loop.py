@@ -48,7 +48,9 @@ def test_wiring_has_no_unconnected_signal():
 def test_initial_state_is_the_trim(nominal_run):
     cl = nominal_run.closed_loop
     x0 = dict(zip(cl.system.state_labels, cl.x0))
-    assert x0["plant_alpha"] == pytest.approx(math.radians(3.5), rel=1e-14)
+    # the trim's alpha plus the consistent start's move (controllers/start.py)
+    assert x0["plant_alpha"] == pytest.approx(
+        math.radians(3.5 + cl.start.offsets["alpha_deg"]), rel=1e-14)
     assert x0["plant_eta1"] == pytest.approx(cl.trim.eta1, rel=1e-14)
     assert x0["velocity_ThetaPhi_hat_0"] == pytest.approx(0.187603, rel=1e-12)
 
@@ -175,8 +177,10 @@ def test_unknown_scenario_field_refused(tmp_path):
 def test_bound_reached_stops_with_diagnostic_and_keeps_results():
     # Surfaces limited to 5 deg cannot hold the 12 deg trim elevator: the pitch-rate
     # error must reach its bound; the run stops there and keeps its samples.
+    # (the zero-error start: no consistent start exists below the trim elevator)
     r = run_scenario(paper_scenario(nominal=True, duration=5.0, n_points=51,
-                                    limit_surfaces=True, surface_limit_deg=5.0))
+                                    limit_surfaces=True, surface_limit_deg=5.0,
+                                    start="zero-error"))
     assert not r.completed
     d = r.diagnostic
     assert d["loop"] == "pitch rate" and d["signal"] == "e_Q_nor"

@@ -67,7 +67,7 @@ def test_initial_errors_offset_the_references_not_the_plant(tmp_path):
 
 
 def test_precision_time_positive_and_reproducible():
-    scenario = paper_scenario(e_V0=-30.0, duration=20.0, n_points=201)
+    scenario = paper_scenario(e_V0=-30.0, duration=20.0, n_points=201, start="zero-error")
     first, second = headline_numbers(scenario), headline_numbers(scenario)
     # Read on the 1-ms grid of the first 5 s (the last excursion ends inside it).
     assert first["t_precision_resolution_s"] == 0.001
@@ -111,7 +111,8 @@ def test_theta_phi_hat0_scale_sets_the_initial_estimate():
 def test_choke_scale_scales_the_limit_on_both_paths():
     # Phi_choke is linear in choke_scale (choking_fer): exact ratio 1.3 at the trim.
     base, scaled = (build_closed_loop(paper_scenario(choke_scale=c, duration=0.1,
-                                                     n_points=2)) for c in (None, 1.3))
+                                                     n_points=2, start="zero-error"))
+                    for c in (None, 1.3))
     x = base.trim.states
     u = [0.3, 0.0, 0.0, 0.0]
     ref = [plant_output(0.0, x, u, plant_params(cl.plant_set))[

@@ -139,8 +139,9 @@ def test_trajectory_matches_reference_path(name):
 def test_early_stop_matches_reference_path():
     # Surfaces limited to 12 deg against a 12.02 deg elevator trim: the pitch-rate
     # error reaches its bound within 0.06 s on both paths.
+    # (the zero-error start: no consistent start exists below the trim elevator)
     scenario = paper_scenario(limit_surfaces=True, surface_limit_deg=12.0, duration=0.2,
-                              n_points=201)
+                              n_points=201, start="zero-error")
     ref = simulate(build_closed_loop(scenario))
     fast = simulate_fast(scenario)
     assert not ref.completed and not fast.completed
@@ -160,7 +161,7 @@ def test_early_stop_matches_reference_path():
 
 
 def test_integrate_counts_and_stop_threshold():
-    cl = build_closed_loop(SCENARIOS["perturbed"])
+    cl = build_closed_loop(SCENARIOS["perturbed"].replace(start="zero-error"))
     system, params, x0 = fast_inputs(cl)
     times = np.linspace(0.0, 5.0, 51)
     sol = system.integrate(params, x0, times)
@@ -214,7 +215,7 @@ def test_reproduce_fast_end_to_end(tmp_path, capsys):
     from ahv_analysis.cli import main
 
     code = main(["reproduce", "--fast", "--duration", "2", "--out", str(tmp_path),
-                 "--no-progress", "--json"])
+                 "--no-progress", "--json", "--set", "start=zero-error"])
     assert code == 0
     summary = json.loads((tmp_path / "summary.json").read_text())
     assert summary["completed"] and summary["all_bounds_held"]

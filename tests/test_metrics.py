@@ -268,7 +268,9 @@ def test_fast_trajectory_is_the_solution_at_the_samples(fast_runs):
 @pytest.fixture(scope="module")
 def reference_runs():
     # 0.5 s covers the elevator peak (5.7 ms) and the first FER saturation (to 4.7 ms)
-    return {n: simulate(build_closed_loop(paper_scenario(duration=0.5, n_points=n)))
+    # the zero-error start, whose millisecond transient these values describe
+    return {n: simulate(build_closed_loop(paper_scenario(duration=0.5, n_points=n,
+                                                         start="zero-error")))
             for n in (26, 2501)}
 
 
@@ -280,7 +282,8 @@ def test_reference_path_metrics_do_not_depend_on_the_output_grid(reference_runs)
 def test_reference_path_agrees_with_the_fast_path(reference_runs):
     fast = pytest.importorskip("ahv_analysis.simulation.fast")
     ref = run_metrics(reference_runs[26])
-    fst = run_metrics(fast.simulate_fast(paper_scenario(duration=0.5, n_points=26)))
+    fst = run_metrics(fast.simulate_fast(paper_scenario(duration=0.5, n_points=26,
+                                                        start="zero-error")))
     # Radau and Rodas5P at rtol = atol = 1e-6, two interpolants: located values agree
     # to 1e-4 relative (totals over the steps are not compared: the steps differ)
     for key in ("max_abs_delta_e_deg", "t_max_abs_delta_e_s", "max_abs_delta_c_deg",

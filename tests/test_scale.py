@@ -74,7 +74,10 @@ def test_worker_runs_are_the_runs_of_simulate_fast(plan, rows_here):
     # the python-control closed loop assembled per run, flown by simulate_fast
     per_run = [_run_one(base, simulate_fast, keys, psutil.Process(), i, s, "fast")
                for i, s in enumerate(seeds)]
-    pd.testing.assert_frame_equal(_frame(rows_here), _frame(per_run))
+    # The two starts agree to 1e-12 (below); the step control carries that to the
+    # integrator's tolerance on e_V = V - V_ref (two ~6,000 ft/s states, rtol 1e-6):
+    # 3e-5 relative on max |e_V| / beta_V seen, so the rows agree to 1e-4.
+    pd.testing.assert_frame_equal(_frame(rows_here), _frame(per_run), rtol=1e-4)
     assert all(r["status"] == "completed" for r in rows_here)
     # the parameter vector of a draw is the one of the run's own closed loop, exactly
     from ahv_analysis.model.parameters import load_parameters, perturb_parameters
@@ -87,7 +90,13 @@ def test_worker_runs_are_the_runs_of_simulate_fast(plan, rows_here):
     values.update(plant_params(draw, choking=the_plan.choking))
     _, own, x0 = fast_inputs(build_closed_loop(base.replace(seed=seeds[1])))
     np.testing.assert_array_equal(fast.params_vector(values), own)
-    np.testing.assert_array_equal(the_plan.x0, x0)  # nominal trim: the same every run
+    # each run starts at its own draw's consistent start: the worker's solve on the
+    # compiled outputs finds the python-control closed loop's
+    from ahv_analysis.controllers.start import compiled_start
+
+    mine = compiled_start(base.replace(seed=seeds[1]), fast, own, draw,
+                          template=the_plan.x0, choking=the_plan.choking).x0
+    np.testing.assert_allclose(mine, x0, rtol=1e-12, atol=1e-13)
 
 
 def test_study_results_identical_whatever_layout_or_chunk_size(tmp_path, rows_here):

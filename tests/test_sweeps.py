@@ -11,8 +11,9 @@ from ahv_analysis.simulation.sweeps import gain_sweep, plot_gain_tradeoff
 @pytest.fixture(scope="module")
 def base():
     # Initial FPA error 0.2 deg with e_alpha(0) = 0 (alpha0 = alpha_nom(0) - e_gamma).
+    # (the zero-error start: the initial errors are the ones stated here)
     return paper_scenario(nominal=True, duration=1.5, n_points=16, gamma0_deg=0.2,
-                          alpha0_deg=3.3)
+                          alpha0_deg=3.3, start="zero-error")
 
 
 def test_gains_trade_tracking_for_deflection(base, tmp_path):

@@ -107,6 +107,9 @@ class Start:
         Commands no move could set (left as the law gives them).
     residual : float
         Largest ``|command - trim input|`` over the matched commands.
+    initial : dict
+        The user's state values the start was solved from (``initial=`` of
+        :func:`run_start`), so another engine solves the same start.
     """
 
     mode: str
@@ -115,6 +118,7 @@ class Start:
     commands: dict
     unmatched: tuple = ()
     residual: float = 0.0
+    initial: dict = dataclasses.field(default_factory=dict)
 
 
 def plant_trim(scenario, plant_set, *, choking="rayleigh"):
@@ -201,23 +205,31 @@ def run_start(scenario, state_labels: Sequence[str], output_labels: Sequence[str
     base = np.zeros(len(labels)) if template is None else np.asarray(template, dtype=float)
     x0 = np.array([values.get(label, base[i]) for i, label in enumerate(labels)],
                   dtype=float)
+    user = {k: float(v) for k, v in (initial or {}).items()}
     if scenario.start != "consistent":
-        return Start(scenario.start, x0, {}, {}, (), 0.0)
-    return solve_start(labels, output_labels, x0, evaluate, trim_targets(trim))
+        return Start(scenario.start, x0, {}, {}, (), 0.0, user)
+    start = solve_start(labels, output_labels, x0, evaluate, trim_targets(trim))
+    return dataclasses.replace(start, initial=user)
 
 
-def compiled_start(scenario, fast, params, plant_set, *, template, choking="rayleigh"):
+def compiled_start(scenario, fast, params, plant_set, *, template, choking="rayleigh",
+                   initial=None):
     """The start of a compiled run on ``plant_set`` (a Monte Carlo draw, a search corner).
 
     As :func:`run_start` with ``evaluate`` the compiled outputs at ``params`` (the
-    run's parameter vector) and, for ``"consistent"``, the trim of ``plant_set``.
-    ``"zero-error"`` returns ``template`` (the nominal trim start) unchanged.
+    run's parameter vector) and, for ``"consistent"``, the trim of ``plant_set``: the
+    fast path solves its start on its own outputs, so a worker's run and
+    :func:`~ahv_analysis.simulation.fast.simulate_fast` of the same draw start from the
+    same bits.  ``"zero-error"`` returns ``template`` (the nominal trim start)
+    unchanged.
     """
     if scenario.start != "consistent":
-        return Start(scenario.start, np.array(template, dtype=float), {}, {}, (), 0.0)
+        return Start(scenario.start, np.array(template, dtype=float), {}, {}, (), 0.0,
+                     dict(initial or {}))
     trim = plant_trim(scenario, plant_set, choking=choking)
     return run_start(scenario, fast.state_labels, fast.output_labels,
-                     lambda x: fast.outputs(0.0, x, params), trim=trim, template=template)
+                     lambda x: fast.outputs(0.0, x, params), trim=trim, template=template,
+                     initial=initial)
 
 
 def solve_start(state_labels: Sequence[str], output_labels: Sequence[str],

@@ -138,7 +138,7 @@ def objective_terms(summary):
             "penalty": penalty, "J": r_t * r_t + r_f * r_f + r_s * r_s + penalty}
 
 
-def fit_preset(*, base=None, grid=5, maxfev=2000):
+def fit_preset(*, base=None, grid=5, maxfev=800):
     """Fit the preset's variables (see the module docstring).
 
     Parameters
@@ -150,8 +150,10 @@ def fit_preset(*, base=None, grid=5, maxfev=2000):
         Points per variable of the coarse grid (``scipy.optimize.brute``).
     maxfev : int, optional
         Largest number of objective evaluations of the Nelder-Mead polish; it stops
-        earlier on its tolerances (``xatol`` 1e-4 of each variable's range, ``fatol``
-        1e-6), and the record says which (``optimizer_status``, ``converged``).
+        earlier on its tolerances (``xatol`` 1e-3 of each variable's range, ``fatol``
+        1e-4: the time to precision is read on a 1-ms grid, so ``J`` is a staircase
+        finer tolerances cannot resolve), and the record says which
+        (``optimizer_status``, ``converged``).
 
     Returns
     -------
@@ -184,7 +186,7 @@ def fit_preset(*, base=None, grid=5, maxfev=2000):
 
     res = optimize.minimize(J_unit, (x_grid - lo) / span, method="Nelder-Mead",
                             bounds=[(0.0, 1.0)] * len(bounds),
-                            options={"maxfev": maxfev, "xatol": 1e-4, "fatol": 1e-6})
+                            options={"maxfev": maxfev, "xatol": 1e-3, "fatol": 1e-4})
     x = lo + span * res.x
     fitted = scenario_at(x, base)
     # The preset states rounded values; its headline numbers are those of the

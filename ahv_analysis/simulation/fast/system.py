@@ -442,8 +442,20 @@ def fast_inputs(closed_loop: ClosedLoop, *,
         does not run on symbols): the message names the block.
     """
     system = compile_closed_loop(closed_loop.system, monitor=monitor)
-    return (system, system.params_vector(closed_loop.system.params),
-            np.array(closed_loop.x0, dtype=float))
+    params = system.params_vector(closed_loop.system.params)
+    x0 = np.array(closed_loop.x0, dtype=float)
+    start = getattr(closed_loop, "start", None)
+    if start is not None and start.mode == "consistent" and start.offsets:
+        # The fast path solves the consistent start on its own outputs (the same rule
+        # and the same result to 1e-12): a Monte Carlo worker's run of a draw starts
+        # from the same bits as this one.
+        from ahv_analysis.controllers.start import compiled_start
+
+        s = closed_loop.scenario
+        x0 = compiled_start(s, system, params, closed_loop.plant_set, template=x0,
+                            choking="rayleigh" if s.choking == "rayleigh"
+                            else float(s.choking), initial=start.initial).x0
+    return system, params, x0
 
 
 def compiled_iosys(closed_loop, *, monitor=True, name=None):
