@@ -187,32 +187,44 @@ def test_every_factor_value_is_an_admissible_scenario():
 
 # ---- the paper-calibrated preset ---------------------------------------------------------
 
-def test_paper_calibrated_preset_regression():
-    scenario = load_preset("paper-calibrated")
-    fit = json.loads(preset_path("paper-calibrated").read_text())["fit"]
-    # Remark 5 kept: rho_V1 = kappa_V1 / (2 k_V), rho_V2 = kappa_V2 / (2 k_V).
-    assert scenario.rho_V1 == pytest.approx(scenario.kappa_V1 / (2 * scenario.k_V), rel=1e-12)
-    assert scenario.rho_V2 == pytest.approx(scenario.kappa_V2 / (2 * scenario.k_V), rel=1e-12)
-    assert fit["remark_5_kept"] is True
+@pytest.mark.parametrize("name", ["paper-calibrated", "paper-slow-adaptation"])
+def test_preset_regression(name):
+    scenario = load_preset(name)
+    doc = json.loads(preset_path(name).read_text())
+    fit = doc["fit"]
+    if name == "paper-calibrated":
+        # Remark 5 kept: rho_V1 = kappa_V1 / (2 k_V), rho_V2 = kappa_V2 / (2 k_V).
+        assert scenario.rho_V1 == pytest.approx(scenario.kappa_V1 / (2 * scenario.k_V),
+                                                rel=1e-12)
+        assert scenario.rho_V2 == pytest.approx(scenario.kappa_V2 / (2 * scenario.k_V),
+                                                rel=1e-12)
+        assert fit["remark_5_kept"] is True
+    else:
+        # off the rule, as its name says: rho_V1 a thousand times kappa_V1
+        assert scenario.rho_V1 == pytest.approx(1000.0 * scenario.kappa_V1, rel=1e-12)
+        assert fit["remark_5_kept"] is False
+        # and its three reported numbers within 20 % of the paper's (Sect. 4)
+        for key, paper in (("t_precision_V_s", 0.71), ("fer_saturation_end_s", 113.0)):
+            assert abs(fit["headline"][key] - paper) <= 0.2 * paper, key
+        assert fit["headline"]["final_abs_eV_ftps"] < 0.15
     summary = headline_numbers(scenario)
-    # Regression values: the fit (studies/calibrate_paper.py, recorded in the preset
-    # file's fit.headline): 0.404 s, 0.1611 ft/s, 113.9 s, every bound held.
-    assert summary["t_precision_V_s"] == pytest.approx(0.404, abs=2e-3)
-    assert summary["final_abs_eV_ftps"] == pytest.approx(0.1611, abs=2e-4)
-    assert summary["fer_saturation_end_s"] == pytest.approx(113.9, abs=0.15)
+    # The record cannot go stale: every headline number the preset file records
+    # (studies/calibrate_paper.py --write, located metrics on the consistent start)
+    # is what a fresh run of the preset gives, to the integrator's repeatability.
+    for key, recorded in fit["headline"].items():
+        if isinstance(recorded, bool) or recorded is None:
+            assert summary[key] == recorded, key
+        else:
+            assert summary[key] == pytest.approx(recorded, rel=1e-6, abs=1e-9), key
     assert summary["all_bounds_held"] and summary["completed"]
-    # The file's record of the fit: its times were read on the 1-ms (precision) and
-    # 0.1-s (saturation) output grids, the metrics now locate them between samples, so
-    # they agree to one grid step; the final |e_V| to the integrator's tolerance.
-    assert summary["t_precision_V_s"] == pytest.approx(fit["headline"]["t_precision_V_s"],
-                                                       abs=1.5e-3)
-    assert summary["fer_saturation_end_s"] == pytest.approx(
-        fit["headline"]["fer_saturation_end_s"], abs=0.1 + 1e-9)
-    assert summary["final_abs_eV_ftps"] == pytest.approx(
-        fit["headline"]["final_abs_eV_ftps"], rel=1e-4)
+    assert summary["mission_completed"] is True
+    # the fit keeps the 30-deg surface limit, and its residuals are its objective's
+    assert summary["max_abs_delta_e_deg"] <= 30.0 and summary["max_abs_delta_c_deg"] <= 30.0
+    assert fit["residuals"]["penalty"] == 0.0
     assert fit["residuals"]["J"] == pytest.approx(
         sum(fit["residuals"][k] ** 2 for k in ("t_precision", "final_eV", "saturation_end")),
         rel=1e-12)
+    assert isinstance(fit["converged"], bool) and "optimizer_status" in fit
 
 
 def test_reproduce_preset_and_scenario_are_exclusive(tmp_path, capsys):

@@ -35,8 +35,9 @@ import numpy as np
 
 from ahv_analysis.controllers.scenario import PAPER_REPORTED, paper_scenario
 
-__all__ = ["preset_record", "VARIABLES", "TARGETS", "OBJECTIVE_TEXT", "available_presets",
-           "preset_path",
+__all__ = ["preset_record", "slow_adaptation_fit", "SLOW_ADAPTATION", "SLOW_ADAPTATION_TEXT",
+           "VARIABLES", "TARGETS", "OBJECTIVE_TEXT", "SURFACE_LIMIT_DEG",
+           "available_presets", "preset_path",
            "load_preset", "objective_terms", "fit_preset", "evaluate_draws",
            "precision_tradeoff", "write_preset"]
 
@@ -58,7 +59,16 @@ OBJECTIVE_TEXT = (
     "variables choke_scale, e_V0, log10(kappa_V1) with rho_V1 = kappa_V1 / (2 k_V)")
 #: The surface limit the fit keeps (deg): the peak located |delta_c|, |delta_e|.
 SURFACE_LIMIT_DEG = 30.0
-PRESETS = ("paper-calibrated",)
+PRESETS = ("paper-calibrated", "paper-slow-adaptation")
+#: The paper-slow-adaptation preset: off Remark 5 (rho_V1 = 1000 kappa_V1), found by the
+#: grid of ``studies/slow_adaptation_search.py``.
+SLOW_ADAPTATION = {"e_V0": -45.0, "choke_scale": 1.2, "kappa_V1": 5.0, "rho_V1": 5000.0}
+SLOW_ADAPTATION_TEXT = (
+    "Sect. 4 off Remark 5: rho_V1 = 5000 >> kappa_V1 = 5 (the remark asks for rho_V1 << "
+    "kappa_V1), e_V0 = -45 ft/s, choke_scale = 1.2, from a 3^4 grid over e_V0, "
+    "choke_scale, kappa_V1 and rho_V1 on the seed-2020 draw (consistent start); all three "
+    "reported numbers within 20 %, every bound held, |delta| <= 30 deg; against the "
+    "paper's own Remark 5")
 
 
 def available_presets():
@@ -269,17 +279,46 @@ def precision_tradeoff(scenario, *, kappas=(5.0, 20.0, 68.87, 200.0, 1000.0, 400
     return rows
 
 
-def write_preset(fit, draws, path, *, base_changes=None, tradeoff=None):
+def slow_adaptation_fit(base=None):
+    """The record of the ``paper-slow-adaptation`` preset: its run's located metrics.
+
+    Returns
+    -------
+    dict
+        As :func:`fit_preset` (``objective``, ``scenario_changes``, ``headline``,
+        ``residuals``, ``optimizer``, ``optimizer_status``, ``converged``,
+        ``remark_5_kept`` False).
+    """
+    from ahv_analysis.simulation.sensitivity import headline_numbers
+
+    base = paper_scenario() if base is None else base
+    summary = headline_numbers(base.replace(**SLOW_ADAPTATION))
+    return {
+        "objective": OBJECTIVE_TEXT.split("; variables")[0] + "; settings e_V0, "
+                     "choke_scale, kappa_V1, rho_V1 on a 3^4 grid",
+        "scenario_changes": dict(SLOW_ADAPTATION),
+        "headline": _headline(summary),
+        "residuals": objective_terms(summary),
+        "optimizer": "exhaustive grid (studies/slow_adaptation_search.py): 81 settings, "
+                     "best by J",
+        "optimizer_status": 0,
+        "converged": True,
+        "remark_5_kept": False,
+    }
+
+
+def write_preset(fit, draws, path, *, base_changes=None, tradeoff=None, description=None):
     """Write a preset file: ``scenario`` (the fitted fields), ``fit`` and ``draws``.
 
     Written to a temporary file beside ``path`` and moved into place (``os.replace``).
     """
     path = Path(path)
     doc = {
-        "description": "Sect. 4 with the open choices e_V0, choke_scale and kappa_V1 "
-                       "(rho_V1 = kappa_V1 / (2 k_V), Remark 5) fitted to the paper's "
-                       "reported numbers (0.71 s, < 0.15 ft/s, 113 s) on the seed-2020 "
-                       "draw; a fit, not a measurement",
+        "description": description or (
+            "Sect. 4 with the open choices e_V0, choke_scale and kappa_V1 "
+            "(rho_V1 = kappa_V1 / (2 k_V), Remark 5) fitted to the paper's "
+            "reported numbers (0.71 s, < 0.15 ft/s, 113 s) on the seed-2020 "
+            "draw; a fit, not a measurement"),
         "scenario": {**(base_changes or {}), **fit["scenario_changes"]},
         "fit": fit,
         "draws": draws,
