@@ -39,7 +39,7 @@ def _both_paths_at_start(scenario, replace=None):
 
 
 @pytest.mark.parametrize("changes", [{}, {"actuators": "second-order"}, {"nominal": True},
-                                     {"seed": 7, "e_h0": 10.0}])
+                                     {"seed": 7, "time_varying": True}])
 def test_consistent_start_commands_the_plants_own_trim_on_both_paths(changes):
     scenario = paper_scenario(**changes)
     cl, ref, fast = _both_paths_at_start(scenario)
@@ -86,6 +86,30 @@ def test_consistent_start_moves_are_the_laws_inverted_by_hand():
     assert cl.start.offsets["V_adj_ftps"] == pytest.approx(v_adj, rel=1e-9)
     # e_V(0) stays the scenario's e_V0 = 0: V_des(0) moved against V_adj(0)
     assert y[labels.index("e_V")] == pytest.approx(0.0, abs=1e-9)
+
+
+def test_initial_errors_are_answered_on_top_of_the_trim():
+    # Sect. 3.1: e_V0 is a velocity measurement error.  The start is solved with zero
+    # initial errors, then V_des(0) is offset: Phi_com(0) is the trim FER plus the FER
+    # law's answer to e_V0, written out from (18), (26), (29) with Theta_hat(0) = 0:
+    # Delta Phi = (-k_V e_tan / Upsilon + beta_dot(0) e / beta(0)) / (Theta_Phi^T Psi_Phi).
+    e0 = -20.0
+    s = paper_scenario(e_V0=e0)
+    cl = build_closed_loop(s)
+    zero = build_closed_loop(paper_scenario())
+    labels = list(cl.system.output_labels)
+    y = cl.system.output(0.0, cl.x0, np.zeros(0))
+    assert y[labels.index("e_V")] == pytest.approx(e0, abs=1e-9)
+    b0, bdot0 = s.beta_V_w0, -s.beta_V_tau * (s.beta_V_w0 - s.beta_V_winf)
+    n = e0 / b0
+    e_tan = math.tan(0.5 * math.pi * n)
+    upsilon = math.pi * (1.0 + e_tan ** 2) / (2.0 * b0)
+    tp = y[labels.index("thetaphi_psi")]
+    expected = (-s.k_V * e_tan / upsilon + bdot0 * e0 / b0) / tp
+    trim = trim_targets(plant_trim(s, cl.plant_set))
+    assert y[labels.index("Phi_com")] - trim["Phi_com"] == pytest.approx(expected, rel=1e-9)
+    # the plant's own moves are those of the zero-error case
+    assert cl.start.offsets == pytest.approx(zero.start.offsets, rel=1e-12)
 
 
 @pytest.mark.parametrize("controller", ["log_ppc", "abs", "lqr"])

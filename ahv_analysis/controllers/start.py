@@ -32,10 +32,11 @@ the laws keep it:
    in (29) is the law's only term that commands thrust at zero error, so ``V_adj(0) =
    (g sin(gamma(0)) + V_des_dot(0) - Phi_trim Theta_Phi_hat^T Psi_Phi) / k_V`` (a few
    ft/s; it decays at ``k_V`` and the error feedback takes over) and ``V_ref(0) =
-   V_des(0) + V_adj(0)`` is kept at ``V(0) - e_V0``.  With ``e_V0 != 0`` the same
-   ``V_adj(0)`` is used and the FER law answers the initial error on top of the
-   trim's FER, as Sect. 3.1 intends (the initial error is a velocity measurement
-   error): ``Phi_com(0)`` is then the trim FER plus the law's response to ``e_V0``.
+   V_des(0) + V_adj(0)`` is kept at ``V(0)``.  The moves are solved with zero initial
+   errors; then the references are offset by ``e_V0`` and ``e_h0`` (``V_des(0)``,
+   ``h_ref(0)``), and the laws answer those errors on top of the trim, as Sect. 3.1
+   intends (an initial error is a measurement error): with ``e_V0 != 0``,
+   ``Phi_com(0)`` is the trim FER plus the FER law's response to ``e_V0``.
 
    A move whose command does not depend on it (a controller that reads neither
    ``V_adj`` nor ``V_des``) is replaced by the controller's own integrator state when
@@ -102,7 +103,9 @@ class Start:
         ``V_adj_ftps``, or a controller state's label): what was added to the trim
         start.  Empty for ``zero-error``.
     commands : dict
-        Command output -> (value at ``t = 0``, the trim's input) after the solve.
+        Command output -> (value at ``t = 0`` with zero initial errors, the trim's
+        input) after the solve; with ``e_V0`` or ``e_h0`` the laws answer those errors
+        on top of it.
     unmatched : tuple of str
         Commands no move could set (left as the law gives them).
     residual : float
@@ -208,8 +211,14 @@ def run_start(scenario, state_labels: Sequence[str], output_labels: Sequence[str
     user = {k: float(v) for k, v in (initial or {}).items()}
     if scenario.start != "consistent":
         return Start(scenario.start, x0, {}, {}, (), 0.0, user)
-    start = solve_start(labels, output_labels, x0, evaluate, trim_targets(trim))
-    return dataclasses.replace(start, initial=user)
+    # Solved at zero initial errors; the references are then offset by e_V0 and e_h0
+    # (Sect. 3.1: measurement errors), which the laws answer on top of the trim.
+    shift = np.zeros(len(labels))
+    for label, error in (("vfilter_V_des", scenario.e_V0), ("hfilter_h_ref", scenario.e_h0)):
+        if label in labels and label not in user:
+            shift[labels.index(label)] = -float(error)
+    start = solve_start(labels, output_labels, x0 - shift, evaluate, trim_targets(trim))
+    return dataclasses.replace(start, x0=start.x0 + shift, initial=user)
 
 
 def compiled_start(scenario, fast, params, plant_set, *, template, choking="rayleigh",
