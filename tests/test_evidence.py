@@ -246,3 +246,17 @@ def test_montecarlo_rows_record_the_thrust_draw():
     for key in THETA_PHI:
         # The row's relative deviation is the draw's (same seed, same layout), nonzero.
         assert row[f"d_{key}"] == drawn.perturbation[key] != 0.0
+
+
+def test_without_the_robust_term_the_time_to_precision_is_not_capped():
+    # The README's mechanism of the Remark-5 limit: with the robust term of (29)
+    # switched off (kappa_V1 = 1e6, rho_V1 = 1e5 keep Theta_hat at 0) saturation and
+    # the governor do not cap the time to precision: it grows with |e_V0| past the
+    # calibrated preset's 0.391 s.  Regression values (fast path, consistent start,
+    # 2026-12-24): 0.534 s and 0.666 s at e_V0 = -40 and -45 ft/s, final |e_V| 0.86.
+    times = [headline_numbers(paper_scenario(kappa_V1=1e6, rho_V1=1e5, e_V0=e))
+             for e in (-40.0, -45.0)]
+    assert times[0]["t_precision_V_s"] == pytest.approx(0.534, abs=2e-3)
+    assert times[1]["t_precision_V_s"] == pytest.approx(0.666, abs=2e-3)
+    assert all(t["all_bounds_held"] and t["fer_saturated"] for t in times)
+    assert times[1]["final_abs_eV_ftps"] == pytest.approx(0.86, abs=0.01)
