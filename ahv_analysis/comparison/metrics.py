@@ -31,7 +31,9 @@ def aggregate_metrics(metrics):
     Returns
     -------
     dict
-        ``runs``; counts ``completed``, ``all_bounds_held``, ``V_held``,
+        ``runs``; counts ``completed``, ``all_bounds_held``, ``mission_completed``,
+        ``held_and_mission_completed`` (a failed mission is a failure whatever the
+        bounds did), ``V_held``,
         ``gamma_held``, ``alpha_band_held`` (no breach; a run the bound monitor stopped
         counts in ``completed`` and ``all_bounds_held`` only), ``stopped`` (runs the
         bound monitor stopped); ``earliest_breach_V_s``, ``earliest_breach_gamma_s``,
@@ -44,6 +46,9 @@ def aggregate_metrics(metrics):
     out = {"runs": len(metrics)}
     out["completed"] = sum(m["completed"] for m in metrics)
     out["all_bounds_held"] = sum(m["all_bounds_held"] for m in metrics)
+    out["mission_completed"] = sum(bool(m.get("mission_completed")) for m in metrics)
+    out["held_and_mission_completed"] = sum(
+        bool(m["all_bounds_held"] and m.get("mission_completed")) for m in metrics)
     out["V_held"] = sum(m["first_breach_V_s"] is None for m in metrics)
     out["gamma_held"] = sum(m["first_breach_gamma_s"] is None for m in metrics)
     out["alpha_band_held"] = sum(m["first_breach_alpha_s"] is None for m in metrics)

@@ -35,9 +35,12 @@ key                                meaning
 ``uncertainty_pct``                largest relative coefficient deviation [%]
 ``surface_limit_deg``              position limit of both surfaces [deg]
 ``runs``                           runs in the cell
-``fraction_held``                  held every bound and never reached a position or rate
+``fraction_held``                  held every bound, never reached a position or rate
                                    limit (``all_bounds_held``, zero time at each limit,
-                                   no surface beyond the limit)
+                                   no surface beyond the limit) and completed the mission
+                                   (``mission_completed``)
+``fraction_mission_completed``     completed the mission (saturation over, V and h at the
+                                   filtered commands at the end; run metrics)
 ``fraction_bounds_held``           held every bound (limits reached or not)
 ``fraction_diverged``              did not reach the duration (stopped at a bound, solver
                                    failure, or could not start)
@@ -318,9 +321,12 @@ def summarize_cell(table):
         at_limit |= np.nan_to_num(column(key), nan=0.0) > 0.0
     at_limit |= flag("surface_limit_exceeded")
     completed = np.array([s == "completed" for s in table["status"]])
+    # a mission that did not complete is a failure whatever the bounds did
+    mission = flag("mission_completed") if "mission_completed" in table else completed
     ratios = np.column_stack([column(k) for k in RATIO_KEYS])
     out = {"runs": runs,
-           "fraction_held": float(np.mean(held_bounds & ~at_limit)),
+           "fraction_held": float(np.mean(held_bounds & ~at_limit & mission)),
+           "fraction_mission_completed": float(np.mean(mission)),
            "fraction_bounds_held": float(np.mean(held_bounds)),
            "fraction_diverged": float(np.mean(~completed))}
     worst = _nanmax(ratios)

@@ -135,11 +135,13 @@ def figure_elastic(resp):
     return fig
 
 
-def figure_fer(resp, *, phi_cool=None):
+def figure_fer(resp, *, phi_cool=None, saturation_end=None, saturated_at_end=False):
     """Fig. 8: applied FER and command with the saturation limits.
 
     The axis spans the limits and the applied FER with some room; the command is
     clipped at the axis edges, and the samples where it is beyond them are marked.
+    ``saturation_end`` [s] (the run metric ``fer_saturation_end_s``) is drawn as a
+    dotted line; ``saturated_at_end`` writes "saturation never ended" instead.
     """
     fig, (ax,) = _fig()
     t = np.asarray(resp.time, dtype=float)
@@ -156,6 +158,13 @@ def figure_fer(resp, *, phi_cool=None):
         ax.axhline(phi_cool, color="b", ls="--", label=LABELS["Phi_cool"])
     ax.set_ylim(bottom, top)
     ax.set_ylabel(r"FER $\Phi$ [-]")
+    if saturation_end is not None:
+        ax.axvline(saturation_end, color="0.3", ls=":", lw=0.8)
+        ax.annotate(f"saturation ends {saturation_end:.1f} s", (saturation_end, top),
+                    xytext=(3, -12), textcoords="offset points", fontsize=8)
+    elif saturated_at_end:
+        ax.text(0.99, 0.95, "saturation never ended", transform=ax.transAxes,
+                ha="right", va="top", color="#b00", fontsize=9)
     _finish(fig, ax, t, "Fig. 8  Control input of FER")
     return fig
 
@@ -196,12 +205,19 @@ FIGURES = {
 }
 
 
-def paper_figures(resp, *, phi_cool=None, surface_limit_deg=None):
-    """All eight figures as a dict of name to ``Figure`` (names of :data:`FIGURES`)."""
+def paper_figures(resp, *, phi_cool=None, surface_limit_deg=None, summary=None):
+    """All eight figures as a dict of name to ``Figure`` (names of :data:`FIGURES`).
+
+    ``summary`` (the run's metrics) marks the end of FER saturation on Fig. 8, or says
+    it never ended.
+    """
     figs = {}
+    summary = summary or {}
     for name, fn in FIGURES.items():
         if name == "fig8_fer":
-            figs[name] = fn(resp, phi_cool=phi_cool)
+            figs[name] = fn(resp, phi_cool=phi_cool,
+                            saturation_end=summary.get("fer_saturation_end_s"),
+                            saturated_at_end=bool(summary.get("fer_saturated_at_end")))
         elif name == "fig9_surfaces":
             figs[name] = fn(resp, surface_limit_deg=surface_limit_deg)
         else:

@@ -123,7 +123,8 @@ def _page(result, timing):
         parts.append(f"<img src='heatmap_{html.escape(controller)}.png' "
                      f"alt='heat map of {html.escape(controller)}'>")
         parts.append("<table border='1' cellspacing='0' cellpadding='3'><tr><th>cell</th>"
-                     "<th>runs</th><th>held</th><th>bounds held</th><th>diverged</th>"
+                     "<th>runs</th><th>held</th><th>mission completed</th><th>bounds held</th>"
+                     "<th>diverged</th>"
                      "<th>worst bound margin</th><th>worst |δe| [deg]</th>"
                      "<th>longest at position limit [s]</th>"
                      "<th>longest at rate limit [s]</th></tr>")
@@ -132,7 +133,9 @@ def _page(result, timing):
                 continue
             parts.append(
                 f"<tr><td>{html.escape(c['id'])}</td><td>{c['runs']}</td>"
-                f"<td>{_fmt(c['fraction_held'])}</td><td>{_fmt(c['fraction_bounds_held'])}</td>"
+                f"<td>{_fmt(c['fraction_held'])}</td>"
+                f"<td>{_fmt(c.get('fraction_mission_completed'))}</td>"
+                f"<td>{_fmt(c['fraction_bounds_held'])}</td>"
                 f"<td>{_fmt(c['fraction_diverged'])}</td><td>{_fmt(c['worst_bound_margin'])}</td>"
                 f"<td>{_fmt(c['worst_max_abs_delta_e_deg'])}</td>"
                 f"<td>{_fmt(c['max_time_at_position_limit_s'])}</td>"

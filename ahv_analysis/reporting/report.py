@@ -48,8 +48,11 @@ def comparison_rows(summary, trim=None):
     """Rows ``(quantity, ours, paper, unit)`` setting our run beside the paper's."""
     rows = []
     for label, ours, theirs, unit in _COMPARISON:
-        rows.append((label, summary.get(ours), summary["paper"].get(theirs) if theirs
-                     else None, unit))
+        value = summary.get(ours)
+        if ours == "fer_saturation_end_s" and summary.get("fer_saturated_at_end"):
+            value = "never ended"
+        rows.append((label, value, summary["paper"].get(theirs) if theirs else None, unit))
+    rows.append(("mission completed", summary.get("mission_completed"), None, ""))
     if trim is not None:
         paper = summary["paper"]
         rows += [
@@ -111,7 +114,7 @@ def write_run(result, out_dir, *, formats=("csv",), sensitivity=None, preset=Non
             raise ValueError(f"formats: {fmt!r} is not 'csv' or 'parquet'")
 
     figs = paper_figures(result.response, phi_cool=cl.plant_set["Phi_cool"],
-                         surface_limit_deg=cl.scenario.surface_limit_deg)
+                         surface_limit_deg=cl.scenario.surface_limit_deg, summary=summary)
     for name, fig in figs.items():
         fig.savefig(out / f"{name}.png", dpi=110)
         plt.close(fig)

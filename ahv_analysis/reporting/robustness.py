@@ -27,6 +27,13 @@ key                                             meaning
 ``runs_bounds_held_only_beyond_surface_limit``  held every bound, but only with a deflection beyond
                                                 the limit
 ``runs_bounds_held_within_surface_limit``       held every bound within the limit
+``runs_mission_completed``                      completed the mission (``mission_completed``:
+                                                saturation over, V and h at the filtered
+                                                commands at the end)
+``runs_fer_saturated_at_end``                   the FER still saturated at the end
+``runs_held_and_mission_completed``             held every bound and completed the mission: a
+                                                run that held its bounds but failed the mission
+                                                is a failure
 ``surface_limit_deg``                           the stated physical deflection limit [deg]
 ``worst_ratio_eV_betaV``                        largest ``max |e_V| / beta_V`` over the completed
                                                 runs
@@ -180,7 +187,8 @@ class StudySummary:
         self.counts = dict.fromkeys(
             ("runs", "runs_completed", "runs_all_bounds_held", "runs_alpha_band_held",
              "runs_surface_limit_exceeded", "runs_bounds_held_only_beyond_surface_limit",
-             "runs_bounds_held_within_surface_limit"), 0)
+             "runs_bounds_held_within_surface_limit", "runs_mission_completed",
+             "runs_fer_saturated_at_end", "runs_held_and_mission_completed"), 0)
         self.worst = {}             # metric -> (value, case)
         self.failures = []
         self.rss = None
@@ -206,6 +214,12 @@ class StudySummary:
         c["runs_surface_limit_exceeded"] += int(beyond.sum())
         c["runs_bounds_held_only_beyond_surface_limit"] += int((held & beyond).sum())
         c["runs_bounds_held_within_surface_limit"] += int((held & ~beyond).sum())
+        mission = _flag(table, "mission_completed") if "mission_completed" in table \
+            else completed
+        c["runs_mission_completed"] += int(mission.sum())
+        if "fer_saturated_at_end" in table:
+            c["runs_fer_saturated_at_end"] += int(_flag(table, "fer_saturated_at_end").sum())
+        c["runs_held_and_mission_completed"] += int((held & mission).sum())
         flown = table[completed]
         for metric, direction in WORST_METRICS.items():
             values = flown[metric].astype(float)

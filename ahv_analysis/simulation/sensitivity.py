@@ -197,8 +197,8 @@ def run_sensitivity(*, baseline=None, quick=False, factors=None, progress=None):
     dict
         JSON-ready: ``baseline`` (``scenario``, ``headline``), ``factors`` (per factor
         ``admissible``, ``values``, ``response`` per headline, ``completed``,
-        ``all_bounds_held``), ``headlines`` (label, unit, paper), ``attribution``,
-        ``quick``, ``wall_time_s``.
+        ``all_bounds_held``, ``mission_completed``), ``headlines`` (label, unit,
+        paper), ``attribution``, ``quick``, ``wall_time_s``.
 
     Raises
     ------
@@ -226,7 +226,7 @@ def run_sensitivity(*, baseline=None, quick=False, factors=None, progress=None):
         values = factor.quick_values if quick else factor.values
         entry = {"admissible": factor.admissible, "values": list(values),
                  "response": {k: [] for k in HEADLINES}, "completed": [],
-                 "all_bounds_held": [], "diagnostic": []}
+                 "all_bounds_held": [], "mission_completed": [], "diagnostic": []}
         for value in values:
             if progress is not None:
                 progress(name, value)
@@ -235,6 +235,7 @@ def run_sensitivity(*, baseline=None, quick=False, factors=None, progress=None):
                 entry["response"][key].append(_finite_or_none(summary.get(key)))
             entry["completed"].append(bool(summary["completed"]))
             entry["all_bounds_held"].append(bool(summary["all_bounds_held"]))
+            entry["mission_completed"].append(bool(summary.get("mission_completed")))
             diag = summary.get("diagnostic")
             entry["diagnostic"].append(None if diag is None else diag.get("message"))
         out["factors"][name] = entry
@@ -344,6 +345,7 @@ def _pick(summary):
     picked["t_precision_resolution_s"] = summary.get("t_precision_resolution_s")
     picked["completed"] = bool(summary["completed"])
     picked["all_bounds_held"] = bool(summary["all_bounds_held"])
+    picked["mission_completed"] = bool(summary.get("mission_completed"))
     return picked
 
 
