@@ -59,7 +59,7 @@ def test_fly_compiled_is_fly_on_the_fast_engine():
     full = fly(SHORT, engine="fast", plant_set=pset)
     cl = build_closed_loop(SHORT)
     fast = compile_closed_loop(cl.system)
-    arrays = fly_compiled(fast, SHORT, pset, base_params=cl.system.params,
+    arrays = fly_compiled(fast, SHORT, pset, base_params=cl.system.params, template=cl.x0,
                           times=np.linspace(0.0, SHORT.duration, SHORT.n_points),
                           monitor=True)
     assert isinstance(arrays, RunResult) and arrays.response is None

@@ -54,6 +54,7 @@ import control as ct
 import numpy as np
 
 from ahv_analysis.controllers import actuators, blocks
+from ahv_analysis.controllers.start import plant_trim, run_start
 from ahv_analysis.controllers.trajectory import hermite_trajectory
 from ahv_analysis.forms import relabel
 from ahv_analysis.model.domain import explain_domain_error
@@ -63,7 +64,6 @@ from ahv_analysis.controllers.monitor import (
     stop_diagnostic, watched_errors)
 from ahv_analysis.controllers.scenario import (
     controller_params, initial_references, parameter_sets)
-from ahv_analysis.controllers.initial import _nominal_trim, initial_state
 from ahv_analysis.controllers.result import ClosedLoop, RunResult
 from ahv_analysis.progress import progress_bar
 
@@ -72,7 +72,7 @@ if TYPE_CHECKING:
     from ahv_analysis.model.parameters import ParameterSet
 
 __all__ = ["ClosedLoop", "RunResult", "build_closed_loop", "simulate", "run_scenario",
-           "BudgetExceeded", "initial_state",
+           "BudgetExceeded",
            "check_initial_errors", "stop_diagnostic", "failure_diagnostic",
            "watched_errors", "NORMALIZED_ERRORS", "BOUND_THRESHOLD"]
 
@@ -114,7 +114,10 @@ def build_closed_loop(scenario: Scenario, *,
     nominal, drawn = parameter_sets(s)
     plant_set = drawn if plant_set is None else plant_set
     choking = s.choking_model
-    trim = _nominal_trim(s)
+    # The plant starts at the trim of the plant it flies ("consistent") or, as before,
+    # at the nominal trim ("zero-error"): ahv_analysis.controllers.start.
+    trim = plant_trim(s, plant_set if s.start == "consistent" else nominal,
+                      choking=choking)
     ctl = controller_params(s, nominal)
     V_des0, h_ref0 = initial_references(s)
     counter = _Progress(s.duration, progress)
@@ -127,7 +130,7 @@ def build_closed_loop(scenario: Scenario, *,
                                          zeta=s.filter_zeta, omega_n=s.filter_omega_n,
                                          prefix="hfilt_", name="hfilter"),
         "fpa_governor": blocks.fpa_governor(k_h=s.k_h),
-        "vgovernor": blocks.velocity_governor(k_V=s.k_V_governor),
+        "vgovernor": blocks.velocity_governor(k_V=s.k_V),
         "velocity": blocks.velocity_controller(ctl["velocity"]),
         "altitude": blocks.altitude_controller(ctl["altitude"]),
         "disturbance": blocks.disturbance_source(amplitude=s.disturbance_amplitude,
@@ -161,8 +164,17 @@ def build_closed_loop(scenario: Scenario, *,
         outputs.extend(name for name in block.output_labels if name not in outputs)
     system = ct.interconnect(list(default.values()), inputs=[], outputs=outputs,
                              name="closed_loop", warn_duplicate=False)
-    x0 = initial_state(s, plant_set, system.state_labels, initial=initial)
-    return ClosedLoop(system, default, x0, s, trim, nominal, plant_set, counter)
+    for label, value in (initial or {}).items():
+        if label not in system.state_labels:
+            raise ValueError(f"initial: {label!r} is not a state of the closed loop; states "
+                             f"are {', '.join(system.state_labels)}")
+        if not np.isfinite(value):
+            raise ValueError(f"initial[{label!r}] = {value!r} must be a finite number")
+    start = run_start(s, system.state_labels, system.output_labels,
+                      lambda x: system.output(0.0, x, np.zeros(0)), trim=trim,
+                      theta_phi0=ctl["theta_phi0"], initial=initial)
+    return ClosedLoop(system, default, start.x0, s, trim, nominal, plant_set, counter,
+                      start)
 
 
 def simulate(closed_loop: ClosedLoop, *, duration: float | None = None,

@@ -28,11 +28,15 @@ class ClosedLoop:
         Initial state, in the order of ``system.state_labels``.
     scenario : Scenario
     trim : TrimResult
-        The initial trim (nominal model).
+        The trim the plant starts at: of the plant it flies (``start = "consistent"``)
+        or of the nominal model (``"zero-error"``).
     nominal_set, plant_set : ParameterSet
         The designer's nominal set and the (perturbed) set of the simulated plant.
     counter : _Progress
         Right-hand-side evaluation counter (and progress bar).
+    start : Start
+        How ``x0`` was found (:mod:`ahv_analysis.controllers.start`): the mode, the
+        offsets from the trim, the commands at ``t = 0`` against the trim's inputs.
     """
 
     system: object
@@ -43,6 +47,7 @@ class ClosedLoop:
     nominal_set: object
     plant_set: object
     counter: object
+    start: object = None
 
 
 @dataclasses.dataclass

@@ -652,8 +652,10 @@ def _fly_one(base, fast, plan, keys, process, run, seed):
     # Drawn as the closed loop draws it (every group of the scenario, its choke_scale).
     pset = parameter_sets(base, seed=int(seed))[1]
     try:
+        # The run starts where its own plant is (Scenario.start): the draw's trim.
         result = _run.fly_compiled(fast, base, pset, base_params=plan.base_params,
-                                   times=plan.times, monitor=plan.monitor)
+                                   template=plan.x0, times=plan.times,
+                                   monitor=plan.monitor)
     except (ValueError, RuntimeError, ArithmeticError, np.linalg.LinAlgError) as exc:
         row.update(status="error", diagnostic=f"{type(exc).__name__}: {exc}",
                    stop_time_s=0.0, wall_time_s=0.0)

@@ -5,9 +5,10 @@ controller registry, :data:`~ahv_analysis.baselines.registry.CONTROLLERS`; the p
 ``tangent`` is an entry like the baselines), on which engine (:data:`ENGINES`), and
 optionally the plant's coefficients (``plant_set=``), blocks replaced or added and
 initial values.  The closed loop is assembled by
-:func:`~ahv_analysis.controllers.closedloop.build_closed_loop` (whose start is
-:func:`~ahv_analysis.controllers.closedloop.initial_state`) and integrated by the
-engine; the result is a :class:`~ahv_analysis.controllers.closedloop.RunResult` on
+:func:`~ahv_analysis.controllers.closedloop.build_closed_loop` and integrated by the
+engine; its initial state comes from one place, :mod:`ahv_analysis.controllers.start`
+(``run_start`` on the python-control outputs, ``compiled_start`` on the compiled ones,
+one rule); the result is a :class:`~ahv_analysis.controllers.closedloop.RunResult` on
 every engine.  :func:`fly_compiled` is the same run on plain arrays, for a Monte Carlo
 worker that has the compiled system and builds no python-control object.
 
@@ -24,7 +25,6 @@ import functools
 
 import numpy as np
 
-from ahv_analysis.controllers.initial import initial_state
 from ahv_analysis.controllers.result import ClosedLoop, RunResult
 
 # python-control and the controller registry are imported by the functions that build
@@ -37,8 +37,7 @@ if TYPE_CHECKING:
     from ahv_analysis.model.parameters import ParameterSet
     from ahv_analysis.simulation.fast import FastSystem
 
-__all__ = ["fly", "fly_compiled", "run_loop", "resolve_engine", "ENGINES",
-           "initial_state"]
+__all__ = ["fly", "fly_compiled", "run_loop", "resolve_engine", "ENGINES"]
 
 
 def _fly_reference(closed_loop, *, monitor, duration):
@@ -176,14 +175,15 @@ def fly(scenario: Scenario, *, controller: str = "tangent", engine: str = "auto"
 
 
 def fly_compiled(fast: FastSystem, scenario: Scenario, plant_set: ParameterSet, *,
-                 base_params: Mapping[str, object], times: np.ndarray, monitor: bool,
+                 base_params: Mapping[str, object], template: np.ndarray,
+                 times: np.ndarray, monitor: bool,
                  sample_outputs: bool = False) -> RunResult:
     """One fast-path run on plain arrays: no python-control object is built.
 
     The run :func:`fly` makes on the ``fast`` engine, for a process that holds the
     compiled system already (a Monte Carlo worker): the parameter vector is
     ``base_params`` with the plant's entries of ``plant_set``, the initial state is
-    :func:`~ahv_analysis.controllers.closedloop.initial_state`.
+    :func:`~ahv_analysis.controllers.start.compiled_start` of ``plant_set``.
 
     Parameters
     ----------
@@ -192,6 +192,9 @@ def fly_compiled(fast: FastSystem, scenario: Scenario, plant_set: ParameterSet, 
     plant_set : ParameterSet
     base_params : mapping
         Every parameter of the compiled closed loop (``closed_loop.system.params``).
+    template : ndarray
+        The initial state of the scenario's own closed loop (``closed_loop.x0``): the
+        values of the controller's states every run shares.
     times : ndarray
         Sample times [s].
     monitor : bool
@@ -205,16 +208,19 @@ def fly_compiled(fast: FastSystem, scenario: Scenario, plant_set: ParameterSet, 
         ``closed_loop`` holds the scenario, the plant set and the initial state, no
         system.
     """
+    from ahv_analysis.controllers.start import compiled_start
     from ahv_analysis.model.plant import plant_params
     from ahv_analysis.simulation.fast.system import fly as fly_arrays
 
     values = dict(base_params)
     values.update(plant_params(plant_set, choking=scenario.choking_model))
     params = fast.params_vector(values)
-    x0 = initial_state(scenario, plant_set, fast.state_labels)
+    start = compiled_start(scenario, fast, params, plant_set, template=template,
+                           choking=scenario.choking_model)
+    x0 = start.x0
     run = fly_arrays(fast, params, x0, times, rtol=scenario.rtol, atol=scenario.atol,
                      monitor=monitor, sample_outputs=sample_outputs)
     record = ClosedLoop(system=None, blocks={}, x0=x0, scenario=scenario, trim=None,
-                        nominal_set=None, plant_set=plant_set, counter=None)
+                        nominal_set=None, plant_set=plant_set, counter=None, start=start)
     return RunResult(None, run.completed, run.diagnostic, run.wall_time_s, run.nfev,
                      record, run.trajectory)
