@@ -62,7 +62,9 @@ def _random_points(cl, rng, count):
 def test_rhs_and_outputs_match_python_control(name):
     cl = build_closed_loop(SCENARIOS[name])
     system, params, x0 = fast_inputs(cl)
-    np.testing.assert_array_equal(x0, cl.x0)
+    # the fast path solves the consistent start on its own outputs: the same state to
+    # the last few bits (the python-control and compiled outputs round differently)
+    np.testing.assert_allclose(x0, cl.x0, rtol=1e-13, atol=1e-15)
     rng = np.random.default_rng(2020)
     for t, x in _random_points(cl, rng, 20):
         ref = cl.system._rhs(t, x, np.zeros(0))

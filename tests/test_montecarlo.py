@@ -228,6 +228,7 @@ SUMMARY_KEYS = {
     "runs", "runs_completed", "runs_all_bounds_held", "runs_alpha_band_held",
     "runs_surface_limit_exceeded", "runs_bounds_held_only_beyond_surface_limit",
     "runs_bounds_held_within_surface_limit", "surface_limit_deg",
+    "runs_mission_completed", "runs_fer_saturated_at_end", "runs_held_and_mission_completed",
     "worst_ratio_eV_betaV", "worst_ratio_egamma_betagamma",
     "worst_ratio_ealpha_betaalpha", "worst_ratio_eQ_betaQ",
     "worst_alpha_band_margin_deg", "worst_max_abs_delta_c_deg",
@@ -241,17 +242,19 @@ def _synthetic_table():
     """Five runs with hand-set outcomes (every count below follows from them)."""
     schema = result_columns(SCENARIO.params)
     rows = []
-    outcomes = [  # (status, all_bounds_held, surface_limit_exceeded, ratio_eV, margin)
-        ("completed", True, False, 0.2, 0.5),
-        ("completed", True, True, 0.9, 0.1),
-        ("completed", False, True, 0.3, -0.2),
-        ("stopped", False, False, 0.999, 0.3),
-        ("error", None, None, None, None),
+    outcomes = [  # (status, all_bounds_held, surface_limit_exceeded, ratio_eV, margin,
+        #            mission_completed, fer_saturated_at_end)
+        ("completed", True, False, 0.2, 0.5, True, False),
+        ("completed", True, True, 0.9, 0.1, False, True),    # held, mission failed
+        ("completed", False, True, 0.3, -0.2, False, False),
+        ("stopped", False, False, 0.999, 0.3, False, False),
+        ("error", None, None, None, None, None, None),
     ]
     rng = np.random.default_rng(5)
-    for i, (status, held, beyond, ratio, margin) in enumerate(outcomes):
+    for i, (status, held, beyond, ratio, margin, mission, sat_end) in enumerate(outcomes):
         row = {name: None for name in schema.names}
         row.update(run=i, seed=100 + i, status=status, engine="reference",
+                   mission_completed=mission, fer_saturated_at_end=sat_end,
                    all_bounds_held=held, surface_limit_exceeded=beyond,
                    completed=status == "completed", max_ratio_eV_betaV=ratio,
                    alpha_band_margin_deg=margin, worker_rss_mb=200.0 + i,
@@ -276,6 +279,10 @@ def test_summary_counts_and_keys_from_hand_set_outcomes():
     assert summary["runs_bounds_held_only_beyond_surface_limit"] == 1
     assert summary["runs_bounds_held_within_surface_limit"] == 1
     assert summary["runs_alpha_band_held"] == 2  # completed with margin > 0
+    assert summary["runs_mission_completed"] == 1
+    assert summary["runs_fer_saturated_at_end"] == 1
+    # run 1 held every bound but failed its mission: a failure
+    assert summary["runs_held_and_mission_completed"] == 1
     assert summary["worst_ratio_eV_betaV"] == 0.9  # over completed runs: not run 3's 0.999
     assert summary["worst_alpha_band_margin_deg"] == -0.2
     assert summary["worst_cases"]["alpha_band_margin_deg"]["run"] == 2

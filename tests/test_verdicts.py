@@ -2,7 +2,9 @@
 
 Expected values: the paper's own numbers (An et al. 2020, Sect. 4: 0.71 s, 0.15 ft/s,
 113 s, normalized errors below 1, AoA inside its band) and margins computed by hand from
-the summaries below (analytic cases).
+the summaries below (analytic cases).  Bounds are met or missed; reported values are
+reproduced within +-20 % or not; what a run cannot exercise is said so
+(tests/test_start.py has the rules on each kind in more cases).
 """
 
 import pytest
@@ -30,20 +32,30 @@ def test_keys_and_the_papers_values():
     assert v["fer_saturation_end"]["paper"] == 113.0
     assert v["normalized_errors"]["paper"] == 1.0
     assert v["alpha_band"]["paper"] == 0.0
+    assert v["mission"]["paper"] is True
     for verdict in v.values():
-        assert set(verdict) == {"claim", "figure", "unit", "paper", "run", "rule", "met",
-                                "margin", "attribution"}
+        assert set(verdict) == {"claim", "figure", "unit", "kind", "status", "paper", "run",
+                                "rule", "met", "margin", "deviation", "tolerance", "note",
+                                "attribution"}
         assert verdict["attribution"] is None
+    assert {k: v[k]["kind"] for k in v} == {
+        "precision_time_V": "reported_value", "final_abs_eV": "bound",
+        "fer_saturation_end": "reported_value", "normalized_errors": "bound",
+        "alpha_band": "bound", "mission": "bound"}
 
 
 def test_met_and_missed_by_how_much():
     v = claim_verdicts(_summary())
-    assert v["precision_time_V"]["met"] is True
-    assert v["precision_time_V"]["margin"] == pytest.approx(0.71, abs=1e-12)
-    assert v["final_abs_eV"]["met"] is False
+    # a time of 0 s: |e_V| never reached 5 ft/s, the claim is not exercised
+    assert v["precision_time_V"]["status"] == "not_exercised"
+    assert v["precision_time_V"]["met"] is None and v["precision_time_V"]["margin"] is None
+    assert v["final_abs_eV"]["met"] is False and v["final_abs_eV"]["status"] == "missed"
     assert v["final_abs_eV"]["margin"] == pytest.approx(0.15 - 0.302, abs=1e-12)
+    # 240.1 s against 113 s: +112 %, outside +-20 % by 127.1 - 22.6 s
     assert v["fer_saturation_end"]["met"] is False
-    assert v["fer_saturation_end"]["margin"] == pytest.approx(113.0 - 240.1, abs=1e-9)
+    assert v["fer_saturation_end"]["status"] == "not_reproduced"
+    assert v["fer_saturation_end"]["margin"] == pytest.approx(0.2 * 113.0 - 127.1, abs=1e-9)
+    assert v["fer_saturation_end"]["deviation"] == pytest.approx(127.1 / 113.0, rel=1e-12)
     assert v["normalized_errors"]["run"] == 0.138          # the largest of the four
     assert v["normalized_errors"]["margin"] == pytest.approx(0.862, abs=1e-12)
     assert v["alpha_band"]["met"] is True
@@ -51,18 +63,24 @@ def test_met_and_missed_by_how_much():
 
 
 def test_edges_of_the_rules():
-    # "at most" includes the paper's value, "below" and "above" exclude it.
+    # A reported value equal to the paper's is reproduced; "below" and "above" exclude
+    # the bound itself.
     v = claim_verdicts(_summary(t_precision_V_s=0.71, final_abs_eV_ftps=0.15,
                                 alpha_band_margin_deg=0.0, max_ratio_eV_betaV=1.0))
     assert v["precision_time_V"]["met"] is True
+    assert v["precision_time_V"]["status"] == "reproduced"
+    assert v["precision_time_V"]["deviation"] == 0.0
     assert v["final_abs_eV"]["met"] is False
     assert v["alpha_band"]["met"] is False
     assert v["normalized_errors"]["met"] is False
 
 
 def test_never_saturated_and_stopped_runs():
+    # A run that never saturates cannot exercise the end of saturation.
     v = claim_verdicts(_summary(fer_saturated=False, fer_saturation_end_s=None))
-    assert v["fer_saturation_end"]["run"] == 0.0 and v["fer_saturation_end"]["met"]
+    assert v["fer_saturation_end"]["run"] is None
+    assert v["fer_saturation_end"]["status"] == "not_exercised"
+    assert v["fer_saturation_end"]["met"] is None
     # A run stopped at the bound (numerically 0.999) did not keep it.
     v = claim_verdicts(_summary(completed=False, max_ratio_egamma_betagamma=0.999))
     assert v["normalized_errors"]["met"] is False
