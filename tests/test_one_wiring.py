@@ -136,8 +136,8 @@ def _relay(t, x, u, p, ops):
 
 
 def test_a_loop_too_stiff_for_the_solvers_stops_on_both_paths():
-    # The relay starts at z = 0 and reaches alpha(0) = alpha0 = 3.5 deg at
-    # t = radians(3.5) / relay_K = 6.1e-11 s; from there every step chatters across
+    # The relay starts at z = 0 and reaches alpha(0) (the start's AoA, near 3.5 deg)
+    # at t = alpha(0) / relay_K, about 6e-11 s; from there every step chatters across
     # the switch.  The fast path stops at its step-size floor; Radau keeps going
     # (in a trial, 100,000 evaluations, 35 s, did not take it past t = 6.2e-11 s), so
     # the python-control path stops on its budget, results kept.
@@ -146,7 +146,7 @@ def test_a_loop_too_stiff_for_the_solvers_stops_on_both_paths():
         control_outputs=(), evaluate=_relay, params={"relay_K": 1e9}))
     scenario = SHORT.replace(rtol=1e-6, atol=1e-6, max_evaluations=2000)
     cl = build_closed_loop(scenario, add={"relay": relay})
-    reach = math.radians(scenario.alpha0_deg) / 1e9
+    reach = cl.x0[list(cl.system.state_labels).index("plant_alpha")] / 1e9
     fast = simulate_fast(cl)
     assert not fast.completed
     assert fast.diagnostic["message"].endswith("the step size fell below 1e-12 s")
