@@ -40,8 +40,9 @@ the laws keep it:
 
    A move whose command does not depend on it (a controller that reads neither
    ``V_adj`` nor ``V_des``) is replaced by the controller's own integrator state when
-   it has one (``velocity_z_V`` of the LQR baseline), else dropped and that command
-   left as the law gives it (the table ``unmatched`` of :class:`Start`).
+   it has one (``velocity_z_V`` of the LQR baseline, reported as ``z_V_ft``), else
+   dropped and that command left as the law gives it (``unmatched`` of
+   :class:`Start`).
 3. refused with :class:`~ahv_analysis.controllers.scenario.ScenarioError` when no such
    state keeps every normalized error below the stop threshold.
 
@@ -83,9 +84,11 @@ _MOVES = (
     ("V_adj_ftps", (("vgovernor_V_adj", 1.0), ("vfilter_V_des", -1.0)), ("Phi_com",),
      float),
 )
-# A controller's own integrator, used when its command reads none of the moves above.
-_FALLBACK = {"Phi_com": ("velocity_z_V", float), "delta_c": ("altitude_z_gamma", float),
-             "delta_c_cmd": ("altitude_z_gamma", float)}
+# A controller's own integrator, used when its command reads none of the moves above:
+# command -> (state label, reported name with its unit, conversion).
+_FALLBACK = {"Phi_com": ("velocity_z_V", "z_V_ft", float),
+             "delta_c": ("altitude_z_gamma", "z_gamma_rad_s", float),
+             "delta_c_cmd": ("altitude_z_gamma", "z_gamma_rad_s", float)}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -100,8 +103,8 @@ class Start:
         Initial state, in the closed loop's state order.
     offsets : dict
         Move -> value in the unit of its name (``gamma_deg``, ``alpha_deg``,
-        ``V_adj_ftps``, or a controller state's label): what was added to the trim
-        start.  Empty for ``zero-error``.
+        ``V_adj_ftps``; ``z_V_ft``, ``z_gamma_rad_s`` for an integrator): what was
+        added to the trim start.  Empty for ``zero-error``.
     commands : dict
         Command output -> (value at ``t = 0`` with zero initial errors, the trim's
         input) after the solve; with ``e_V0`` or ``e_h0`` the laws answer those errors
@@ -292,7 +295,7 @@ def solve_start(state_labels: Sequence[str], output_labels: Sequence[str],
         fallback = _FALLBACK.get(command)
         vec = _direction(states, ((fallback[0], 1.0),)) if fallback else None
         if vec is not None and _sensitive(evaluate, x0, vec, j, y_base):
-            moves.append((fallback[0], vec, j, fallback[1], family))
+            moves.append((fallback[1], vec, j, fallback[2], family))
         else:
             unmatched.append(command)
     if not moves:

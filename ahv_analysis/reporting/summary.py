@@ -18,8 +18,8 @@ where the run started (:mod:`ahv_analysis.controllers.start`):
     ``t = 0``) or ``"zero-error"`` (the former start).
 ``initial_offsets``
     What the consistent start added to the trim, by quantity with its unit in the key
-    (``gamma_deg``, ``alpha_deg``, ``V_adj_ftps``; a controller's own state by its
-    label); ``{}`` for ``zero-error``.
+    (``gamma_deg``, ``alpha_deg``, ``V_adj_ftps``; ``z_V_ft``, ``z_gamma_rad_s`` for
+    the LQR baseline's integrators); ``{}`` for ``zero-error``.
 ``initial_commands``
     Each matched command at ``t = 0`` beside the trim's input: ``{name: {"run":
     value, "trim": value}}`` [rad, FER]; ``{}`` for ``zero-error``.
