@@ -357,11 +357,21 @@ def test_against_a_simulation(certificate, tmp_path):
     from ahv_analysis.controllers.closedloop import run_scenario
     from ahv_analysis.controllers.scenario import paper_scenario
 
-    run = run_scenario(paper_scenario(duration=30.0, n_points=301))
+    # The default envelope states zero initial errors: the zero-error start.
+    run = run_scenario(paper_scenario(duration=30.0, n_points=301, start="zero-error"))
     cmp = compare_with_run(certificate, run)
     assert cmp["assumptions_respected"], cmp["broken"]
     assert all(cmp["dominates_observed"].values())
     assert all(r >= 1.0 for r in cmp["ratio"].values())
+    # The consistent start (the default run) begins with e_gamma_nor(0) = 0.12 and
+    # moves eta1_dot to -0.228 against the box +-0.2: the check names what it breaks.
+    run = run_scenario(paper_scenario(duration=30.0, n_points=301))
+    cmp = compare_with_run(certificate, run)
+    assert not cmp["assumptions_respected"]
+    assert set(cmp["broken"]) == {"eta1_dot", "initial_e_gamma_nor", "initial_e_alpha_nor",
+                                  "initial_e_Q_nor"}
+    assert cmp["items"]["initial_e_gamma_nor"]["observed"][0] == pytest.approx(0.1208,
+                                                                               abs=1e-4)
 
 
 def _fake_study(tmp_path):

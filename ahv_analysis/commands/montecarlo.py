@@ -100,6 +100,10 @@ def add_arguments(parser):
                      help="do not simulate and draw the worst cases again")
     out.add_argument("--no-progress", action="store_true", help="no progress bar")
     out.add_argument("--json", action="store_true", help="print summary.json")
+    out.add_argument("--target-p", type=float, metavar="P",
+                     help="also state the runs without a failure that would show a "
+                          "failure probability below P at 95 %% confidence "
+                          "(summary.json runs_needed_for_target_p)")
 
 
 def run(args):
@@ -109,6 +113,9 @@ def run(args):
     if args.resume and args.force:
         raise ValueError("--resume and --force: give one (finish the study, or start "
                          "a new one)")
+    target = getattr(args, "target_p", None)
+    if target is not None and not (math.isfinite(target) and 0.0 < target < 1.0):
+        raise ValueError(f"--target-p {target!r}: must be a probability in (0, 1)")
     with hold_study_folder(args.out, "montecarlo", resume=args.resume, force=args.force):
         return _run_locked(args)
 
@@ -139,7 +146,8 @@ def _run_locked(args):
               f"{args.out}: run again with --resume to finish", file=sys.stderr)
         return status.TERMINATED if isinstance(exc, status.Terminated) \
             else status.INTERRUPTED
-    summary = write_robustness_report(args.out, rerun_worst=not args.no_rerun)
+    summary = write_robustness_report(args.out, rerun_worst=not args.no_rerun,
+                                      target_p=getattr(args, "target_p", None))
     if args.json:
         print(json.dumps(summary, indent=2))
     else:
@@ -148,6 +156,15 @@ def _run_locked(args):
             value = summary[key]
             print(f"{key:44s} {value:.6g}" if isinstance(value, float)
                   else f"{key:44s} {value}")
+        for kind, p in (summary.get("failure_probability") or {}).items():
+            bound = (f", one-sided upper {p['upper_one_sided']:.3g}"
+                     if p["upper_one_sided"] is not None else "")
+            print(f"P({kind}) = {p['estimate']:.3g}, 95 % interval [{p['lower']:.3g}, "
+                  f"{p['upper']:.3g}] ({p['failures']} of {p['runs']}{bound})")
+        needed = summary.get("runs_needed_for_target_p")
+        if needed:
+            print(f"runs without a failure to show p < {needed['target_p']:g} at 95 %: "
+                  f"{needed['runs']}")
         for failure in summary["failures"][:10]:
             print(f"run {failure['run']} {failure['status']}: {failure['diagnostic']}")
         print(f"results, summary.json and figures in {args.out}")

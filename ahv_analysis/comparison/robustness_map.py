@@ -53,6 +53,9 @@ key                                meaning
 ``worst_max_abs_delta_e_deg``
 ``max_time_at_position_limit_s``   longest time a surface spent at its position limit [s]
 ``max_time_at_rate_limit_s``       longest time a rate limiter was active [s] (null: ideal)
+``failure_probability``            per failure kind the probability with its 95 %
+                                   Clopper-Pearson interval (as a Monte Carlo summary's,
+                                   :mod:`ahv_analysis.reporting.probability`)
 =================================  =============================================================
 
 Worst corner (:func:`worst_corner`): per controller and uncertainty level, at the
@@ -324,6 +327,8 @@ def summarize_cell(table):
     # a mission that did not complete is a failure whatever the bounds did
     mission = flag("mission_completed") if "mission_completed" in table else completed
     ratios = np.column_stack([column(k) for k in RATIO_KEYS])
+    from ahv_analysis.reporting.probability import failure_flags, failure_probabilities
+
     out = {"runs": runs,
            "fraction_held": float(np.mean(held_bounds & ~at_limit & mission)),
            "fraction_mission_completed": float(np.mean(mission)),
@@ -341,6 +346,8 @@ def summarize_cell(table):
          column("time_at_position_limit_delta_e_s")]))
     out["max_time_at_rate_limit_s"] = _nanmax(np.concatenate(
         [column("time_at_rate_limit_delta_c_s"), column("time_at_rate_limit_delta_e_s")]))
+    out["failure_probability"] = failure_probabilities(
+        {kind: int(flags.sum()) for kind, flags in failure_flags(table).items()}, runs)
     return out
 
 

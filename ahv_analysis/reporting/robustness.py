@@ -34,6 +34,17 @@ key                                             meaning
 ``runs_held_and_mission_completed``             held every bound and completed the mission: a
                                                 run that held its bounds but failed the mission
                                                 is a failure
+``failure_probability``                         per failure kind (``bound_reached``,
+                                                ``mission_not_completed``, ``limit_reached``,
+                                                ``diverged``, ``any``;
+                                                :mod:`ahv_analysis.reporting.probability`):
+                                                ``estimate``, ``lower``, ``upper`` (two-sided
+                                                95 % Clopper-Pearson), ``confidence``, ``runs``,
+                                                ``failures``, ``upper_one_sided`` (with zero
+                                                failures: ``1 - 0.05^(1/runs)``, else null)
+``runs_needed_for_target_p``                    with ``montecarlo --target-p P``: ``target_p``,
+                                                ``confidence``, ``runs`` (zero-failure runs that
+                                                show ``p < P``); null otherwise
 ``surface_limit_deg``                           the stated physical deflection limit [deg]
 ``worst_ratio_eV_betaV``                        largest ``max |e_V| / beta_V`` over the completed
                                                 runs
@@ -91,6 +102,8 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from ahv_analysis.outputs import atomic_savefig, atomic_write_text  # noqa: E402
+from ahv_analysis.reporting.probability import (  # noqa: E402
+    CONFIDENCE, FAILURE_KINDS, failure_flags, failure_probabilities, runs_for_zero_failures)
 from ahv_analysis.reporting.summary import signal  # noqa: E402
 from ahv_analysis.simulation.montecarlo import (iter_results, read_study,  # noqa: E402
                                                 result_columns, simulator)
@@ -191,6 +204,7 @@ class StudySummary:
              "runs_fer_saturated_at_end", "runs_held_and_mission_completed"), 0)
         self.worst = {}             # metric -> (value, case)
         self.failures = []
+        self.failure_counts = dict.fromkeys(FAILURE_KINDS, 0)
         self.rss = None
         self.chunks = 0
         self.moments = {m: [0, [], math.inf, -math.inf] for m in _DISTRIBUTED}
@@ -220,6 +234,8 @@ class StudySummary:
         if "fer_saturated_at_end" in table:
             c["runs_fer_saturated_at_end"] += int(_flag(table, "fer_saturated_at_end").sum())
         c["runs_held_and_mission_completed"] += int((held & mission).sum())
+        for kind, flags in failure_flags(table).items():
+            self.failure_counts[kind] += int(flags.sum())
         flown = table[completed]
         for metric, direction in WORST_METRICS.items():
             values = flown[metric].astype(float)
@@ -283,6 +299,12 @@ class StudySummary:
         out["sensitivity"] = _sensitivity(sample)
         out["distributions"] = {m: self._quantiles(m) for m in _DISTRIBUTED}
         out["failures"] = list(self.failures)
+        out["failure_probability"] = failure_probabilities(self.failure_counts,
+                                                           self.counts["runs"])
+        target = self.study.get("target_p")
+        out["runs_needed_for_target_p"] = None if target is None else {
+            "target_p": float(target), "confidence": CONFIDENCE,
+            "runs": runs_for_zero_failures(float(target))}
         sessions = study.get("sessions", [])
         wall = float(sum(s["wall_time_s"] for s in sessions))
         computed = int(sum(s["runs_computed"] for s in sessions))
@@ -535,7 +557,7 @@ def figure_worst_cases(results, *, surface_limit_deg):
     return fig
 
 
-def write_robustness_report(out_dir, *, rerun_worst=True, engine=None):
+def write_robustness_report(out_dir, *, rerun_worst=True, engine=None, target_p=None):
     """Write ``summary.json`` and the figures of a study folder.
 
     Parameters
@@ -546,6 +568,9 @@ def write_robustness_report(out_dir, *, rerun_worst=True, engine=None):
         Simulate the worst cases again and draw them (``worst_cases.png``).
     engine : {"fast", "reference"}, optional
         Simulator of the reruns (default: the study's).
+    target_p : float, optional
+        A failure probability to show: ``runs_needed_for_target_p`` gives the runs
+        without a failure that would show ``p < target_p`` at 95 % confidence.
 
     Returns
     -------
@@ -561,7 +586,8 @@ def write_robustness_report(out_dir, *, rerun_worst=True, engine=None):
         # the number of runs (StudySummary)
         return iter_results(out, columns=columns)
 
-    summary = summarize_study(chunks(), study)
+    summary = summarize_study(chunks(), study if target_p is None
+                              else dict(study, target_p=float(target_p)))
     if summary["runs"] == 0:
         raise ValueError(f"out_dir = {str(out)!r} holds no finished runs yet; run or "
                          "resume the study first")
