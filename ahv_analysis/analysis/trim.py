@@ -34,7 +34,6 @@ import dataclasses
 import math
 
 import numpy as np
-from scipy.optimize import root
 
 from ahv_analysis.model.atmosphere import MAX_ALTITUDE_FT
 from ahv_analysis.model.domain import explain_domain_error
@@ -228,6 +227,10 @@ def find_trim(V: float, h: float, gamma: float = 0.0, *, alpha: float | None = N
         except (ValueError, ArithmeticError) as exc:
             raise TrimError(_domain_message(exc, x, c)) from exc
         return scaled(xdot)
+
+    # scipy is imported here, not at the top: ``ahv-analysis trim --help`` reads this
+    # module's VALIDATED_ENVELOPE and must stay light (docs/commands.md).
+    from scipy.optimize import root
 
     # The drag is quadratic in the deflections, so Powell's method can stall from a
     # poor start; a few fixed starting points cover the envelope (deterministic).

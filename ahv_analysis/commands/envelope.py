@@ -22,11 +22,12 @@ from pathlib import Path
 
 import numpy as np
 
-from ahv_analysis.analysis.envelope import (
-    plot_rhp_zero_map, plot_unstable_pole_map, sweep_envelope)
 from ahv_analysis.commands.trim import add_condition_arguments
 from ahv_analysis.model.parameters import load_parameters
 from ahv_analysis.outputs import add_force_argument, owned_output
+
+# The sweep (python-control, scipy, pandas, matplotlib) is imported by run(): --help
+# stays light.
 
 __all__ = ["add_arguments", "run"]
 
@@ -53,6 +54,9 @@ def add_arguments(parser):
 
 def run(args):
     """Sweep the grid, write CSV and PNG, print a summary."""
+    from ahv_analysis.analysis.envelope import (
+        plot_rhp_zero_map, plot_unstable_pole_map, sweep_envelope)
+
     velocities = _grid(args, "velocity")
     altitudes = _grid(args, "altitude")
     if args.alpha_deg is not None:

@@ -13,8 +13,9 @@ list of channels with a right-half-plane zero.
 
 import json
 
-from ahv_analysis.analysis.linearize import linearize_at_trim
 from ahv_analysis.commands.trim import add_condition_arguments, trim_from_args
+
+# The linearisation (python-control, sympy) is imported by run(): --help stays light.
 
 __all__ = ["add_arguments", "run"]
 
@@ -31,6 +32,8 @@ def add_arguments(parser):
 
 def run(args):
     """Trim, linearise and print poles, modes, zeros and the NMP report."""
+    from ahv_analysis.analysis.linearize import linearize_at_trim
+
     trim, pset = trim_from_args(args)
     lin = linearize_at_trim(trim, method=args.method)
     if args.json:

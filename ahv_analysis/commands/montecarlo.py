@@ -26,9 +26,9 @@ import sys
 from ahv_analysis.commands import status
 from ahv_analysis.commands.reproduce import scenario_from_args
 from ahv_analysis.outputs import hold_study_folder
-from ahv_analysis.reporting.robustness import write_robustness_report
-from ahv_analysis.simulation.montecarlo import read_study, run_montecarlo
-from ahv_analysis.controllers.scenario import Scenario
+
+# The study and its report (Dask, scipy, matplotlib) are imported where they run:
+# --help stays light.
 
 __all__ = ["add_arguments", "run", "DEFAULT_RUNS", "DEFAULT_UNCERTAINTY_PCT",
            "DEFAULT_SEED", "QUICK_RUNS", "QUICK_DURATION_S"]
@@ -114,6 +114,9 @@ def run(args):
 
 
 def _run_locked(args):
+    from ahv_analysis.reporting.robustness import write_robustness_report
+    from ahv_analysis.simulation.montecarlo import run_montecarlo
+
     study = _existing_study(args.out) if args.resume else None
     scenario = _scenario(args, study)
     if args.runs is not None:
@@ -156,6 +159,8 @@ def _run_locked(args):
 
 
 def _existing_study(out):
+    from ahv_analysis.simulation.montecarlo import read_study
+
     try:
         return read_study(out)
     except ValueError:
@@ -169,6 +174,8 @@ def _scenario(args, study):
                    or args.quick or args.duration is not None
                    or args.uncertainty is not None)
     if study is not None and not shaping:
+        from ahv_analysis.controllers.scenario import Scenario
+
         return Scenario(**study["scenario"])
     pct = DEFAULT_UNCERTAINTY_PCT if args.uncertainty is None else args.uncertainty
     if not 0.0 < pct < 100.0:

@@ -20,7 +20,6 @@ A constant limit and a user table ``Phi_choke(M, alpha)`` are the alternatives
 import dataclasses
 
 import numpy as np
-from scipy.interpolate import RegularGridInterpolator
 
 from ahv_analysis.ops import NUMERIC
 
@@ -249,6 +248,8 @@ class ChokingTable(ChokingModel):
         object.__setattr__(self, "mach", tuple(mach))
         object.__setattr__(self, "alpha", tuple(alpha))
         object.__setattr__(self, "values", tuple(map(tuple, values)))
+        from scipy.interpolate import RegularGridInterpolator   # a table only: stays light
+
         object.__setattr__(self, "_interp", RegularGridInterpolator(
             (mach, alpha), values, method="linear", bounds_error=False, fill_value=None))
 
