@@ -153,7 +153,7 @@ def test_resume_of_a_finished_study_computes_nothing(two_worker_study):
     ({"seed": -1}, r"seed = -1 must be an integer >= 0"),
     ({"workers": 0}, r"workers = 0 must be an integer >= 1"),
     ({"chunk_size": 0}, r"chunk_size = 0 must be an integer >= 1"),
-    ({"engine": "warp"}, r"engine = 'warp' must be 'auto', 'fast' or 'reference'"),
+    ({"engine": "warp"}, r"engine = 'warp' must be 'auto', 'fast', 'compiled-iosys' or 'reference'"),
     ({"connect_timeout": 0}, r"connect_timeout = 0 must be a number of seconds > 0"),
 ])
 def test_refused_arguments(tmp_path, change, match):

@@ -13,6 +13,7 @@ import pytest
 
 from ahv_analysis.cli import main
 from ahv_analysis.reporting.figures import FIGURES
+from ahv_analysis.reporting.pages import STATUS_WORDS
 from ahv_analysis.reporting.verdicts import VERDICT_KEYS
 
 LAUNCH_ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic",
@@ -90,6 +91,7 @@ def test_page_in_headless_chromium(run_dir):
     assert images[0]["top"] == pytest.approx(images[1]["top"], abs=0.5)
     assert [v["claim"] for v in verdicts] == list(VERDICT_KEYS)
     assert all(v["cls"] in ("met", "missed", "unknown") for v in verdicts)
-    assert all(("met" in v["text"]) or ("missed" in v["text"]) for v in verdicts)
+    words = [w for w, _ in STATUS_WORDS.values()] + ["no value"]
+    assert all(any(w in v["text"] for w in words) for v in verdicts)
     assert set(links) >= {"timeseries.csv", "summary.json"}
     assert settings > 20                    # every scenario field is listed

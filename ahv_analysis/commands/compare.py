@@ -18,6 +18,7 @@ import sys
 
 from ahv_analysis.commands import status
 from ahv_analysis.commands.reproduce import add_scenario_arguments, scenario_from_args
+from ahv_analysis.simulation.engines import ENGINE_HELP, ENGINES
 from ahv_analysis.outputs import add_force_argument, owned_output
 
 #: File names ``compare`` writes (an older output without marker is recognised by them).
@@ -43,9 +44,8 @@ def add_arguments(parser):
     parser.add_argument("--no-timing", action="store_true",
                         help="skip the compiled (numba) and Python evaluation timings")
     parser.add_argument("--no-figures", action="store_true", help="tables and JSON only")
-    parser.add_argument("--engine", choices=("auto", "fast", "reference"), default="auto",
-                        help="compiled fast path or python-control for every run (auto: "
-                             "fast when it imports)")
+    parser.add_argument("--engine", choices=ENGINES, default="auto",
+                        help=f"simulator (default auto; {ENGINE_HELP})")
     parser.add_argument("--json", action="store_true", help="print compare.json")
     add_scenario_arguments(parser)
 

@@ -25,6 +25,7 @@ import sys
 
 from ahv_analysis.commands import status
 from ahv_analysis.commands.reproduce import scenario_from_args
+from ahv_analysis.simulation.engines import ENGINE_HELP, ENGINES
 from ahv_analysis.outputs import hold_study_folder
 
 # The study and its report (Dask, scipy, matplotlib) are imported where they run:
@@ -62,9 +63,8 @@ def add_arguments(parser):
     study.add_argument("--quick", action="store_true",
                        help=f"a small study: {QUICK_RUNS} runs of {QUICK_DURATION_S:g} s "
                             "(unless --runs / --duration say otherwise)")
-    study.add_argument("--engine", choices=("auto", "fast", "reference"), default="auto",
-                       help="simulator: the compiled fast path, the python-control "
-                            "reference, or auto (fast when available; default)")
+    study.add_argument("--engine", choices=ENGINES, default="auto",
+                       help=f"simulator (default auto; {ENGINE_HELP})")
     study.add_argument("--out", default="out/montecarlo", metavar="DIR",
                        help="study folder (default out/montecarlo); must be empty "
                             "unless --resume (or --force)")

@@ -15,12 +15,18 @@ from ahv_analysis.commands import status
 from ahv_analysis.controllers.scenario import (ScenarioError, check_duration, load_scenario,
                                                paper_scenario, parse_field)
 from ahv_analysis.outputs import add_force_argument, owned_output
+from ahv_analysis.simulation.engines import ENGINE_HELP, ENGINES
 
 #: File names ``reproduce`` writes (an older output without marker is recognised by them).
 OUTPUT_FILES = ("fig*_*.png", "timeseries.csv", "timeseries.parquet", "summary.json",
                 "index.html")
 
-__all__ = ["add_arguments", "run", "scenario_from_args", "add_scenario_arguments"]
+__all__ = ["add_arguments", "run", "scenario_from_args", "add_scenario_arguments",
+           "DEFAULT_ENGINE", "engine_from_args"]
+
+#: The engine of ``reproduce`` without ``--engine``: python-control over the compiled
+#: closed loop (:mod:`ahv_analysis.simulation.engines`).
+DEFAULT_ENGINE = "compiled-iosys"
 
 
 def add_scenario_arguments(parser):
@@ -95,9 +101,10 @@ def add_arguments(parser):
     parser.add_argument("--parquet", action="store_true",
                         help="also write the time series as Parquet")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    parser.add_argument("--engine", choices=ENGINES, default=None,
+                        help=f"simulator (default {DEFAULT_ENGINE}; {ENGINE_HELP})")
     parser.add_argument("--fast", action="store_true",
-                        help="simulate on the compiled fast path (generated right-hand "
-                             "side, Rodas5P) instead of the python-control reference")
+                        help="short for --engine fast (compiled right-hand side, Rodas5P)")
     parser.add_argument("--json", action="store_true", help="print summary.json")
     parser.add_argument("--sensitivity", metavar="DIR",
                         help="a folder written by 'ahv-analysis sensitivity': its "
@@ -124,23 +131,34 @@ def _read_sensitivity(folder):
     return study, str(path)
 
 
-def run(args):
-    from ahv_analysis.controllers.closedloop import build_closed_loop, simulate
-    from ahv_analysis.reporting.report import write_run
+def engine_from_args(args):
+    """The engine the flags name (``--fast`` is ``--engine fast``), resolved."""
+    from ahv_analysis.simulation.engines import resolve_engine
 
+    engine = getattr(args, "engine", None)
+    if getattr(args, "fast", False):
+        if engine not in (None, "fast"):
+            raise ValueError(f"--fast and --engine {engine}: --fast is short for --engine "
+                             "fast; give one")
+        engine = "fast"
+    return resolve_engine(engine or DEFAULT_ENGINE)
+
+
+def run(args):
+    from ahv_analysis.controllers.closedloop import build_closed_loop
+    from ahv_analysis.reporting.report import write_run
+    from ahv_analysis.simulation.engines import simulate_with
+
+    engine = engine_from_args(args)
     scenario = scenario_from_args(args)
     sensitivity = _read_sensitivity(getattr(args, "sensitivity", None))
     with owned_output(args.out, "reproduce", force=args.force,
                       known=OUTPUT_FILES) as staging:
-        if args.fast:
-            from ahv_analysis.simulation.fast import simulate_fast
-
-            result = simulate_fast(scenario)
-        else:
-            result = simulate(build_closed_loop(scenario, progress=not args.no_progress))
+        cl = build_closed_loop(scenario, progress=not args.no_progress and engine != "fast")
+        result = simulate_with(cl, engine)
         summary = write_run(result, staging,
                             formats=("csv", "parquet") if args.parquet else ("csv",),
-                            sensitivity=sensitivity)
+                            sensitivity=sensitivity, engine=engine)
     if args.json:
         print(json.dumps(summary, indent=2, default=str))
     else:
@@ -155,10 +173,24 @@ def _print_human(summary, out):
             "fer_saturation_end_s", "final_V_error_ftps", "final_h_error_ft",
             "max_abs_delta_c_deg", "max_abs_delta_e_deg", "surface_limit_exceeded",
             "all_bounds_held", "wall_time_s")
+    from ahv_analysis.reporting.pages import verdict_table_text
+
     for key in keys:
         value = summary.get(key)
         text = f"{value:.6g}" if isinstance(value, float) else str(value)
         print(f"{key:28s} {text}")
+    print(f"{'engine':28s} {summary.get('engine')}")
+    # the claims table of the page; plain text unless stdout is a terminal
+    print()
+    print(verdict_table_text(summary["verdicts"], colour=_colour(sys.stdout)))
+    print()
     if summary.get("diagnostic"):
         print(f"stopped early: {summary['diagnostic']['message']}", file=sys.stderr)
     print(f"figures, time series, summary.json and index.html in {out}")
+
+
+def _colour(stream):
+    """ANSI colour on a terminal, unless ``NO_COLOR`` is set (https://no-color.org)."""
+    import os
+
+    return bool(getattr(stream, "isatty", lambda: False)()) and "NO_COLOR" not in os.environ

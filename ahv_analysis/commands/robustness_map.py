@@ -10,6 +10,8 @@ level; writes ``map.json``, ``timing.json``, a heat map per controller and
 import json
 import sys
 
+from ahv_analysis.simulation.engines import ENGINE_HELP, ENGINES
+
 __all__ = ["add_arguments", "run", "DEFAULT_RUNS_PER_CELL", "QUICK"]
 
 DEFAULT_RUNS_PER_CELL = 40
@@ -53,9 +55,10 @@ def add_arguments(parser):
                            "cell, 10-run searches (unless other flags say otherwise)")
     grid.add_argument("--resume", action="store_true",
                       help="finish the map in --out (same settings), keeping what is done")
-    grid.add_argument("--engine", choices=("auto", "fast", "reference"), default="fast",
-                      help="simulator of the cells and searches (default fast; the "
-                           "worst corners are always confirmed on python-control)")
+    grid.add_argument("--engine", choices=ENGINES, default="fast",
+                      help=f"simulator of the cells and searches (default fast; "
+                           f"{ENGINE_HELP}; the worst corners are always confirmed on "
+                           "python-control)")
     dask = parser.add_argument_group("execution")
     dask.add_argument("--workers", type=int, default=2, metavar="K",
                       help="worker processes of the LocalCluster (default 2)")

@@ -210,9 +210,9 @@ def run_robustness_map(base, settings, *, out_dir, workers=2, scheduler=None,
     resume : bool, optional
         Keep the finished cells, runs and searches in ``out_dir`` and compute the rest;
         the settings and scenario must be the map's.
-    engine : {"fast", "reference", "auto"}, optional
-        Simulator of the cells and searches (the confirmation always flies the
-        python-control path).
+    engine : {"fast", "compiled-iosys", "reference", "auto"}, optional
+        Simulator of the cells and searches (:mod:`ahv_analysis.simulation.engines`;
+        the confirmation always flies the python-control path).
     progress : bool, optional
         Print one line per finished cell.
     connect_timeout : float, optional
@@ -250,7 +250,7 @@ def run_robustness_map(base, settings, *, out_dir, workers=2, scheduler=None,
     from distributed import LocalCluster
     import logging
 
-    if engine == "fast":
+    if engine in ("fast", "compiled-iosys"):
         _precompile(base, settings)
     cluster = None
     if scheduler is None:
@@ -593,7 +593,8 @@ def _fly_summary(fields, controller, deviations, engine):
     try:
         if engine == "fast":
             return summarize_run(_fly_fast(fields, controller, deviations))
-        return summarize_run(_fly_reference(fields, controller, deviations))
+        return summarize_run(_fly_reference(fields, controller, deviations,
+                                            compiled=engine == "compiled-iosys"))
     except (ScenarioError, ValueError, ArithmeticError, np.linalg.LinAlgError):
         return None
 
@@ -614,8 +615,9 @@ def _fly_fast(fields, controller, deviations):
         params.update(saved)
 
 
-def _fly_reference(fields, controller, deviations):
-    """The python-control run of a plant built from the deviated coefficients."""
+def _fly_reference(fields, controller, deviations, compiled=False):
+    """The python-control run of a plant built from the deviated coefficients (over the
+    compiled closed loop with ``compiled``: the engine ``compiled-iosys``)."""
     from ahv_analysis.baselines.registry import get_controller
     from ahv_analysis.controllers.closedloop import build_closed_loop, simulate
     from ahv_analysis.model.parameters import load_parameters
@@ -631,7 +633,7 @@ def _fly_reference(fields, controller, deviations):
     cl = build_closed_loop(scenario, replace=replace)
     # one BLAS thread, as the Monte Carlo tasks: the same numbers in any process
     with threadpool_limits(limits=1):
-        return simulate(cl, monitor=spec.monitored)
+        return simulate(cl, monitor=spec.monitored, compiled=compiled)
 
 
 def _fly(fields, controller, deviations, engine):

@@ -14,7 +14,9 @@ of two integrations:
 Both integrations exist on the compiled fast path too
 (:func:`~ahv_analysis.simulation.fast.simulate_fast`, generated from the same
 interconnection): ``engine="fast"`` flies every controller compiled, ``"reference"``
-through python-control, ``"auto"`` (default) compiled when the fast path imports.
+through python-control, ``"compiled-iosys"`` through python-control over the compiled
+closed loop, ``"auto"`` (default) compiled when the fast path imports
+(:mod:`ahv_analysis.simulation.engines`).
 
 The perturbed cases are the scenario with ``nominal=False`` and one seed per run
 (``perturb_parameters``: every aerodynamic coefficient drawn within ±``uncertainty``),
@@ -25,7 +27,8 @@ can replace the serial loop.
 
 import dataclasses
 
-from ahv_analysis.controllers.closedloop import build_closed_loop, simulate
+from ahv_analysis.controllers.closedloop import build_closed_loop
+from ahv_analysis.simulation import engines as _engines
 
 __all__ = ["Case", "case_list", "run_case", "run_cases", "resolve_engine", "ENGINES"]
 
@@ -70,20 +73,14 @@ def case_list(scenario, *, runs=0, seed=None):
     return cases
 
 
-ENGINES = ("auto", "fast", "reference")
+# The engine names of every command (ahv_analysis.simulation.engines).
+ENGINES = _engines.ENGINES
 
 
 def resolve_engine(engine):
-    """``"fast"`` or ``"reference"`` for ``engine`` (``"auto"``: fast when it imports)."""
-    if engine not in ENGINES:
-        raise ValueError(f"engine = {engine!r} must be one of {', '.join(ENGINES)}")
-    if engine != "auto":
-        return engine
-    try:
-        import ahv_analysis.simulation.fast  # noqa: F401
-    except ImportError:
-        return "reference"
-    return "fast"
+    """The engine a run is flown with (``"auto"``: fast when it imports); see
+    :func:`ahv_analysis.simulation.engines.resolve_engine`."""
+    return _engines.resolve_engine(engine)
 
 
 def run_case(case, blocks_factory, *, monitored=True, engine="auto"):
@@ -96,7 +93,7 @@ def run_case(case, blocks_factory, *, monitored=True, engine="auto"):
         ``blocks_factory(scenario) -> dict`` of replacement blocks (``replace=``).
     monitored : bool, optional
         Use the bound-monitored integration (see the module docstring).
-    engine : {"auto", "fast", "reference"}, optional
+    engine : {"auto", "fast", "compiled-iosys", "reference"}, optional
         Compiled fast path or python-control (see the module docstring).
 
     Returns
@@ -104,11 +101,7 @@ def run_case(case, blocks_factory, *, monitored=True, engine="auto"):
     RunResult
     """
     cl = build_closed_loop(case.scenario, replace=blocks_factory(case.scenario))
-    if resolve_engine(engine) == "fast":
-        from ahv_analysis.simulation.fast import simulate_fast
-
-        return simulate_fast(cl, monitor=monitored)
-    return simulate(cl, monitor=monitored)
+    return _engines.simulate_with(cl, engine, monitor=monitored)
 
 
 def run_cases(cases, blocks_factory, *, monitored=True, runner=None, engine="auto"):
@@ -123,7 +116,7 @@ def run_cases(cases, blocks_factory, *, monitored=True, runner=None, engine="aut
     runner : callable, optional
         ``runner(cases, blocks_factory, monitored) -> list of RunResult`` (a Monte
         Carlo engine); default: a serial loop over :func:`run_case`.
-    engine : {"auto", "fast", "reference"}, optional
+    engine : {"auto", "fast", "compiled-iosys", "reference"}, optional
         For the serial loop (see :func:`run_case`).
 
     Returns

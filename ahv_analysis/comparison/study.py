@@ -7,7 +7,8 @@ measures each run (:mod:`ahv_analysis.comparison.metrics`) and the controller's
 complexity (:mod:`ahv_analysis.comparison.complexity`).  :func:`write_comparison` writes
 
 * ``compare.json``: ``{"schema", "scenario", "runs", "seeds", "engine", "controllers":
-  [...]}`` (``engine``: ``"fast"`` or ``"reference"``, the integration of every run)
+  [...]}`` (``engine``: ``"fast"``, ``"compiled-iosys"`` or ``"reference"``, the integration
+  of every run, :mod:`ahv_analysis.simulation.engines`)
   with one object per controller, keys ``controller``, ``description``,
   ``monitored``, ``complexity`` (totals of
   :func:`~ahv_analysis.comparison.complexity.sum_complexities` plus ``blocks``: the
@@ -184,9 +185,10 @@ def run_comparison(scenario: Scenario, *, controllers: Sequence[str] | None = No
         Measure evaluation times (compiles each law with numba once).
     progress : callable, optional
         Called with a one-line message before each controller's runs.
-    engine : {"auto", "fast", "reference"}, optional
+    engine : {"auto", "fast", "compiled-iosys", "reference"}, optional
         Integration of the runs (:func:`~ahv_analysis.comparison.runs.run_case`):
-        compiled (the default when the fast path imports) or python-control.
+        compiled (the default when the fast path imports), python-control over the
+        compiled closed loop, or python-control over the blocks.
 
     Returns
     -------

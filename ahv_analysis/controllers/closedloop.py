@@ -63,8 +63,8 @@ from ahv_analysis.model.domain import explain_domain_error
 from ahv_analysis.model.dynamics import STATES
 from ahv_analysis.model.plant import ahv_plant, plant_params
 from ahv_analysis.controllers.monitor import (
-    BOUND_THRESHOLD, NORMALIZED_ERRORS, check_initial_errors, failure_diagnostic,
-    stop_diagnostic, watched_errors)
+    BOUND_THRESHOLD, NORMALIZED_ERRORS, bound_event, check_initial_errors,
+    failure_diagnostic, stop_diagnostic, watched_errors)
 from ahv_analysis.controllers.scenario import (
     controller_params, initial_references, parameter_sets)
 from ahv_analysis.progress import progress_bar
@@ -234,7 +234,8 @@ def build_closed_loop(scenario: Scenario, *,
 
 
 def simulate(closed_loop: ClosedLoop, *, duration: float | None = None,
-             n_points: int | None = None, monitor: bool = True) -> RunResult:
+             n_points: int | None = None, monitor: bool = True,
+             compiled: bool = False) -> RunResult:
     """Integrate a closed loop with ``control.input_output_response``.
 
     The run stops early, keeping what it computed, when a normalized error reaches
@@ -245,33 +246,48 @@ def simulate(closed_loop: ClosedLoop, *, duration: float | None = None,
     everywhere, such as a linear baseline), runs unmonitored: no initial-error refusal
     and no stop at a bound.
 
+    Parameters
+    ----------
+    closed_loop : ClosedLoop
+    duration, n_points : optional
+        Simulated time [s] and number of samples (default the scenario's).
+    monitor : bool, optional
+        Watch the normalized errors (see above).
+    compiled : bool, optional
+        Integrate the compiled closed loop
+        (:func:`~ahv_analysis.simulation.fast.compiled_iosys`: the same equations,
+        states, outputs and monitor, generated and compiled by numba) with its exact
+        Jacobian, instead of the interconnection of Python blocks: the engine
+        ``compiled-iosys`` (``docs/commands.md``).  The solver, tolerances, samples
+        and stop rule are the same.
+
     Raises
     ------
     ScenarioError
         Before integrating, when an initial error is outside its bound
         (``|e(0)| >= beta(0)``) in any loop.
+    FastPathError
+        ``compiled=True`` and a block that cannot be compiled.
     """
     cl = closed_loop
     s = cl.scenario
     duration = s.duration if duration is None else float(duration)
     n_points = s.n_points if n_points is None else int(n_points)
-    system = cl.system
+    kwargs = {"rtol": s.rtol, "atol": s.atol}
+    if compiled:
+        from ahv_analysis.simulation.fast.system import compiled_iosys
+
+        system = compiled_iosys(cl, monitor=monitor)
+        kwargs["jac"] = system.jacobian
+    else:
+        system = cl.system
     labels = list(system.output_labels)
     watched = watched_errors(labels) if monitor else []
     check_initial_errors(labels, system.output(0.0, cl.x0, np.zeros(0)), watched)
-    watched_idx = [labels.index(w[1]) for w in watched]
-
-    crossing = {}
-
-    def bound_event(t, x):
-        y = system.output(t, x, np.zeros(0))
-        value = BOUND_THRESHOLD - max(abs(y[i]) for i in watched_idx)
-        # Remember the evaluation nearest the crossing: it becomes the run's last
-        # sample, so a stopped run keeps the state at which it stopped.
-        if value <= 1e-6 and abs(value) < crossing.get("distance", np.inf):
-            crossing.update(distance=abs(value), t=float(t), x=np.array(x), y=y)
-        return value
-    bound_event.terminal = True
+    u0 = np.zeros(0)
+    bound = bound_event(lambda t, x: system.output(t, x, u0), labels, watched) \
+        if watched else None
+    crossing = bound.crossing if bound is not None else {}
 
     steps = {"t": [], "x": []}
 
@@ -284,7 +300,7 @@ def simulate(closed_loop: ClosedLoop, *, duration: float | None = None,
             steps["x"].append(np.array(x))
         return 1.0
 
-    events = [record_step] + ([bound_event] if watched else [])
+    events = [record_step] + ([bound] if bound is not None else [])
     timepts = np.linspace(0.0, duration, n_points)
     cl.counter.reset(duration)
     start = time.perf_counter()
@@ -292,7 +308,7 @@ def simulate(closed_loop: ClosedLoop, *, duration: float | None = None,
     try:
         resp = ct.input_output_response(
             system, timepts, 0.0, cl.x0, solve_ivp_method=s.method, ignore_errors=True,
-            solve_ivp_kwargs={"rtol": s.rtol, "atol": s.atol, "events": events})
+            solve_ivp_kwargs={**kwargs, "events": events})
         if not resp.success:
             # A solver failure keeps the samples computed before it.
             diagnostic = failure_diagnostic(
@@ -314,7 +330,8 @@ def simulate(closed_loop: ClosedLoop, *, duration: float | None = None,
             f"the duration {duration} s")
     if diagnostic is None and not completed:
         if crossing and crossing["t"] > resp.time[-1]:
-            resp = _append_sample(resp, crossing["t"], crossing["x"], crossing["y"])
+            resp = _append_sample(resp, crossing["t"], np.array(crossing["x"]),
+                                  crossing["y"])
         diagnostic = stop_diagnostic(labels, float(resp.time[-1]), resp.outputs[:, -1],
                                      watched)
     trajectory = _recorded_trajectory(system, resp, steps)

@@ -1,17 +1,20 @@
 """The bound monitor of a closed-loop run: which errors it watches, when a run stops, why.
 
-Both simulation paths apply it alike: the reference path
-(:func:`~ahv_analysis.controllers.closedloop.simulate`) and the compiled fast path
-(:func:`~ahv_analysis.simulation.fast.fly`).  A run is refused before it starts when an
-initial error is outside its bound, and stops when a watched normalized error reaches
-:data:`BOUND_THRESHOLD`; the diagnostic says when, in which loop and with which values.
+Every engine applies it alike: python-control's ``input_output_response`` over the
+blocks or over the compiled closed loop
+(:func:`~ahv_analysis.controllers.closedloop.simulate`, whose terminal event is
+:func:`bound_event`; :func:`~ahv_analysis.simulation.fast.compiled_iosys` carries the
+same event) and the compiled fast path (:func:`~ahv_analysis.simulation.fast.fly`).
+A run is refused before it starts when an initial error is outside its bound, and
+stops when a watched normalized error reaches :data:`BOUND_THRESHOLD`; the diagnostic
+says when, in which loop and with which values.
 Nothing here builds a python-control system, so a Monte Carlo worker imports it alone.
 """
 
 from ahv_analysis.controllers.scenario import ScenarioError
 
 __all__ = ["NORMALIZED_ERRORS", "BOUND_THRESHOLD", "watched_errors",
-           "check_initial_errors", "stop_diagnostic", "failure_diagnostic"]
+           "check_initial_errors", "stop_diagnostic", "failure_diagnostic", "bound_event"]
 
 # (loop name, normalized-error output, error output, bound output, unit)
 NORMALIZED_ERRORS = (
@@ -95,3 +98,44 @@ def failure_diagnostic(t, message):
     """Diagnostic of a run that ended early without reaching a bound (solver failure)."""
     return {"time": float(t), "loop": None, "signal": None, "value": None, "bound": None,
             "message": message}
+
+
+def bound_event(output, labels, watched=None):
+    """The bound monitor as a terminal ``solve_ivp`` event.
+
+    The event is ``BOUND_THRESHOLD - max |e_nor|`` over the watched loops: ``solve_ivp``
+    stops where it reaches 0.  The evaluation nearest the crossing is kept in the
+    event's ``crossing`` dict (``t``, ``x``, ``y``), so that a stopped run can end with
+    the state at which it stopped.  A new event is made per run.
+
+    Parameters
+    ----------
+    output : callable
+        ``output(t, x) -> y``, the closed loop's outputs in the order of ``labels``.
+    labels : sequence of str
+        Output labels.
+    watched : sequence, optional
+        Entries of :data:`NORMALIZED_ERRORS` watched (default: every one in ``labels``).
+
+    Returns
+    -------
+    callable
+        ``event(t, x)`` with ``terminal = True`` and ``crossing``.
+    """
+    labels = list(labels)
+    watched = watched_errors(labels) if watched is None else watched
+    index = [labels.index(w[1]) for w in watched]
+    crossing = {}
+
+    def event(t, x):
+        y = output(t, x)
+        value = BOUND_THRESHOLD - max(abs(y[i]) for i in index)
+        # Remember the evaluation nearest the crossing: it becomes the run's last
+        # sample, so a stopped run keeps the state at which it stopped.
+        if value <= 1e-6 and abs(value) < crossing.get("distance", float("inf")):
+            crossing.update(distance=abs(value), t=float(t), x=[float(v) for v in x], y=y)
+        return value
+
+    event.terminal = True
+    event.crossing = crossing
+    return event

@@ -7,8 +7,6 @@ with it and, below, the fraction that diverged.  :func:`write_map_report` writes
 ``heatmap_<controller>.png`` and ``index.html`` into the map folder.
 """
 
-import html
-import math
 from pathlib import Path
 
 import matplotlib
@@ -16,6 +14,8 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+
+from ahv_analysis.reporting.pages import render  # noqa: E402
 
 __all__ = ["figure_heatmap", "write_map_report"]
 
@@ -93,68 +93,8 @@ def write_map_report(out_dir, result, timing=None):
     return written
 
 
-def _fmt(value, digits=3):
-    if value is None:
-        return "–"
-    if isinstance(value, bool):
-        return "yes" if value else "no"
-    if isinstance(value, float):
-        return f"{value:.{digits}g}" if math.isfinite(value) else str(value)
-    return html.escape(str(value))
-
-
 def _page(result, timing):
-    s = result["settings"]
-    parts = ["<!doctype html><html><head><meta charset='utf-8'>",
-             "<title>Robustness map</title></head><body>",
-             "<h1>Robustness map</h1>",
-             f"<p>{s['runs_per_cell']} runs per cell, seed {s['seed']}, engine "
-             f"{html.escape(result['engine'])}; uncertainty levels "
-             f"{', '.join(f'{v:g}' for v in s['uncertainty_pct'])} %, position limits "
-             f"{', '.join(f'±{v:g}' for v in s['limits_deg'])} deg, actuators "
-             f"{', '.join(s['actuators'])}.</p>",
-             "<p><em>held</em>: every bound held and no position or rate limit reached; "
-             "<em>diverged</em>: the run did not reach its duration.</p>"]
-    if timing.get("sessions"):
-        parts.append(f"<p>Wall time of the sessions: "
-                     f"{', '.join(f'{v:.0f} s' for v in timing['sessions'])}.</p>")
-    for controller in s["controllers"]:
-        parts.append(f"<h2>{html.escape(controller)}</h2>")
-        parts.append(f"<img src='heatmap_{html.escape(controller)}.png' "
-                     f"alt='heat map of {html.escape(controller)}'>")
-        parts.append("<table border='1' cellspacing='0' cellpadding='3'><tr><th>cell</th>"
-                     "<th>runs</th><th>held</th><th>bounds held</th><th>diverged</th>"
-                     "<th>worst bound margin</th><th>worst |δe| [deg]</th>"
-                     "<th>longest at position limit [s]</th>"
-                     "<th>longest at rate limit [s]</th></tr>")
-        for c in result["cells"]:
-            if c["controller"] != controller:
-                continue
-            parts.append(
-                f"<tr><td>{html.escape(c['id'])}</td><td>{c['runs']}</td>"
-                f"<td>{_fmt(c['fraction_held'])}</td><td>{_fmt(c['fraction_bounds_held'])}</td>"
-                f"<td>{_fmt(c['fraction_diverged'])}</td><td>{_fmt(c['worst_bound_margin'])}</td>"
-                f"<td>{_fmt(c['worst_max_abs_delta_e_deg'])}</td>"
-                f"<td>{_fmt(c['max_time_at_position_limit_s'])}</td>"
-                f"<td>{_fmt(c['max_time_at_rate_limit_s'])}</td></tr>")
-        parts.append("</table>")
-    if result.get("worst_corner"):
-        parts.append("<h2>Worst corners</h2><table border='1' cellspacing='0' "
-                     "cellpadding='3'><tr><th>controller</th><th>uncertainty [%]</th>"
-                     "<th>runs searched</th><th>score</th><th>fast: completed / margin / "
-                     "|δe| max</th><th>python-control: completed / margin / |δe| max</th>"
-                     "<th>confirmed</th></tr>")
-        for w in result["worst_corner"]:
-            cells = []
-            for path in ("fast", "reference"):
-                r = w[path]
-                cells.append("–" if r is None else
-                             f"{_fmt(r['completed'])} / {_fmt(r['bound_margin'])} / "
-                             f"{_fmt(r['max_abs_delta_e_deg'])}")
-            parts.append(f"<tr><td>{html.escape(w['controller'])}</td>"
-                         f"<td>{w['uncertainty_pct']:g}</td><td>{w['evaluations']}</td>"
-                         f"<td>{_fmt(w['score'])}</td><td>{cells[0]}</td><td>{cells[1]}</td>"
-                         f"<td>{_fmt(w['confirmed'])}</td></tr>")
-        parts.append("</table>")
-    parts.append("</body></html>")
-    return "\n".join(parts)
+    """``index.html``: the template ``robustness_map.html.j2``
+    (:mod:`ahv_analysis.reporting.pages`, every value escaped)."""
+    return render("robustness_map", result=result, s=result["settings"],
+                  sessions=timing.get("sessions") or [])

@@ -4,16 +4,19 @@
 (with its ``paper`` object) and, added here, ``scenario`` (every field of the run's
 scenario), ``parameter_set`` (its name), ``perturbation`` (the drawn relative deviation
 per coefficient) and ``verdicts`` (the paper's headline claims judged against this run,
-:func:`ahv_analysis.reporting.verdicts.claim_verdicts`).
+:func:`ahv_analysis.reporting.verdicts.claim_verdicts`) and ``engine`` (the engine
+that flew the run: ``compiled-iosys``, ``fast`` or ``reference``,
+:mod:`ahv_analysis.simulation.engines`; ``null`` when the caller did not say).
 
-``index.html`` shows the verdict table (``#verdicts``), the figures in a grid with a
+``index.html`` is rendered from the template ``reproduce.html.j2``
+(:mod:`ahv_analysis.reporting.pages`, every value escaped); it names the engine
+(``#engine``) and shows the verdict table (``#verdicts``), the figures in a grid with a
 caption each (:data:`CAPTIONS`: what it shows, the paper's figure, what to look for),
 the run beside the paper (``#comparison``), the run's settings (``#settings``) and
 links to the time series and ``summary.json``; see the documentation's reproduction
 page (``docs/reproduce-page.md``).
 """
 
-import html
 import json
 import math
 from pathlib import Path
@@ -21,6 +24,7 @@ from pathlib import Path
 import matplotlib.pyplot as plt
 
 from ahv_analysis.reporting.figures import paper_figures
+from ahv_analysis.reporting.pages import render, verdict_cells
 from ahv_analysis.reporting.summary import summarize_run
 from ahv_analysis.reporting.verdicts import attach_attribution, claim_verdicts
 
@@ -60,7 +64,7 @@ def comparison_rows(summary, trim=None):
     return rows
 
 
-def write_run(result, out_dir, *, formats=("csv",), sensitivity=None):
+def write_run(result, out_dir, *, formats=("csv",), sensitivity=None, engine=None):
     """Write figures (PNG), the time series, ``summary.json`` and ``index.html``.
 
     Parameters
@@ -74,6 +78,9 @@ def write_run(result, out_dir, *, formats=("csv",), sensitivity=None):
         ``(study, source)``: a ``sensitivity.json`` loaded and where it came from; its
         attribution fills the verdicts
         (:func:`~ahv_analysis.reporting.verdicts.attach_attribution`).
+    engine : str, optional
+        The engine that flew the run (:mod:`ahv_analysis.simulation.engines`): written
+        as ``summary.json`` key ``engine`` and shown on the page.
 
     Returns
     -------
@@ -88,6 +95,7 @@ def write_run(result, out_dir, *, formats=("csv",), sensitivity=None):
     summary["parameter_set"] = cl.plant_set.name
     summary["perturbation"] = dict(cl.plant_set.perturbation)
     summary["verdicts"] = claim_verdicts(summary)
+    summary["engine"] = engine
     if sensitivity is not None:
         study, source = sensitivity
         attach_attribution(summary["verdicts"], study, source=source)
@@ -155,46 +163,18 @@ CAPTIONS = {
 }
 
 
-def _fmt(value):
-    if value is None:
-        return "–"
-    if isinstance(value, bool):
-        return "yes" if value else "no"
-    if isinstance(value, float):
-        return f"{value:.4g}"
-    return html.escape(str(value))
-
-
-def _verdict_table(verdicts):
-    """The ``#verdicts`` table; an explanation column appears once a verdict carries an
-    ``attribution`` (reserved for an attribution study, see
-    :mod:`ahv_analysis.reporting.verdicts`)."""
+def _verdict_rows(verdicts):
+    """The ``#verdicts`` rows; ``explained`` once a verdict carries an ``attribution``
+    (from an attribution study, see :mod:`ahv_analysis.reporting.verdicts`)."""
     explained = any(v.get("attribution") for v in verdicts.values())
-    head = ("<tr><th>claim</th><th>paper's figure</th><th>paper</th><th>this run</th>"
-            "<th>verdict</th>" + ("<th>explanation</th>" if explained else "") + "</tr>")
-    rows = [head]
+    rows = []
     for key, v in verdicts.items():
-        unit = f" {v['unit']}" if v["unit"] else ""
-        if v["met"] is None:
-            cls, text = "unknown", "no value"
-        elif v["met"]:
-            cls, text = "met", f"met, by {v['margin']:.3g}{unit}"
-        else:
-            cls, text = "missed", f"missed, by {-v['margin']:.3g}{unit}"
-        op = {"at_most": "≤", "below": "<", "above": ">"}[v["rule"]]
-        extra = ""
-        if explained:
-            why = v.get("attribution") or ""
-            if isinstance(why, dict):
-                why = why.get("summary") or json.dumps(why, default=str)
-            extra = f"<td>{html.escape(str(why))}</td>"
-        rows.append(
-            f"<tr class='{cls}' data-claim='{html.escape(key)}'>"
-            f"<td>{html.escape(v['claim'])}</td><td>{html.escape(v['figure'] or '–')}</td>"
-            f"<td>{op} {_fmt(v['paper'])}{html.escape(unit)}</td>"
-            f"<td>{_fmt(v['run'])}{html.escape(unit)}</td>"
-            f"<td class='verdict'>{html.escape(text)}</td>{extra}</tr>")
-    return "<table id=\"verdicts\">\n" + "\n".join(rows) + "\n</table>"
+        why = v.get("attribution") or ""
+        if isinstance(why, dict):
+            why = why.get("summary") or json.dumps(why, default=str)
+        rows.append(dict(verdict_cells(v), key=key, claim=v["claim"], figure=v["figure"],
+                         explanation=str(why)))
+    return rows, explained
 
 
 def _settings_rows(summary):
@@ -202,73 +182,31 @@ def _settings_rows(summary):
     items = [("parameter set", summary.get("parameter_set"))]
     items += [(f"perturbation {k}", v) for k, v in (summary.get("perturbation") or {}).items()]
     items += sorted(scenario.items())
-    return "\n".join(f"<tr><td><code>{html.escape(str(k))}</code></td>"
-                     f"<td>{html.escape(json.dumps(v, default=str))}</td></tr>"
-                     for k, v in items)
+    return [(str(k), json.dumps(v, default=str)) for k, v in items]
 
 
 def _html(summary, rows, figures, *, files):
-    table = "\n".join(
-        f"<tr><td>{html.escape(label)}</td><td>{_fmt(ours)}</td><td>{_fmt(paper)}</td>"
-        f"<td>{html.escape(unit)}</td></tr>" for label, ours, paper, unit in rows)
-    diag = summary.get("diagnostic")
-    note = (f"<p class='warn'>Run stopped early: {html.escape(diag['message'])}</p>"
-            if diag else "")
+    """``index.html``: the template ``reproduce.html.j2`` (:mod:`ahv_analysis.reporting.pages`)."""
+    verdicts, explained = _verdict_rows(summary["verdicts"])
     cards = []
     for name in figures:
         title, paper_fig, text = CAPTIONS.get(name, (name, None, ""))
-        ref = f" ({paper_fig} of the paper)" if paper_fig else ""
-        cards.append(
-            f"<figure><a href='{name}.png'><img src='{name}.png' alt='{html.escape(title)}'>"
-            f"</a><figcaption><b>{html.escape(title)}</b>{html.escape(ref)}. "
-            f"{html.escape(text)}</figcaption></figure>")
-    links = " · ".join(f"<a href='{f}'>{f}</a>" for f in files)
-    return f"""<!doctype html>
-<html lang="en"><head><meta charset="utf-8">
-<meta name="viewport" content="width=device-width, initial-scale=1">
-<title>ahv_analysis reproduce</title>
-<style>
-body{{font-family:system-ui,sans-serif;max-width:1500px;margin:auto;padding:0 1em;
-line-height:1.4}}
-table{{border-collapse:collapse;margin:0.5em 0}}
-td,th{{border:1px solid #999;padding:3px 8px;text-align:left;vertical-align:top}}
-tr.met td.verdict{{color:#060;font-weight:bold}}
-tr.missed td.verdict{{color:#b00;font-weight:bold}}
-tr.unknown td.verdict{{color:#666}}
-.grid{{display:grid;grid-template-columns:repeat(auto-fill,minmax(min(100%,620px),1fr));
-gap:1.2em;align-items:start}}
-figure{{margin:0}}figure img{{width:100%;height:auto;display:block}}
-figcaption{{font-size:0.95em;margin-top:0.3em}}
-.warn{{color:#b00}}
-</style>
-</head><body>
-<h1>Reproduction of An et al. (2020), Sect. 4</h1>
-<p>Parameter set <code>{html.escape(str(summary.get('parameter_set')))}</code>;
-simulated {summary['duration_s']:.1f} s in {summary['wall_time_s']:.1f} s wall time
-({summary['nfev']} right-hand-side evaluations).
-The paper's own coefficient table is not public: its numbers come from a different
-table (see the trim rows), so the comparison is of behaviour, not of digits.</p>
-<p>Data: {links}</p>
-{note}
-<h2>The paper's claims</h2>
-{_verdict_table(summary['verdicts'])}
-<h2>Figures</h2>
-<div class="grid">
-{chr(10).join(cards)}
-</div>
-<h2>This run beside the paper</h2>
-<table id="comparison"><tr><th>quantity</th><th>this run</th><th>paper</th><th>unit</th></tr>
-{table}
-</table>
-<p>Surface limit stated: ±{summary['surface_limit_deg']:.0f} deg; exceeded:
-{_fmt(summary['surface_limit_exceeded'])} (the laws assume unlimited deflection).</p>
-<h2>Settings of this run</h2>
-<details><summary>scenario, parameter set and draws</summary>
-<table id="settings"><tr><th>setting</th><th>value</th></tr>
-{_settings_rows(summary)}
-</table></details>
-</body></html>
-"""
+        cards.append({"name": name, "title": title, "paper_figure": paper_fig, "text": text})
+    engine = summary.get("engine")
+    return render("reproduce", summary=summary, engine=engine,
+                  engine_text=ENGINE_TEXT.get(engine, ""), files=files,
+                  diagnostic=summary.get("diagnostic"), verdicts=verdicts,
+                  explained=explained, cards=cards, comparison=rows,
+                  settings=_settings_rows(summary))
+
+
+#: How the page names each engine (``summary.json`` key ``engine``).
+ENGINE_TEXT = {
+    "compiled-iosys": "control.input_output_response over the compiled closed loop",
+    "fast": "the compiled fast path, Rodas5P",
+    "reference": "control.input_output_response over the Python blocks",
+}
+
 
 def _jsonable(value):
     if hasattr(value, "item"):

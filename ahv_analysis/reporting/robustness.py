@@ -48,7 +48,8 @@ key                                             meaning
                                                 ``stop_loop``, ``diagnostic``
 ``wall_time_s``                                 wall time of the sessions that computed the runs [s]
 ``runs_per_second``                             runs computed / ``wall_time_s`` (null if none)
-``engine``                                      simulator of the runs (``fast`` or ``reference``)
+``engine``                                      simulator of the runs (``fast``,
+                                                ``compiled-iosys`` or ``reference``)
 ``seed``                                        the study's seed
 ``uncertainty``                                 the relative range of the draws
 ``time_varying``                                whether the draws vary in time
@@ -335,7 +336,7 @@ def rerun_worst_cases(summary, study, *, engine=None, max_failures=3):
         From :func:`summarize_study` (its ``worst_cases`` and ``failures``).
     study : dict
         The study's ``study.json``.
-    engine : {"fast", "reference"}, optional
+    engine : {"fast", "compiled-iosys", "reference"}, optional
         Simulator (default: the study's).
     max_failures : int, optional
         How many of the runs that stopped to fly again (those that could not start
@@ -530,7 +531,7 @@ def write_robustness_report(out_dir, *, rerun_worst=True, engine=None):
         A study folder (:func:`~ahv_analysis.simulation.montecarlo.run_montecarlo`).
     rerun_worst : bool, optional
         Simulate the worst cases again and draw them (``worst_cases.png``).
-    engine : {"fast", "reference"}, optional
+    engine : {"fast", "compiled-iosys", "reference"}, optional
         Simulator of the reruns (default: the study's).
 
     Returns

@@ -59,7 +59,7 @@ column                           meaning
 metrics                          the run metrics of :mod:`ahv_analysis.metrics` that have a
                                  column type (:data:`METRIC_COLUMNS`; null for ``error``
                                  runs)
-``engine``                       simulator used: ``fast`` or ``reference``
+``engine``                       simulator used: ``fast``, ``compiled-iosys`` or ``reference``
 ``wall_time_s``                  wall time of the integration [s]
 ``worker_rss_mb``                resident memory of the worker process after the run [MB]
 ===============================  ===========================================================
@@ -111,7 +111,7 @@ __all__ = ["MonteCarloError", "SchedulerError", "CorruptChunkWarning", "StudyRes
            "result_columns", "METRIC_COLUMNS", "TIMING_COLUMNS", "ENGINES",
            "STUDY_FILE", "CHUNK_DIR", "LOCAL_CLUSTER_CONFIG"]
 
-ENGINES = ("fast", "reference")
+ENGINES = ("fast", "compiled-iosys", "reference")
 STUDY_FILE = "study.json"
 CHUNK_DIR = "chunks"
 # 2: metrics located on the trajectory (1: on the output samples)
@@ -219,27 +219,29 @@ def resolve_engine(engine="auto"):
 
     Parameters
     ----------
-    engine : {"auto", "fast", "reference"}
+    engine : {"auto", "fast", "compiled-iosys", "reference"}
         ``auto`` is ``fast`` when :mod:`ahv_analysis.simulation.fast` imports, else
-        ``reference`` (the python-control path).
+        ``reference`` (the python-control path); ``compiled-iosys`` is python-control
+        over the compiled closed loop (:mod:`ahv_analysis.simulation.engines`).
 
     Returns
     -------
     str
-        ``fast`` or ``reference``.
+        One of :data:`ENGINES`.
     """
     if engine not in ("auto",) + ENGINES:
-        raise MonteCarloError(f"engine = {engine!r} must be 'auto', 'fast' or 'reference'")
+        raise MonteCarloError(f"engine = {engine!r} must be 'auto', 'fast', "
+                              "'compiled-iosys' or 'reference'")
     if engine == "reference":
         return engine
     try:
         import ahv_analysis.simulation.fast  # noqa: F401
     except ImportError as exc:
-        if engine == "fast":
-            raise MonteCarloError(f"engine = 'fast': ahv_analysis.simulation.fast does "
+        if engine != "auto":
+            raise MonteCarloError(f"engine = {engine!r}: ahv_analysis.simulation.fast does "
                                   f"not import ({exc}); use engine 'reference'") from exc
         return "reference"
-    return "fast"
+    return "fast" if engine == "auto" else engine
 
 
 def simulator(engine, controller="tangent"):
@@ -249,29 +251,22 @@ def simulator(engine, controller="tangent"):
     (default the paper's, ``tangent``); another one flies its replacement blocks with
     its bound monitor setting, on the same engine.
     """
-    if controller != "tangent":
-        return functools.partial(_simulate_controller, engine=engine, controller=controller)
-    if engine == "fast":
-        from ahv_analysis.simulation.fast import simulate_fast
-        return simulate_fast
-    if engine == "reference":
-        from ahv_analysis.controllers.closedloop import run_scenario
-        return run_scenario
-    raise MonteCarloError(f"engine = {engine!r} must be 'fast' or 'reference'")
+    if engine not in ENGINES:
+        raise MonteCarloError(f"engine = {engine!r} must be one of {', '.join(ENGINES)}")
+    return functools.partial(_simulate_controller, engine=engine, controller=controller)
 
 
 def _simulate_controller(scenario, *, engine, controller):
+    from ahv_analysis.controllers.closedloop import build_closed_loop
+    from ahv_analysis.simulation.engines import simulate_with
+
+    if controller == "tangent":
+        return simulate_with(build_closed_loop(scenario), engine)
     from ahv_analysis.baselines.registry import get_controller
-    from ahv_analysis.controllers.closedloop import build_closed_loop, simulate
 
     spec = get_controller(controller)
     cl = build_closed_loop(scenario, replace=spec.blocks(scenario))
-    if engine == "fast":
-        from ahv_analysis.simulation.fast import simulate_fast
-        return simulate_fast(cl, monitor=spec.monitored)
-    if engine == "reference":
-        return simulate(cl, monitor=spec.monitored)
-    raise MonteCarloError(f"engine = {engine!r} must be 'fast' or 'reference'")
+    return simulate_with(cl, engine, monitor=spec.monitored)
 
 
 def result_columns(params="an2020-substitute"):
@@ -329,7 +324,7 @@ def run_montecarlo(scenario: Scenario, *, runs: int, seed: int, out_dir: PathLik
         Read the runs already in ``out_dir`` and compute only the missing ones; the
         scenario and seed must be those of the study there (``runs`` may grow).  An
         absent or empty folder starts the study.
-    engine : {"auto", "fast", "reference"}, optional
+    engine : {"auto", "fast", "compiled-iosys", "reference"}, optional
         Simulator (see :func:`resolve_engine`); on resume, ``auto`` takes the study's.
     chunk_size : int, optional
         Runs per task (default: about four tasks per worker thread, at most 50 runs).
@@ -633,7 +628,7 @@ def run_chunk(scenario_fields, runs, seeds, engine, plan=None, controller="tange
     runs, seeds : list of int
         Run indices and their draw seeds (:func:`run_seeds`).
     engine : str
-        ``fast`` or ``reference``.
+        One of :data:`ENGINES`.
     plan : StudyPlan, optional
         The study's plan (fast path); made here when not given.  The compiled module
         is the one installed under ``plan.key`` in this process, if any.

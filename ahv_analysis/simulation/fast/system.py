@@ -18,8 +18,8 @@ from pathlib import Path
 import numpy as np
 
 from ahv_analysis.controllers.monitor import (
-    BOUND_THRESHOLD, NORMALIZED_ERRORS, check_initial_errors, failure_diagnostic,
-    stop_diagnostic, watched_errors)
+    BOUND_THRESHOLD, NORMALIZED_ERRORS, bound_event, check_initial_errors,
+    failure_diagnostic, stop_diagnostic, watched_errors)
 from ahv_analysis.controllers.scenario import paper_scenario
 from ahv_analysis.controllers.trajectory import Trajectory
 from ahv_analysis.model.propulsion import ChokingModel
@@ -461,21 +461,34 @@ def compiled_iosys(closed_loop, *, monitor=True, name=None):
     loop's parameters), for ``solve_ivp_kwargs={"jac": sys.jacobian}`` with the implicit
     methods (``Radau``, ``BDF``, ``LSODA``); without it they difference ``f``.
 
+    The bound monitor is its attribute ``bound_event()``: a new terminal ``solve_ivp``
+    event per call (:func:`~ahv_analysis.controllers.monitor.bound_event` on the
+    compiled outputs), so ``solve_ivp_kwargs={"events": [sys.bound_event()]}`` stops
+    the run where a normalized error reaches
+    :data:`~ahv_analysis.controllers.monitor.BOUND_THRESHOLD`, as the other engines do;
+    ``None`` with ``monitor=False``.
+    :func:`~ahv_analysis.controllers.closedloop.simulate` with ``compiled=True`` (the
+    engine ``compiled-iosys``) flies it with that event, the Jacobian and the
+    reference path's diagnostics.  Each evaluation of the update is counted by the
+    closed loop's ``counter`` (its ``nfev`` and progress bar), as the plant block
+    counts them on the reference path.
+
     Parameters
     ----------
     closed_loop : ClosedLoop
         Built by :func:`~ahv_analysis.controllers.closedloop.build_closed_loop` (any
         blocks the fast path can compile).
     monitor : bool, optional
-        Compile the watch of the normalized errors (see :func:`compile_closed_loop`).
-        The system itself never stops a run: ``simulate_fast`` does that.
+        Compile the watch of the normalized errors (see :func:`compile_closed_loop`)
+        and give the system its ``bound_event``.
     name : str, optional
         System name (default: the closed loop's, ``closed_loop``).
 
     Returns
     -------
     control.NonlinearIOSystem
-        No inputs; states and outputs labelled as ``closed_loop.system``.
+        No inputs; states and outputs labelled as ``closed_loop.system``; attributes
+        ``jacobian``, ``bound_event`` and ``fast_system``.
 
     Raises
     ------
@@ -497,7 +510,11 @@ def compiled_iosys(closed_loop, *, monitor=True, name=None):
             current["params"] = params
         return current["vector"]
 
+    counter = getattr(closed_loop, "counter", None)
+
     def update(t, x, u, params):
+        if counter is not None:
+            counter(t)
         dx = np.empty(n)
         module.rhs(float(t), np.asarray(x, dtype=float), _vector(params), dx)
         return dx
@@ -517,6 +534,17 @@ def compiled_iosys(closed_loop, *, monitor=True, name=None):
                       name=name or closed_loop.system.name)
     system.jacobian = jacobian
     system.fast_system = fast
+    labels = list(fast.output_labels)
+    watched = watched_errors(labels) if monitor else []
+
+    def outputs_now(t, x):
+        # at the parameters of the simulation under way (as the Jacobian)
+        y = np.empty(m)
+        module.outputs(float(t), np.asarray(x, dtype=float), current["vector"], y)
+        return y
+
+    system.bound_event = (lambda: bound_event(outputs_now, labels, watched)) \
+        if watched else None
     return system
 
 
