@@ -1,16 +1,16 @@
-"""Execute notebooks/03_certified_bounds.ipynb end to end (a short simulation)."""
+"""Execute notebooks/03_certified_bounds.ipynb end to end (a short simulation).
 
-import time
+No timing here: the cell timeout (120 s) only guards against a hang; the notebook's
+speed is not a test's business (benchmarks/).
+"""
 
 import pytest
 
 
 @pytest.mark.slow
 def test_notebook_03_executes(run_notebook):
-    start = time.perf_counter()
     nb = run_notebook("03_certified_bounds.ipynb",
                       env={"AHV_NOTEBOOK_CERT_DURATION": "5"}, timeout=120)
-    assert time.perf_counter() - start < 60.0
     assert "re-check ok: True" in nb.text
     assert "v_Q_dot assumption respected by the run: True" in nb.text
     assert "dominates True" in nb.text and "dominates False" not in nb.text

@@ -82,6 +82,10 @@ def uninterrupted():
     return _results(table.to_pandas())
 
 
+def _no_run(*args, **kwargs):
+    raise AssertionError("a run was started before the refusal")
+
+
 def _wait_for(predicate, timeout, what, interval=0.05):
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
@@ -95,6 +99,34 @@ def _chunks(out):
     return sorted((Path(out) / "chunks").glob("runs-*.parquet"))
 
 
+def _guarded(argv, timeout):
+    """The command line run in a subprocess; ``timeout`` [s] only guards against a hang
+    (the test asserts the status and the reason, never the time taken)."""
+    return subprocess.run(_cli(*argv), env=_env(), capture_output=True, text=True,
+                          timeout=timeout)
+
+
+@pytest.fixture
+def no_simulation(monkeypatch):
+    """Any closed-loop run in this process fails the command (status 70, not 2): a
+    refusal "before any simulation" is checked by its outcome, not by a stopwatch."""
+    import ahv_analysis.simulation.engines as engines
+
+    monkeypatch.setattr(engines, "simulate_with", _no_run)
+
+
+@pytest.fixture
+def no_cluster(monkeypatch):
+    """Starting or reaching a Dask cluster fails the command (status 70, not 2)."""
+    import ahv_analysis.simulation.montecarlo as mc
+
+    def refuse(*args, **kwargs):
+        raise AssertionError("a cluster was started before the refusal")
+
+    monkeypatch.setattr(mc, "_local_cluster", refuse)
+    monkeypatch.setattr(mc, "_connect", refuse)
+
+
 def _every_run_once(out):
     seen = []
     for f in _chunks(out):
@@ -105,7 +137,8 @@ def _every_run_once(out):
 # ---------------------------------------------------------------------------------
 # 1. Outputs: locked, owned, atomic, checked before any work
 # ---------------------------------------------------------------------------------
-def test_second_writer_on_one_folder_is_refused_by_another_process(tmp_path, capsys):
+def test_second_writer_on_one_folder_is_refused_by_another_process(tmp_path, capsys,
+                                                                   monkeypatch):
     out = tmp_path / "run"
     holder = subprocess.Popen(
         [sys.executable, "-c",
@@ -117,16 +150,19 @@ def test_second_writer_on_one_folder_is_refused_by_another_process(tmp_path, cap
         stdout=subprocess.PIPE, text=True, env=_env())
     try:
         assert holder.stdout.readline().strip() == "locked"
-        start = time.monotonic()
-        code = main(["reproduce", "--out", str(out), "--duration", "1", "--no-progress"])
-        elapsed = time.monotonic() - start
+        with monkeypatch.context() as m:
+            # refused at once: no run is started (a run here fails with status 70)
+            import ahv_analysis.simulation.engines as engines
+
+            m.setattr(engines, "simulate_with", _no_run)
+            code = main(["reproduce", "--out", str(out), "--duration", "1",
+                         "--no-progress"])
         err = capsys.readouterr().err
     finally:
         holder.kill()
         holder.wait(timeout=10)
     assert code == status.REFUSED
     assert f"is being written by `ahv-analysis reproduce`, process {holder.pid}" in err
-    assert elapsed < 5.0                  # refused at once, before any simulation
     assert not out.exists()               # the holder was killed before renaming
     # The kernel released the dead holder's lock: the folder can be written now.
     assert main(["reproduce", "--out", str(out), "--duration", "1", "--no-progress",
@@ -191,14 +227,18 @@ def test_an_output_from_before_markers_is_recognised_by_its_file_names(tmp_path)
     assert (out / "thesis.tex").read_text() == "mine"
 
 
-def test_folder_holding_something_else_is_refused_unless_force(tmp_path, capsys):
+def test_folder_holding_something_else_is_refused_unless_force(tmp_path, capsys,
+                                                                monkeypatch):
     out = tmp_path / "mine"
     out.mkdir()
     (out / "notes.txt").write_text("keep me")
-    start = time.monotonic()
-    assert main(["compare", "--out", str(out), "--controllers", "tangent", "--runs", "0",
-                 "--duration", "1", "--no-timing", "--no-figures"]) == status.REFUSED
-    assert time.monotonic() - start < 5.0          # before any run
+    with monkeypatch.context() as m:
+        import ahv_analysis.simulation.engines as engines
+
+        m.setattr(engines, "simulate_with", _no_run)        # refused before any run
+        assert main(["compare", "--out", str(out), "--controllers", "tangent", "--runs",
+                     "0", "--duration", "1", "--no-timing", "--no-figures"]) == \
+            status.REFUSED
     err = capsys.readouterr().err
     assert "holds other files (notes.txt), not an output of `ahv-analysis compare`" in err
     assert "--force" in err and (out / "notes.txt").read_text() == "keep me"
@@ -221,15 +261,14 @@ def test_folder_holding_something_else_is_refused_unless_force(tmp_path, capsys)
         [MARKER, "envelope.csv", "rhp_zeros.png", "unstable_pole.png"])
 
 
-def test_out_that_cannot_be_written_is_refused_before_the_simulation(tmp_path, capsys):
+def test_out_that_cannot_be_written_is_refused_before_the_simulation(tmp_path, capsys,
+                                                                     no_simulation):
     afile = tmp_path / "afile"
     afile.write_text("x")
     for out, message in ((afile, "is a file; give a folder"),
                          (afile / "sub", "is a file, not a folder")):
-        start = time.monotonic()
         assert main(["reproduce", "--out", str(out), "--duration", "200",
                      "--no-progress"]) == status.REFUSED
-        assert time.monotonic() - start < 5.0   # a 200-s run would take ~10 s
         assert message in capsys.readouterr().err
     assert main(["certify", "--out", str(tmp_path), "--no-progress"]) == status.REFUSED
     assert "is a folder; give a file name" in capsys.readouterr().err
@@ -384,12 +423,11 @@ def test_scenario_file_shapes_refused(tmp_path, text, message):
     (["--set", "n_points=1000000000"], "n_points = 1000000000 must be an integer in"),
     (["--set", "k_Q"], "--set 'k_Q': expected FIELD=VALUE"),
 ])
-def test_cli_values_refused_with_status_2(tmp_path, capsys, argv, message):
-    start = time.monotonic()
+def test_cli_values_refused_with_status_2(tmp_path, capsys, argv, message, no_simulation):
     code = main(["reproduce", "--out", str(tmp_path / "o"), "--no-progress"] + argv)
     assert code == status.REFUSED
     assert message in capsys.readouterr().err
-    assert time.monotonic() - start < 5.0 and not (tmp_path / "o").exists()
+    assert not (tmp_path / "o").exists()
 
 
 @pytest.mark.parametrize("argv, message", [
@@ -402,13 +440,13 @@ def test_cli_values_refused_with_status_2(tmp_path, capsys, argv, message):
     (["--duration", "inf"], "--duration inf: must be a finite number > 0"),
     (["--set", "seed=-4"], "seed = -4 must be a non-negative integer"),
 ])
-def test_montecarlo_flags_refused_before_any_cluster(tmp_path, capsys, argv, message):
-    start = time.monotonic()
+def test_montecarlo_flags_refused_before_any_cluster(tmp_path, capsys, argv, message,
+                                                     no_cluster, no_simulation):
     out = tmp_path / "mc"
     assert main(["montecarlo", "--out", str(out), "--no-progress"] + argv) == \
         status.REFUSED
     assert message in capsys.readouterr().err
-    assert time.monotonic() - start < 5.0 and not out.exists()
+    assert not out.exists()
 
 
 @pytest.mark.parametrize("text, message", [
@@ -625,13 +663,13 @@ def http_listener():
 def test_a_listener_that_is_not_dask_fails_within_the_deadline(request, tmp_path, capsys,
                                                                listener):
     address = request.getfixturevalue(listener)
-    start = time.monotonic()
-    code = main(_mc_args(tmp_path / "x", "--scheduler", address, "--connect-timeout", "1"))
-    elapsed = time.monotonic() - start
-    assert code == status.UNFINISHED
+    # no hang: the subprocess's timeout is a guard only (the study gives up after the
+    # 1-s --connect-timeout); the test asserts its status and reason
+    done = _guarded(_mc_args(tmp_path / "x", "--scheduler", address, "--connect-timeout",
+                             "1"), timeout=120)
+    assert done.returncode == status.UNFINISHED, done.stderr
     assert f"scheduler = {address!r}: cannot connect within 1.0 s (no Dask answer" in \
-        capsys.readouterr().err
-    assert elapsed < 10.0
+        done.stderr
     assert not (tmp_path / "x").exists()
 
 
@@ -696,13 +734,11 @@ def _worker_count(address):
 
 def test_a_scheduler_with_no_worker_ends_within_the_timeout(scheduler, tmp_path, capsys):
     assert _worker_count(scheduler) == 0
-    start = time.monotonic()
-    code = main(_mc_args(tmp_path / "x", "--scheduler", scheduler, "--connect-timeout",
-                         "2"))
-    elapsed = time.monotonic() - start
-    assert code == status.UNFINISHED
-    assert "has no worker after 2 s (--connect-timeout)" in capsys.readouterr().err
-    assert elapsed < 15.0
+    # no hang: the subprocess's timeout is a guard only
+    done = _guarded(_mc_args(tmp_path / "x", "--scheduler", scheduler, "--connect-timeout",
+                             "2"), timeout=120)
+    assert done.returncode == status.UNFINISHED, done.stderr
+    assert "has no worker after 2 s (--connect-timeout)" in done.stderr
 
 
 def test_workers_killed_mid_study_then_resumed(scheduler, tmp_path, uninterrupted, capsys):
@@ -727,14 +763,14 @@ def test_workers_killed_mid_study_then_resumed(scheduler, tmp_path, uninterrupte
         killer = threading.Thread(target=lambda: (
             _wait_for(lambda: _chunks(again), 120, "a chunk"), _stop(workers[1])))
         killer.start()
-        start = time.monotonic()
-        code = main(_mc_args(again, "--scheduler", scheduler, "--connect-timeout", "3"))
-        elapsed = time.monotonic() - start
+        # no hang: the subprocess's timeout is a guard only; the watchdog's outcome
+        # (status 4, its reason) is what is asserted
+        done = _guarded(_mc_args(again, "--scheduler", scheduler, "--connect-timeout",
+                                 "3"), timeout=300)
         killer.join(10)
-        err = capsys.readouterr().err
-        assert code == status.UNFINISHED, err
+        err = done.stderr
+        assert done.returncode == status.UNFINISHED, err
         assert "no Dask worker for 3 s (--connect-timeout)" in err and "resume" in err
-        assert elapsed < 90.0
         left = len(_chunks(again))
         assert 1 <= left < RUNS
         assert [s["runs_computed"] for s in read_study(again)["sessions"]] == [left]

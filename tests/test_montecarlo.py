@@ -21,7 +21,7 @@ import pytest
 from ahv_analysis.cli import main
 from ahv_analysis.reporting.robustness import summarize_study, write_robustness_report
 from ahv_analysis.simulation.montecarlo import (TIMING_COLUMNS, MonteCarloError,
-                                                SchedulerError, read_results, read_study,
+                                                read_results, read_study,
                                                 result_columns, run_chunk, run_montecarlo,
                                                 run_seeds)
 from ahv_analysis.controllers.scenario import paper_scenario
@@ -95,8 +95,11 @@ def test_existing_scheduler_by_address_gives_the_same_runs(two_worker_study, tmp
     from distributed import LocalCluster
 
     # An in-process cluster stands for any running scheduler: only its address is given.
+    # Its HTTP servers on loopback at a free port: dashboard_address=None alone leaves
+    # the scheduler's on 8787 of every interface ("Port 8787 is already in use").
     with LocalCluster(n_workers=1, threads_per_worker=1, processes=False,
-                      dashboard_address=None) as cluster:
+                      dashboard_address=None, worker_dashboard_address="127.0.0.1:0",
+                      scheduler_kwargs={"dashboard_address": "127.0.0.1:0"}) as cluster:
         study = _study(tmp_path / "remote", runs=2, scheduler=cluster.scheduler_address)
     assert read_study(study.out_dir)["sessions"][0]["scheduler"] == cluster.scheduler_address
     # runs 0 and 1 of a study do not depend on its size (run_seeds is prefix-stable)
@@ -153,7 +156,8 @@ def test_resume_of_a_finished_study_computes_nothing(two_worker_study):
     ({"seed": -1}, r"seed = -1 must be an integer >= 0"),
     ({"workers": 0}, r"workers = 0 must be an integer >= 1"),
     ({"chunk_size": 0}, r"chunk_size = 0 must be an integer >= 1"),
-    ({"engine": "warp"}, r"engine = 'warp' must be 'auto', 'fast', 'compiled-iosys' or 'reference'"),
+    ({"engine": "warp"},
+     r"engine = 'warp' must be 'auto', 'fast', 'compiled-iosys' or 'reference'"),
     ({"connect_timeout": 0}, r"connect_timeout = 0 must be a number of seconds > 0"),
 ])
 def test_refused_arguments(tmp_path, change, match):
@@ -191,12 +195,15 @@ def test_refused_resume_with_another_scenario(two_worker_study):
                        out_dir=two_worker_study.out_dir, engine="reference")
 
 
-def test_unreachable_scheduler_fails_in_seconds(tmp_path):
-    start = time.monotonic()
-    with pytest.raises(SchedulerError, match=r"scheduler = 'tcp://127.0.0.1:1': cannot "
-                                             r"connect within 1.0 s"):
-        _study(tmp_path / "x", scheduler="tcp://127.0.0.1:1", connect_timeout=1.0)
-    assert time.monotonic() - start < 10.0
+def test_unreachable_scheduler_fails_with_its_reason(tmp_path):
+    # no hang: the subprocess's timeout is a guard only; the outcome is asserted
+    done = subprocess.run(
+        [sys.executable, "-m", "ahv_analysis.cli", "montecarlo", "--runs", "2",
+         "--duration", "0.5", "--engine", "reference", "--no-progress", "--no-rerun",
+         "--scheduler", "tcp://127.0.0.1:1", "--connect-timeout", "1",
+         "--out", str(tmp_path / "x")], capture_output=True, text=True, timeout=120)
+    assert done.returncode == 4, done.stderr          # UNFINISHED (commands/status.py)
+    assert "scheduler = 'tcp://127.0.0.1:1': cannot connect within 1.0 s" in done.stderr
     assert not (tmp_path / "x").exists()  # nothing written for a study never started
 
 

@@ -133,11 +133,14 @@ def loopback_cluster(tmp_path):
     logs = open(tmp_path / "cluster.log", "w")
     scheduler = subprocess.Popen(
         [sys.executable, "-m", "distributed.cli.dask_scheduler", "--host", "127.0.0.1",
-         "--port", str(port), "--no-dashboard"], env=env, stdout=logs, stderr=logs)
+         "--port", str(port), "--dashboard-address", "127.0.0.1:0"], env=env, stdout=logs,
+        stderr=logs)
+    # (their HTTP servers on a free loopback port: --no-dashboard alone leaves the
+    # scheduler's on 8787)
     worker = subprocess.Popen(
         [sys.executable, "-m", "distributed.cli.dask_worker", address, "--host",
-         "127.0.0.1", "--nthreads", "1", "--nworkers", "1", "--no-dashboard",
-         "--no-nanny"], env=env, stdout=logs, stderr=logs)
+         "127.0.0.1", "--nthreads", "1", "--nworkers", "1", "--dashboard-address",
+         "127.0.0.1:0", "--no-nanny"], env=env, stdout=logs, stderr=logs)
     try:
         yield address, tmp_path / "worker-cache"
     finally:
