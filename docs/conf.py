@@ -1,10 +1,17 @@
 """Sphinx configuration of the ahv_analysis documentation.
 
 Pages are MyST markdown (``docs/*.md``); the notebooks of ``notebooks/`` are copied
-into ``docs/notebooks/`` at build time and rendered by myst-nb without being executed
-(the test suite executes them).  Build: ``python -m sphinx -W -b html docs docs/_build``.
+into ``docs/notebooks/`` at build time and executed by myst-nb, so the site shows their
+figures and numbers.  They run with the shorter settings of :data:`NOTEBOOK_ENV` (the
+environment variables the notebooks read; a variable already set wins), and their
+outputs are cached (``nb_execution_mode = "cache"``, jupyter-cache in
+``docs/_build/.jupyter_cache``): a rebuild executes only a notebook that changed.  An
+error in a notebook fails the build.
+
+Build (the README's command): ``python -m sphinx -W -b html docs docs/_build/html``.
 """
 
+import os
 import shutil
 import sys
 import tomllib
@@ -35,7 +42,24 @@ exclude_patterns = ["_build", "_generated", "figures", "**.ipynb_checkpoints"]
 
 myst_enable_extensions = ["dollarmath", "amsmath", "colon_fence", "deflist"]
 myst_heading_anchors = 3
-nb_execution_mode = "off"           # rendered as committed; the tests execute them
+nb_execution_mode = "cache"         # executed once, outputs cached (see above)
+nb_execution_timeout = 600          # per cell [s]: a guard against a hang only
+nb_execution_raise_on_error = True  # a failing notebook fails the build
+nb_execution_excludepatterns = []
+
+#: Settings of the notebooks on the site: short runs, so that a cold build stays within
+#: a few minutes (the notebooks' own defaults are for a user's session).
+NOTEBOOK_ENV = {
+    "AHV_NOTEBOOK_DURATION": "20",        # 02 (closed loop) and 05 (comparison) [s]
+    "AHV_NOTEBOOK_RUNS": "1",             # 05: perturbed runs per controller
+    "AHV_NOTEBOOK_TIMING": "0",           # 05: no numba timing of the laws
+    "AHV_NOTEBOOK_CERT_DURATION": "10",   # 03: the run held against the bounds [s]
+    "AHV_NOTEBOOK_MC_RUNS": "8",          # 04: Monte Carlo runs ...
+    "AHV_NOTEBOOK_MC_DURATION": "5",      # ... of 5 s each
+}
+for _key, _value in NOTEBOOK_ENV.items():
+    os.environ.setdefault(_key, _value)
+os.environ.setdefault("MPLBACKEND", "Agg")
 
 autosummary_generate = True
 # Members defined in each module only: re-exports (``ahv_analysis.certify``, the old
