@@ -120,3 +120,16 @@ def test_fast_and_another_engine_are_refused_before_any_run(tmp_path, capsys):
     assert code == 2
     assert "--fast and --engine reference" in capsys.readouterr().err
     assert not out.exists()
+
+
+def test_a_compiled_engine_without_the_compiled_path_is_refused(monkeypatch):
+    import sys
+
+    # as if numba were missing: the fast path's package does not import
+    monkeypatch.setitem(sys.modules, "ahv_analysis.simulation.fast", None)
+    assert resolve_engine("auto") == "reference"
+    assert resolve_engine("reference") == "reference"
+    for engine in ("fast", "compiled-iosys"):
+        with pytest.raises(ValueError, match=rf"engine = '{engine}': the compiled path "
+                                             r"does not import .*use engine 'reference'"):
+            resolve_engine(engine)

@@ -52,17 +52,22 @@ def resolve_engine(engine="auto"):
     Raises
     ------
     ValueError
-        ``engine`` is not one of :data:`ENGINES` (the message names them).
+        ``engine`` is not one of :data:`ENGINES` (the message names them), or is a
+        compiled engine (``fast``, ``compiled-iosys``) where the compiled path does not
+        import (numba missing): said before any run, naming ``reference``.
     """
     if engine not in ENGINES:
         raise ValueError(f"engine = {engine!r} must be one of {', '.join(ENGINES)}")
-    if engine != "auto":
+    if engine == "reference":
         return engine
     try:
         import ahv_analysis.simulation.fast  # noqa: F401
-    except ImportError:
-        return "reference"
-    return "fast"
+    except ImportError as exc:
+        if engine == "auto":
+            return "reference"
+        raise ValueError(f"engine = {engine!r}: the compiled path does not import "
+                         f"({exc}); use engine 'reference'") from exc
+    return "fast" if engine == "auto" else engine
 
 
 def simulate_with(closed_loop, engine, *, monitor=True):
