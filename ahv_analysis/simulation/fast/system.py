@@ -504,9 +504,11 @@ def compiled_iosys(closed_loop, *, monitor=True, name=None):
 
     def _vector(params):
         # python-control passes the same merged dictionary at every call of one
-        # simulation: the vector is rebuilt only when that dictionary changes.
+        # simulation's integration, and equal copies of it when it computes the
+        # outputs at the samples: the vector is rebuilt only when the values change.
         if params is not current["params"]:
-            current["vector"] = fast.params_vector(params)
+            if params != current["params"]:
+                current["vector"] = fast.params_vector(params)
             current["params"] = params
         return current["vector"]
 
