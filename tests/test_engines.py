@@ -133,3 +133,19 @@ def test_a_compiled_engine_without_the_compiled_path_is_refused(monkeypatch):
         with pytest.raises(ValueError, match=rf"engine = '{engine}': the compiled path "
                                              r"does not import .*use engine 'reference'"):
             resolve_engine(engine)
+
+
+def test_a_study_chunk_flies_on_every_engine_with_the_same_numbers():
+    # The Monte Carlo task (run_chunk) on each engine: one perturbed 2-s run, its row's
+    # metrics against the reference engine's within the stated agreement.
+    from ahv_analysis.simulation.montecarlo import run_chunk, run_seeds
+
+    fields = paper_scenario(duration=2.0, n_points=21).to_dict()
+    seeds = [int(s) for s in run_seeds(2020, 1)]
+    rows = {engine: run_chunk(fields, [0], seeds, engine)[0] for engine in RESOLVED}
+    ref = rows["reference"]
+    for engine, row in rows.items():
+        assert row["engine"] == engine and row["status"] == "completed", row
+        for key in ("max_ratio_eV_betaV", "max_ratio_egamma_betagamma",
+                    "max_abs_delta_e_deg", "final_abs_eV_ftps"):
+            assert row[key] == pytest.approx(ref[key], rel=AGREEMENT_REL), (engine, key)
