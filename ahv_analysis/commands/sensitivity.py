@@ -1,17 +1,19 @@
-"""``ahv-analysis sensitivity``: what drives each headline number (fast path).
+"""``ahv-analysis sensitivity``: what drives each headline number (compiled by default).
 
 Varies each choice the paper leaves open alone, over its stated admissible range,
 from the scenario the flags describe (default: the paper's, uncalibrated), and writes
 ``sensitivity.json`` (keys ``baseline``, ``factors``, ``headlines``, ``attribution``,
-``quick``, ``wall_time_s``) and one tornado figure per headline number
+``quick``, ``engine``, ``wall_time_s``) and one tornado figure per headline number
 (``tornado_<key>.png``) to ``--out``
 (:mod:`ahv_analysis.simulation.sensitivity`).  ``--quick`` runs about 25 runs, the
-full study about 60; both on the compiled fast path.
+full study about 60; both on the compiled fast path unless ``--engine`` says otherwise
+(:mod:`ahv_analysis.simulation.engines`).
 """
 
 import json
 
 from ahv_analysis.commands.reproduce import add_scenario_arguments, scenario_from_args
+from ahv_analysis.simulation.engines import ENGINE_HELP, ENGINES
 
 __all__ = ["add_arguments", "run"]
 
@@ -24,6 +26,8 @@ def add_arguments(parser):
     parser.add_argument("--factors", metavar="NAMES",
                         help="comma-separated factors (default: all; see "
                              "ahv_analysis.simulation.sensitivity.FACTORS)")
+    parser.add_argument("--engine", choices=ENGINES, default="fast",
+                        help=f"simulator of every run (default fast; {ENGINE_HELP})")
     parser.add_argument("--json", action="store_true", help="print the attribution as JSON")
     add_scenario_arguments(parser)
 
@@ -34,7 +38,8 @@ def run(args):
     baseline = scenario_from_args(args)
     factors = None if args.factors is None else [
         f.strip() for f in args.factors.split(",") if f.strip()]
-    study = run_sensitivity(baseline=baseline, quick=args.quick, factors=factors)
+    study = run_sensitivity(baseline=baseline, quick=args.quick, factors=factors,
+                            engine=args.engine)
     write_sensitivity(study, args.out)
     if args.json:
         print(json.dumps(study["attribution"], indent=2))

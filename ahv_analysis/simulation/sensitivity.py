@@ -1,4 +1,4 @@
-"""What drives each headline number: one-at-a-time sensitivity on the fast path.
+"""What drives each headline number: one-at-a-time sensitivity (compiled by default).
 
 Each choice the paper leaves open is varied alone, over a stated admissible range,
 from the baseline scenario (the default, uncalibrated one), and every headline number
@@ -27,7 +27,8 @@ samples the second run can go.
 
 :func:`run_sensitivity` returns (and :func:`write_sensitivity` writes) a JSON-ready
 dictionary with the stable keys ``baseline``, ``factors``, ``headlines``,
-``attribution``, ``quick``, ``wall_time_s``.
+``attribution``, ``quick``, ``engine``, ``wall_time_s``.  Every run is flown on the
+engine named (default the compiled fast path, :mod:`ahv_analysis.simulation.engines`).
 """
 
 import dataclasses
@@ -139,8 +140,8 @@ FACTORS = (
 )
 
 
-def headline_numbers(scenario):
-    """Summary of one fast-path run, the time to precision read to the millisecond.
+def headline_numbers(scenario, *, engine="fast"):
+    """Summary of one run, the time to precision read to the millisecond.
 
     The run on the scenario's grid gives every number; a second run over the first
     :data:`FINE_WINDOW_S` seconds on a 1-ms grid gives the time to precision whenever
@@ -148,16 +149,27 @@ def headline_numbers(scenario):
     through :func:`~ahv_analysis.metrics.run_metrics`).  A run whose
     samples never exceed 2.5 ft/s needs no second run: its time to precision is 0.
 
+    Parameters
+    ----------
+    scenario : Scenario
+    engine : str, optional
+        The engine of both runs (:mod:`ahv_analysis.simulation.engines`; default the
+        compiled fast path).
+
     Returns
     -------
     dict
         The summary of the full run with ``t_precision_V_s`` replaced as above and
         ``t_precision_resolution_s`` added.
     """
+    from ahv_analysis.controllers.closedloop import build_closed_loop
     from ahv_analysis.metrics import PRECISION_V_FTPS, run_metrics
-    from ahv_analysis.simulation.fast import simulate_fast
+    from ahv_analysis.simulation.engines import simulate_with
 
-    summary = run_metrics(simulate_fast(scenario))
+    def fly(s):
+        return run_metrics(simulate_with(build_closed_loop(s), engine))
+
+    summary = fly(scenario)
     coarse = summary.get("t_precision_V_s")
     step = scenario.duration / max(1, scenario.n_points - 1)
     summary["t_precision_resolution_s"] = step
@@ -172,13 +184,14 @@ def headline_numbers(scenario):
     elif coarse is not None and coarse <= window - step:
         fine = scenario.replace(duration=window,
                                 n_points=int(round(window / FINE_STEP_S)) + 1)
-        fine_summary = run_metrics(simulate_fast(fine))
+        fine_summary = fly(fine)
         summary["t_precision_V_s"] = fine_summary["t_precision_V_s"]
         summary["t_precision_resolution_s"] = FINE_STEP_S
     return summary
 
 
-def run_sensitivity(*, baseline=None, quick=False, factors=None, progress=None):
+def run_sensitivity(*, baseline=None, quick=False, factors=None, progress=None,
+                    engine="fast"):
     """Vary each factor alone from ``baseline`` and collect the headline numbers.
 
     Parameters
@@ -191,6 +204,9 @@ def run_sensitivity(*, baseline=None, quick=False, factors=None, progress=None):
         Names of :data:`FACTORS` to run (default: all).
     progress : callable, optional
         Called as ``progress(factor, value)`` before each run.
+    engine : str, optional
+        The engine of every run (:mod:`ahv_analysis.simulation.engines`; default
+        ``fast``).
 
     Returns
     -------
@@ -198,7 +214,7 @@ def run_sensitivity(*, baseline=None, quick=False, factors=None, progress=None):
         JSON-ready: ``baseline`` (``scenario``, ``headline``), ``factors`` (per factor
         ``admissible``, ``values``, ``response`` per headline, ``completed``,
         ``all_bounds_held``), ``headlines`` (label, unit, paper), ``attribution``,
-        ``quick``, ``wall_time_s``.
+        ``quick``, ``engine`` (the engine that flew the runs), ``wall_time_s``.
 
     Raises
     ------
@@ -212,10 +228,14 @@ def run_sensitivity(*, baseline=None, quick=False, factors=None, progress=None):
     if unknown:
         raise ValueError(f"factors: unknown {', '.join(map(repr, unknown))}; known: "
                          f"{', '.join(known)}")
+    from ahv_analysis.simulation.engines import resolve_engine
+
+    engine = resolve_engine(engine)
     base = paper_scenario() if baseline is None else baseline
-    base_summary = headline_numbers(base)
+    base_summary = headline_numbers(base, engine=engine)
     out = {
         "quick": bool(quick),
+        "engine": engine,
         "baseline": {"scenario": base.to_dict(), "headline": _pick(base_summary)},
         "headlines": {k: {"label": lab, "unit": unit, "paper": paper}
                       for k, (lab, unit, paper) in HEADLINES.items()},
@@ -230,7 +250,7 @@ def run_sensitivity(*, baseline=None, quick=False, factors=None, progress=None):
         for value in values:
             if progress is not None:
                 progress(name, value)
-            summary = headline_numbers(base.replace(**factor.changes(value)))
+            summary = headline_numbers(base.replace(**factor.changes(value)), engine=engine)
             for key in HEADLINES:
                 entry["response"][key].append(_finite_or_none(summary.get(key)))
             entry["completed"].append(bool(summary["completed"]))
