@@ -94,7 +94,7 @@ def test_engine_names_are_one_set_on_every_command():
             if "--engine" in action.option_strings:
                 flown[name] = tuple(action.choices)
     assert set(flown) == {"reproduce", "compare", "montecarlo", "robustness-map",
-                          "sensitivity"}
+                          "sensitivity", "certify"}
     assert all(choices == ENGINES for choices in flown.values()), flown
     assert ENGINES == ("auto", "fast", "compiled-iosys", "reference")
     assert resolve_engine("auto") == "fast"

@@ -137,8 +137,10 @@ def closure_search(envelope: Envelope, *, grid: Mapping[str, Sequence[float]] | 
 
 
 def fly_settings(certificate: Certificate, out_dir: PathLike, *, runs: int = 8, seed: int = 0,
-                 duration: float | None = None, workers: int = 2) -> dict:
-    """Fly a certificate's scenario over a small Monte Carlo on the fast path.
+                 duration: float | None = None, workers: int = 2,
+                 engine: str = "fast") -> dict:
+    """Fly a certificate's scenario over a small Monte Carlo (on ``engine``, default the
+    compiled fast path; :mod:`ahv_analysis.simulation.engines`).
 
     Returns :func:`~ahv_analysis.certify.certificate.compare_with_run` of the study:
     ``observed_e_nor`` (maxima over the runs), ``bound_e_nor``, ``dominates_observed``.
@@ -154,7 +156,7 @@ def fly_settings(certificate: Certificate, out_dir: PathLike, *, runs: int = 8, 
     if duration is not None:
         scenario = dataclasses.replace(scenario, duration=float(duration))
     run_montecarlo(scenario, runs=runs, seed=seed, out_dir=out_dir, workers=workers,
-                   engine="fast", progress=False)
+                   engine=engine, progress=False)
     return compare_with_run(certificate, out_dir)
 
 

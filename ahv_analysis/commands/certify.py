@@ -43,6 +43,7 @@ from pathlib import Path
 
 from ahv_analysis.commands import status
 from ahv_analysis.outputs import add_force_argument, owned_file
+from ahv_analysis.simulation.engines import ENGINE_HELP, ENGINES
 
 __all__ = ["add_arguments", "run", "NOT_DOMINATED", "RECHECK_FAILED"]
 
@@ -84,6 +85,9 @@ def add_arguments(parser):
                         help="with --search: Monte Carlo runs (fast path) of the best "
                              "setting at the largest uncertainty level, held against its "
                              "certified bounds (default 4; 0: none)")
+    parser.add_argument("--engine", choices=ENGINES, default="fast",
+                        help=f"with --search: simulator of the --fly-runs (default fast; "
+                             f"{ENGINE_HELP})")
     parser.add_argument("--surface-limit-deg", type=float, default=30.0, metavar="DEG",
                         help="with --close: the surfaces' limit (default 30)")
     parser.add_argument("--max-iterations", type=int, default=8, metavar="N",
@@ -215,7 +219,8 @@ def _search(args, envelope, start):
         flown = result.pop("_flown_certificate")
         if args.fly_runs and result["flown"]["uncertainty"] > 0.0:
             with tempfile.TemporaryDirectory() as tmp:
-                fly = fly_settings(flown, Path(tmp) / "study", runs=args.fly_runs)
+                fly = fly_settings(flown, Path(tmp) / "study", runs=args.fly_runs,
+                                   engine=args.engine)
             result["fly"] = {k: fly[k] for k in ("observed_e_nor", "bound_e_nor",
                                                  "dominates_observed",
                                                  "assumptions_respected", "broken", "runs")}
