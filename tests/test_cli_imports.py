@@ -2,8 +2,8 @@
 
 Each subcommand's help is printed in a fresh interpreter, which then reports the
 top-level modules it holds; none of :data:`HEAVY` may be among them (they are imported
-by the subcommand's ``run``).  Not a timing test: the speed is measured by
-``benchmarks/bench_cli.py``.
+by the subcommand's ``run``).  A refused input (a missing file) is said before those
+imports too.  Not a timing test: the speed is measured by ``benchmarks/bench_cli.py``.
 """
 
 import json
@@ -44,6 +44,38 @@ def test_subcommand_help_imports_nothing_heavy(command):
     assert f"usage: ahv-analysis {command}" in report["help"]
     loaded = sorted(set(report["modules"]) & set(HEAVY))
     assert loaded == [], f"ahv-analysis {command} --help imports {loaded}"
+
+
+REFUSE = """
+import contextlib, io, json, sys
+from ahv_analysis.cli import main
+err = io.StringIO()
+with contextlib.redirect_stderr(err):
+    code = main(sys.argv[1:])
+print(json.dumps({"code": code, "err": err.getvalue(),
+                  "modules": sorted({m.split(".")[0] for m in sys.modules})}))
+"""
+
+
+@pytest.mark.parametrize("argv", [
+    ["trim", "--params", "missing.toml"],
+    ["linearize", "--params", "missing.toml"],
+    ["envelope", "--params", "missing.toml", "--out", "env"],
+    ["reproduce", "--scenario", "missing.toml", "--out", "run"],
+    ["compare", "--scenario", "missing.toml", "--out", "cmp"],
+    ["montecarlo", "--scenario", "missing.toml", "--out", "mc"],
+    ["sensitivity", "--scenario", "missing.toml", "--out", "sens"],
+], ids=lambda argv: argv[0])
+def test_a_missing_file_is_refused_before_the_heavy_imports(tmp_path, argv):
+    done = subprocess.run([sys.executable, "-c", REFUSE, *argv], capture_output=True,
+                          text=True, timeout=120, check=True, cwd=tmp_path)
+    report = json.loads(done.stdout)
+    assert report["code"] == 2                       # REFUSED (commands/status.py)
+    assert "missing.toml" in report["err"] and "does not exist" in report["err"]
+    loaded = sorted(set(report["modules"]) & set(HEAVY))
+    assert loaded == [], f"ahv-analysis {argv[0]} refusing imports {loaded}"
+    if "--out" in argv:                               # no output folder made
+        assert not (tmp_path / argv[argv.index("--out") + 1]).exists()
 
 
 def test_probe_sees_a_heavy_import():

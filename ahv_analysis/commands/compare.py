@@ -51,11 +51,11 @@ def add_arguments(parser):
 
 
 def run(args):
+    scenario = scenario_from_args(args)     # a refused scenario is said before the imports
     from ahv_analysis.comparison.controllers import CONTROLLERS
     from ahv_analysis.comparison.study import markdown_tables, run_comparison, \
         write_comparison
 
-    scenario = scenario_from_args(args)
     names = list(CONTROLLERS) if args.controllers is None else \
         [n.strip() for n in args.controllers.split(",") if n.strip()]
     unknown = [n for n in names if n not in CONTROLLERS]

@@ -54,9 +54,6 @@ def add_arguments(parser):
 
 def run(args):
     """Sweep the grid, write CSV and PNG, print a summary."""
-    from ahv_analysis.analysis.envelope import (
-        plot_rhp_zero_map, plot_unstable_pole_map, sweep_envelope)
-
     velocities = _grid(args, "velocity")
     altitudes = _grid(args, "altitude")
     if args.alpha_deg is not None:
@@ -64,6 +61,10 @@ def run(args):
     else:
         rule = {"delta_c_deg": args.delta_c_deg or 0.0}
     pset = load_parameters(args.params)
+    # imported once the flags are checked: a refused input is said at once
+    from ahv_analysis.analysis.envelope import (
+        plot_rhp_zero_map, plot_unstable_pole_map, sweep_envelope)
+
     out = Path(args.out)
     names = ("envelope.csv", "unstable_pole.png", "rhp_zeros.png")
     with owned_output(out, "envelope", force=args.force, known=names) as staging:

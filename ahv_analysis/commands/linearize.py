@@ -32,9 +32,9 @@ def add_arguments(parser):
 
 def run(args):
     """Trim, linearise and print poles, modes, zeros and the NMP report."""
+    trim, pset = trim_from_args(args)       # a refused input is said before the import
     from ahv_analysis.analysis.linearize import linearize_at_trim
 
-    trim, pset = trim_from_args(args)
     lin = linearize_at_trim(trim, method=args.method)
     if args.json:
         print(json.dumps(lin.to_dict(), indent=2))

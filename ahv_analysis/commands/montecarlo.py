@@ -114,11 +114,11 @@ def run(args):
 
 
 def _run_locked(args):
+    study = _existing_study(args.out) if args.resume else None
+    scenario = _scenario(args, study)
     from ahv_analysis.reporting.robustness import write_robustness_report
     from ahv_analysis.simulation.montecarlo import run_montecarlo
 
-    study = _existing_study(args.out) if args.resume else None
-    scenario = _scenario(args, study)
     if args.runs is not None:
         runs = args.runs
     elif study is not None:

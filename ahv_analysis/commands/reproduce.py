@@ -145,13 +145,15 @@ def engine_from_args(args):
 
 
 def run(args):
+    scenario = scenario_from_args(args)
+    sensitivity = _read_sensitivity(getattr(args, "sensitivity", None))
+    engine = engine_from_args(args)
+    # python-control, matplotlib: imported once the flags are checked (a refusal is
+    # said at once)
     from ahv_analysis.controllers.closedloop import build_closed_loop
     from ahv_analysis.reporting.report import write_run
     from ahv_analysis.simulation.engines import simulate_with
 
-    engine = engine_from_args(args)
-    scenario = scenario_from_args(args)
-    sensitivity = _read_sensitivity(getattr(args, "sensitivity", None))
     with owned_output(args.out, "reproduce", force=args.force,
                       known=OUTPUT_FILES) as staging:
         cl = build_closed_loop(scenario, progress=not args.no_progress and engine != "fast")
