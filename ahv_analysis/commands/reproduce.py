@@ -1,5 +1,11 @@
 """``ahv-analysis reproduce``: the paper's simulation study (Sect. 4, Figs. 2-9).
 
+Flown on ``--engine`` (default ``compiled-iosys``: ``control.input_output_response``
+over the compiled closed loop; ``--fast`` is ``--engine fast``; the names are those of
+:mod:`ahv_analysis.simulation.engines`, ``docs/commands.md``); ``summary.json`` key
+``engine`` says which.  Prints the metrics and the table of the paper's claims (plain
+text on a pipe).
+
 Writes ``--out`` atomically (:func:`ahv_analysis.outputs.owned_output`): a rerun
 replaces the previous output, a folder holding anything else needs ``--force``.  Exit
 status (:mod:`ahv_analysis.commands.status`): 0 when the run reached the scenario's
