@@ -25,10 +25,11 @@ import sys
 
 from ahv_analysis.commands import status
 from ahv_analysis.commands.reproduce import scenario_from_args
+from ahv_analysis.simulation.engines import ENGINE_HELP, ENGINES
 from ahv_analysis.outputs import hold_study_folder
-from ahv_analysis.reporting.robustness import write_robustness_report
-from ahv_analysis.simulation.montecarlo import read_study, run_montecarlo
-from ahv_analysis.controllers.scenario import Scenario
+
+# The study and its report (Dask, scipy, matplotlib) are imported where they run:
+# --help stays light.
 
 __all__ = ["add_arguments", "run", "DEFAULT_RUNS", "DEFAULT_UNCERTAINTY_PCT",
            "DEFAULT_SEED", "QUICK_RUNS", "QUICK_DURATION_S"]
@@ -62,9 +63,8 @@ def add_arguments(parser):
     study.add_argument("--quick", action="store_true",
                        help=f"a small study: {QUICK_RUNS} runs of {QUICK_DURATION_S:g} s "
                             "(unless --runs / --duration say otherwise)")
-    study.add_argument("--engine", choices=("auto", "fast", "reference"), default="auto",
-                       help="simulator: the compiled fast path, the python-control "
-                            "reference, or auto (fast when available; default)")
+    study.add_argument("--engine", choices=ENGINES, default="auto",
+                       help=f"simulator (default auto; {ENGINE_HELP})")
     study.add_argument("--out", default="out/montecarlo", metavar="DIR",
                        help="study folder (default out/montecarlo); must be empty "
                             "unless --resume (or --force)")
@@ -123,6 +123,9 @@ def run(args):
 def _run_locked(args):
     study = _existing_study(args.out) if args.resume else None
     scenario = _scenario(args, study)
+    from ahv_analysis.reporting.robustness import write_robustness_report
+    from ahv_analysis.simulation.montecarlo import run_montecarlo
+
     if args.runs is not None:
         runs = args.runs
     elif study is not None:
@@ -173,6 +176,8 @@ def _run_locked(args):
 
 
 def _existing_study(out):
+    from ahv_analysis.simulation.montecarlo import read_study
+
     try:
         return read_study(out)
     except ValueError:
@@ -186,6 +191,8 @@ def _scenario(args, study):
                    or args.quick or args.duration is not None
                    or args.uncertainty is not None)
     if study is not None and not shaping:
+        from ahv_analysis.controllers.scenario import Scenario
+
         return Scenario(**study["scenario"])
     pct = DEFAULT_UNCERTAINTY_PCT if args.uncertainty is None else args.uncertainty
     if not 0.0 < pct < 100.0:
