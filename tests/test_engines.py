@@ -26,7 +26,9 @@ from ahv_analysis.simulation.fast import compiled_iosys
 SHORT = paper_scenario(duration=5.0, n_points=51)
 # Surfaces limited to 12 deg against a 12.02 deg elevator trim: the pitch-rate error
 # reaches its bound at t = 0.05095 s (tests/test_fast_path.py).
-STOPPING = paper_scenario(limit_surfaces=True, surface_limit_deg=12.0, duration=0.2,
+# (the zero-error start: no consistent start exists below the trim elevator)
+STOPPING = paper_scenario(limit_surfaces=True, surface_limit_deg=12.0, start="zero-error",
+                          duration=0.2,
                           n_points=201)
 
 
