@@ -748,6 +748,86 @@ def test_workers_killed_mid_study_then_resumed(scheduler, tmp_path, uninterrupte
             _stop(proc)
 
 
+def _keys_in_memory(address):
+    from distributed import Client
+
+    with Client(address, timeout="10s") as client:
+        return {k for keys in client.has_what().values() for k in keys}
+
+
+def _kill_at(point, worker, address):
+    """A hook on the client's chunk writing (or its chunking) that kills ``worker``.
+
+    ``before``: as the client cuts the runs into chunks, connected, nothing submitted.
+    ``during``: as the first chunk is written (the worker busy with the next one).
+    ``after``: as the first chunk is written, once the worker holds the *next* chunk's
+    finished rows that the client has not fetched yet (their only copy dies with it).
+    """
+    import ahv_analysis.simulation.montecarlo as mc
+
+    fired = []
+
+    def kill():
+        if not fired:
+            fired.append(point)
+            _stop(worker)
+
+    if point == "before":
+        real_chunks = mc._chunks
+
+        def chunks(*args, **kwargs):
+            kill()
+            return real_chunks(*args, **kwargs)
+        return "_chunks", chunks, fired
+    real_write = mc._write_chunk
+
+    def write(folder, rows, schema):
+        real_write(folder, rows, schema)
+        if point == "after" and not fired:
+            mine = f"ahv-montecarlo-{rows[0]['run']}-{rows[-1]['run']}-"
+            _wait_for(lambda: any(not k.startswith(mine) and k.startswith("ahv-montecarlo")
+                                  for k in _keys_in_memory(address)),
+                      120, "the next chunk's rows held by the worker", 0.1)
+        kill()
+    return "_write_chunk", write, fired
+
+
+@pytest.mark.parametrize("point", ["before", "during", "after"])
+def test_only_worker_killed_at_each_point_gives_status_4_then_resume(
+        scheduler, tmp_path, uninterrupted, capsys, monkeypatch, point):
+    """Issue 21: the only worker ``kill -9``-ed before, during or right after a chunk.
+
+    Right after a chunk, an unbounded ``future.result()`` waited for ever for rows
+    that died with the worker; now every fetch is bounded and the watchdog ends the
+    study (status 4, its reason), which a resume on a new worker then completes.
+    """
+    import ahv_analysis.simulation.montecarlo as mc
+
+    out = tmp_path / "mc"
+    _wait_for(lambda: _worker_count(scheduler) == 0, 60, "no worker left", 0.5)
+    worker = _start_worker(scheduler)
+    try:
+        _wait_for(lambda: _worker_count(scheduler) == 1, 60, "the worker", 0.5)
+        name, hook, fired = _kill_at(point, worker, scheduler)
+        with monkeypatch.context() as patch:
+            patch.setattr(mc, name, hook)
+            code = main(_mc_args(out, "--scheduler", scheduler, "--connect-timeout", "2"))
+        err = capsys.readouterr().err
+        assert fired == [point] and worker.poll() is not None
+        assert code == status.UNFINISHED, err
+        assert "no Dask worker for 2 s (--connect-timeout)" in err and "resume" in err
+        written = len(_chunks(out))
+        assert (written == 0) if point == "before" else (1 <= written < RUNS)
+        assert sum(s["runs_computed"] for s in read_study(out)["sessions"]) == written
+        worker = _start_worker(scheduler)
+        _wait_for(lambda: _worker_count(scheduler) == 1, 60, "a new worker", 0.5)
+        assert main(_mc_args(out, "--resume", "--scheduler", scheduler)) == status.OK
+        assert _every_run_once(out)
+        pd.testing.assert_frame_equal(_results(read_results(out)), uninterrupted)
+    finally:
+        _stop(worker)
+
+
 def test_local_cluster_listens_on_loopback_only_without_dashboard(tmp_path, monkeypatch):
     import psutil
 

@@ -78,8 +78,9 @@ import numpy as np
 from threadpoolctl import threadpool_limits
 
 from ahv_analysis.controllers.scenario import ACTUATOR_MODELS, Scenario
-from ahv_analysis.simulation.montecarlo import (MonteCarloError, resolve_engine,
-                                                run_chunk, run_montecarlo, run_seeds)
+from ahv_analysis.simulation.montecarlo import (MonteCarloError, gather_bounded,
+                                                resolve_engine, run_chunk, run_montecarlo,
+                                                run_seeds)
 
 __all__ = ["MapSettings", "run_robustness_map", "summarize_cell", "run_score",
            "worst_corner", "search_worst_corner", "confirm_worst_corner", "cell_id",
@@ -529,7 +530,8 @@ def _worst_corners(out, base, settings, engine, address, connect_timeout, timing
     entries, pending = {}, {}
     with Client(address, timeout=f"{connect_timeout}s") as client:
         def map_function(f, xs):
-            return client.gather(client.map(f, list(xs), pure=False))
+            return gather_bounded(client, client.map(f, list(xs), pure=False),
+                                  connect_timeout, what="a worst-corner search", out=out)
 
         for controller, pct in keys:
             ident = f"{controller}-u{pct:g}"
@@ -553,7 +555,8 @@ def _worst_corners(out, base, settings, engine, address, connect_timeout, timing
                 print(f"worst corner {ident}: score {search['score']:.4f} after "
                       f"{search['evaluations']} runs", flush=True)
         for ident, future in pending.items():
-            entries[ident] = future.result()
+            entries[ident], = gather_bounded(client, [future], connect_timeout,
+                                             what=f"the confirmation {ident}", out=out)
             _write_json(folder / f"{ident}.json", entries[ident])
             if progress:
                 print(f"worst corner {ident} on python-control: confirmed "

@@ -106,8 +106,8 @@ from ahv_analysis._types import PathLike
 # about 60 MB smaller (the target is 500 MB per worker).
 
 __all__ = ["MonteCarloError", "SchedulerError", "CorruptChunkWarning", "StudyResult",
-           "run_montecarlo",
-           "run_seeds", "read_results", "iter_results", "read_study", "resolve_engine", "simulator",
+           "run_montecarlo", "gather_bounded", "run_seeds", "read_results", "iter_results",
+           "read_study", "resolve_engine", "simulator",
            "result_columns", "METRIC_COLUMNS", "TIMING_COLUMNS", "ENGINES",
            "STUDY_FILE", "CHUNK_DIR", "LOCAL_CLUSTER_CONFIG"]
 
@@ -824,17 +824,7 @@ def _execute(missing, seeds, payload, flown, out, study, session, *, workers,
                        for c in chunks}
             with progress_bar(total=total, initial=initial, desc="montecarlo", unit="run",
                               enabled=progress) as bar:
-                for future in _finished(client, futures, connect_timeout, out):
-                    c = futures[future]
-                    try:
-                        rows = future.result()
-                    except Exception as exc:
-                        # A task fails only outside a run (worker lost, package
-                        # missing on a remote worker): stop, keeping what is written.
-                        raise SchedulerError(
-                            f"chunk of runs {c[0]}-{c[-1]} failed on a worker "
-                            f"({type(exc).__name__}: {exc}); the finished chunks are in "
-                            f"{str(out)!r}: resume to finish") from exc
+                for future, rows in _finished(client, futures, connect_timeout, out):
                     # The chunk on disk and the session's count of it go together: a
                     # Ctrl-C or SIGTERM arriving in between is delivered after both.
                     with _signals_held():
@@ -875,18 +865,24 @@ def _fast_setup(payload, controller="tangent"):
 
 
 def _finished(client, futures, patience, out):
-    """Yield the futures as they finish; stop when no worker has been there for a while.
+    """Yield ``(future, rows)`` as chunks finish; no wait here is without a deadline.
 
     Each future reports its end once, to a queue (``add_done_callback``): waiting on
     the pending set again and again (``distributed.wait`` with ``FIRST_COMPLETED``)
     would leave a waiter on every pending future at every call, and the client's
     memory would grow with the study's length times its pending chunks.
 
-    The watchdog: every ``patience / 4`` seconds (between 0.25 and 1 s) the
-    scheduler is asked for its workers; when none has been connected for ``patience`` seconds (the
-    ``connect_timeout``), a :class:`SchedulerError` ends the study (the chunks written
-    so far stay, and a resume finishes it).  Without it a study on a scheduler with no
-    worker, or whose last worker died, would wait for ever.
+    A finished future's rows are then fetched with ``Future.result(timeout=...)`` in
+    short tries, the watchdog running between them: a worker killed right after its
+    chunk finished takes the only copy of the rows with it, and the scheduler sends
+    the chunk back to be computed again, so the fetch waits for a worker like any
+    pending chunk (an unbounded ``result()`` waited for ever there, issue 21).
+
+    The watchdog (:class:`_Watchdog`): every ``patience / 4`` seconds (between 0.25
+    and 1 s) the scheduler is asked for its workers; when none has been connected for
+    ``patience`` seconds (the ``connect_timeout``), a :class:`SchedulerError` ends the
+    study (the chunks written so far stay, and a resume finishes it).  A task that
+    failed on a worker ends it too, naming the chunk.
     """
     import queue
 
@@ -894,30 +890,81 @@ def _finished(client, futures, patience, out):
     pending = set(futures)
     for future in futures:
         future.add_done_callback(ended.put)
-    poll = min(1.0, max(0.25, patience / 4.0))
-    seen = checked = time.monotonic()
+    watchdog = _Watchdog(client, patience, out, lambda left: (
+        f"{len(left)} chunk(s) still to run (from run {min(futures[f][0] for f in left)})"))
     while pending:
         try:
-            future = ended.get(timeout=poll)
+            future = ended.get(timeout=watchdog.poll)
         except queue.Empty:
             future = None
         if future is not None and future in pending:
+            c = futures[future]
+            rows = _fetch(future, f"chunk of runs {c[0]}-{c[-1]}", watchdog, pending, out)
             pending.discard(future)
-            yield future
-        if not pending:
-            return
-        if time.monotonic() - checked < poll:
-            continue
-        checked = time.monotonic()
-        # A slow answer from a busy scheduler is not "no worker": give it 2 s at least.
-        if _worker_count(client, max(2.0, poll)) > 0:
-            seen = time.monotonic()
-        elif time.monotonic() - seen > patience:
-            left = sorted(futures[f][0] for f in pending)
+            yield future, rows
+        if pending:
+            watchdog.check(pending)
+
+
+def gather_bounded(client, futures, patience, *, what, out):
+    """The results of ``futures`` in order, every wait bounded (see :func:`_finished`).
+
+    For other task batches on a study's cluster (the robustness map's searches and
+    confirmations): a :class:`SchedulerError` when no worker has been there for
+    ``patience`` seconds or a task failed, instead of ``client.gather`` waiting for
+    ever on a cluster that lost its last worker.
+    """
+    futures = list(futures)
+    pending = set(futures)
+    watchdog = _Watchdog(client, patience, out,
+                         lambda left: f"{len(left)} task(s) of {what} still to run")
+    results = []
+    for future in futures:
+        results.append(_fetch(future, f"a task of {what}", watchdog, pending, out))
+        pending.discard(future)
+    return results
+
+
+def _fetch(future, label, watchdog, pending, out):
+    """The result of a finished task, fetched in bounded tries with the watchdog between."""
+    while True:
+        try:
+            return future.result(timeout=watchdog.poll)
+        except Exception as exc:
+            # A try that timed out (the task's own error has status "error"): the rows
+            # are not here yet, e.g. being computed again after their worker died.
+            if isinstance(exc, TimeoutError) and future.status != "error":
+                watchdog.check(pending)
+                continue
+            # A task fails only outside a run (worker lost, package missing on a
+            # remote worker): stop, keeping what is written.
             raise SchedulerError(
-                f"no Dask worker for {patience:g} s (--connect-timeout) with "
-                f"{len(pending)} chunk(s) still to run (from run {left[0]}); the finished "
-                f"chunks are in {str(out)!r}: start workers, then resume to finish")
+                f"{label} failed on a worker "
+                f"({type(exc).__name__}: {exc}); the finished chunks are in "
+                f"{str(out)!r}: resume to finish") from exc
+
+
+class _Watchdog:
+    """Ends a study (:class:`SchedulerError`) that has had no worker for ``patience`` s."""
+
+    def __init__(self, client, patience, out, describe):
+        self.client, self.patience, self.out, self.describe = client, patience, out, describe
+        self.poll = min(1.0, max(0.25, patience / 4.0))
+        self.seen = self.checked = time.monotonic()
+
+    def check(self, pending):
+        """Ask for the workers at most once a poll; raise when none for too long."""
+        if time.monotonic() - self.checked < self.poll:
+            return
+        self.checked = time.monotonic()
+        # A slow answer from a busy scheduler is not "no worker": give it 2 s at least.
+        if _worker_count(self.client, max(2.0, self.poll)) > 0:
+            self.seen = time.monotonic()
+        elif time.monotonic() - self.seen > self.patience:
+            raise SchedulerError(
+                f"no Dask worker for {self.patience:g} s (--connect-timeout) with "
+                f"{self.describe(pending)}; what is finished is in {str(self.out)!r}: "
+                "start workers, then resume to finish")
 
 
 def _worker_count(client, timeout):
