@@ -1,32 +1,34 @@
-"""Atomic, owned outputs for every command that writes (``--out``).
+"""Atomic, owned outputs: the one rule of every command that writes (``--out``).
 
-One rule for ``reproduce``, ``envelope``, ``compare``, ``montecarlo``, ``certify --out``
-and any later command that writes a folder or a file:
+``reproduce``, ``envelope``, ``compare``, ``sensitivity`` (a folder written whole,
+:func:`owned_output`), ``certify --out`` (a file, :func:`owned_file`), ``montecarlo``
+and ``robustness-map`` (a study folder written incrementally, :func:`hold_study_folder`)
+and any later command use it; the rule is described in ``docs/outputs.md``.
 
-* **Checked first.** Before any simulation, the parent of ``--out`` is created and a
-  file is created in it (so a read-only place, or ``--out`` naming an existing file
-  where a folder is due, is refused at once, not after the work).
-* **Locked.** A lock file ``.<name>.lock`` beside ``--out`` is held with
-  :func:`fcntl.flock` (the standard library; released by the kernel when the process
-  ends, even on ``kill -9``) for as long as the command writes.  A second writer on the
-  same ``--out`` is refused at once with a message naming the process that holds it,
-  rather than waiting: a study can take hours, and a silent wait looks like a hang.
-* **Owned.** A folder written by a command holds :data:`MARKER`
-  (``.ahv-analysis-output.json``), naming the command.  A rerun of the same command
-  replaces the folder; a folder holding anything else (another command's output, or
-  files of the user) is refused unless ``--force``.  A folder of the same command
-  written before markers existed is recognised by its file names.
-* **Atomic.** The folder (or file) is written under a temporary name beside ``--out``
-  (``.<name>.tmp-*``) and renamed into place when complete, so ``--out`` holds either
-  the previous complete output or the new complete output, never a mix.  The previous
-  folder is first renamed to ``.<name>.old-*``, then the new one into place, then the old
-  one removed; a process killed between the two renames leaves the old folder, which the
-  next writer (holding the lock) puts back.
-
-A Monte Carlo study writes incrementally instead (finished chunks, each renamed into
-place, so that an interrupted study resumes): :func:`hold_study_folder` takes the lock
-for the study's life and applies the ownership rule with ``--resume`` in place of a
-rerun's replacement.
+* **Checked first.** Before any work: the parent of ``--out`` is created and a file is
+  created in it (a read-only place is refused at once); an ``--out`` that is a file
+  where a folder is due (or a folder where a file is due), a symbolic link (dangling or
+  not), or a folder this command did not write is refused, naming what it is.
+* **Owned, by the marker alone.** A folder written by a command holds :data:`MARKER`
+  (``.ahv-analysis-output.json``) naming the command.  A rerun of the same command
+  replaces its folder; anything else (another command's output, a user's files, even
+  files of the names the command writes) needs ``--force``.  A file (``certify``) is
+  recognised by its content (the caller's ``owned`` check).
+* **Nothing moved through a link.** ``--force`` on a symbolic link replaces the link
+  itself; the folder or file it points to is left as it is.
+* **Locked.** A lock file ``.<name>.lock`` beside ``--out`` (in the real parent
+  folder, so two spellings of one path share it) is held with :func:`fcntl.flock`
+  (released by the kernel when the process ends, even on ``kill -9``) while the
+  command writes, by writers and resumers alike.  A second one is refused at once,
+  naming the holder.  The lock file is removed when the command ends, refused or
+  not (a ``kill -9`` leaves it, harmless: the next command locks and removes it).
+* **Atomic.** A folder (or file) is written under a temporary name beside ``--out``
+  (``.<name>.tmp-*``) and renamed into place when complete: the previous one is first
+  renamed to ``.<name>.old-*``, then the new one into place, then the old one removed;
+  a process killed between the two renames leaves the old one, which the next writer
+  (holding the lock) puts back.
+* **Modes from the umask.** The staging folder and file get ``0o777`` / ``0o666``
+  less the process's umask, as a plain ``mkdir`` or ``open`` would give them.
 """
 
 import contextlib
@@ -60,7 +62,7 @@ def add_force_argument(parser, *, what="folder"):
 
 
 @contextlib.contextmanager
-def owned_output(out, command, *, force=False, known=()):
+def owned_output(out, command, *, force=False):
     """Write a folder atomically: yields a staging folder, renamed to ``out`` on success.
 
     Parameters
@@ -70,10 +72,7 @@ def owned_output(out, command, *, force=False, known=()):
     command : str
         The command writing it (recorded in :data:`MARKER`).
     force : bool, optional
-        Replace ``out`` whatever it holds.
-    known : iterable of str, optional
-        File names (or ``fnmatch`` patterns) the command writes: a folder without a
-        marker whose entries all match is taken as an earlier output of the command.
+        Replace ``out`` whatever it holds (a symbolic link: the link alone).
 
     Yields
     ------
@@ -84,7 +83,8 @@ def owned_output(out, command, *, force=False, known=()):
     Raises
     ------
     OutputError
-        ``out`` cannot be created or written, is a file, or holds something else.
+        ``out`` cannot be created or written, is a file or a symbolic link, or holds
+        something else (without ``force``).
     OutputBusy
         Another process is writing the same ``out``.
     """
@@ -92,13 +92,16 @@ def owned_output(out, command, *, force=False, known=()):
     _check_parent(out)
     with _Lock(out, command):
         _recover(out)
-        if out.exists():
+        if out.is_symlink():
+            _refuse_link(out, force=force)
+        elif out.exists():
             if not out.is_dir():
                 raise OutputError(f"--out {str(out)!r} is a file; give a folder")
-            _check_owned(out, command, force=force, known=known)
+            _check_owned(out, command, force=force)
             _refuse_dangerous(out)      # it is about to be replaced whole
         staging = Path(tempfile.mkdtemp(prefix=f".{out.name}.tmp-", dir=out.parent))
         try:
+            os.chmod(staging, 0o777 & ~_umask())
             yield staging
             _write_marker(staging, command)
             _swap_in(staging, out)
@@ -118,7 +121,8 @@ def owned_file(out, command, *, force=False, owned=None):
     command : str
         The command writing it (named in the lock).
     force : bool, optional
-        Replace an existing file that ``owned`` does not recognise.
+        Replace an existing file that ``owned`` does not recognise (a symbolic link:
+        the link alone).
     owned : callable, optional
         ``owned(path) -> bool``: True when an existing file is an earlier output of the
         command (then it is replaced); default: never (an existing file needs ``force``).
@@ -126,31 +130,34 @@ def owned_file(out, command, *, force=False, owned=None):
     out = _target(out)
     _check_parent(out)
     with _Lock(out, command):
-        if out.is_dir():
+        if out.is_symlink():
+            _refuse_link(out, force=force)
+        elif out.is_dir():
             raise OutputError(f"--out {str(out)!r} is a folder; give a file name")
-        if out.exists() and not force and not (owned is not None and owned(out)):
+        elif out.exists() and not force and not (owned is not None and owned(out)):
             raise OutputError(f"--out {str(out)!r} exists and is not an output of "
                               f"`ahv-analysis {command}`; pass --force to replace it")
         fd, name = tempfile.mkstemp(prefix=f".{out.name}.tmp-", dir=out.parent)
-        os.close(fd)
         staging = Path(name)
         try:
+            os.fchmod(fd, 0o666 & ~_umask())
+            os.close(fd)
             yield staging
-            os.replace(staging, out)
+            os.replace(staging, out)    # a link at ``out`` is replaced, not followed
         except BaseException:
             staging.unlink(missing_ok=True)
             raise
 
 
 @contextlib.contextmanager
-def hold_study_folder(out, command, *, resume=False, force=False,
-                      study_file="study.json"):
+def hold_study_folder(out, command, *, resume=False, force=False):
     """Lock a study folder for the study's life and check that it may be written.
 
     ``out`` is created (so that it is known to be writable before any run) and marked.
-    Absent or empty: a new study.  A study of ``command`` (a marker or ``study_file``):
-    only with ``resume`` (to finish it) or ``force`` (it is removed, a new study
-    starts).  Anything else: refused unless ``force``.
+    Absent or empty: a new study.  A study of ``command`` (its :data:`MARKER`): only
+    with ``resume`` (to finish it) or ``force`` (it is removed, a new study starts).
+    Anything else: refused unless ``force``.  A symbolic link is refused; with
+    ``force`` the link alone is removed and a folder made in its place.
 
     Yields
     ------
@@ -160,13 +167,15 @@ def hold_study_folder(out, command, *, resume=False, force=False,
     out = _target(out)
     _check_parent(out)
     with _Lock(out, command):
+        if out.is_symlink():
+            _refuse_link(out, force=force)
+            out.unlink()                # the link, never what it points to
         if out.exists() and not out.is_dir():
             raise OutputError(f"--out {str(out)!r} is a file; give a folder")
         entries = _entries(out)
-        if entries:
-            marker = _read_marker(out)
-            is_study = (marker is not None and marker.get("command") == command) \
-                or (out / study_file).is_file()
+        marker = _read_marker(out) if out.is_dir() else None
+        if entries or (out / MARKER).exists():
+            is_study = marker is not None and marker.get("command") == command
             if force:
                 _refuse_dangerous(out)
                 shutil.rmtree(out)
@@ -175,7 +184,7 @@ def hold_study_folder(out, command, *, resume=False, force=False,
                     f"--out {str(out)!r} holds {_describe(entries, marker)}, not a "
                     f"`{command}` study; choose another folder, or pass --force to "
                     "replace it")
-            elif not resume:
+            elif entries and not resume:
                 raise OutputError(
                     f"--out {str(out)!r} already holds a `{command}` study; pass "
                     "--resume to finish it, --force to start a new one there, or choose "
@@ -220,46 +229,99 @@ def atomic_savefig(fig, path, **kwargs):
 
 # -------------------------------------------------------------------------------------
 class _Lock:
-    """``fcntl.flock`` on ``.<name>.lock`` beside ``out``, refused when held."""
+    """``fcntl.flock`` on ``.<name>.lock`` beside ``out``, refused when held.
+
+    The lock file is removed on release, by its holder, while still locked.  So that a
+    process that opened the file just before it was removed does not lock a file
+    nobody else sees, a lock is taken only when the locked file is still the one at
+    the path (same device and inode); otherwise the file is opened again.
+    """
 
     def __init__(self, out, command):
-        self.path = out.parent / f".{out.name}.lock"
+        self.path = Path(os.path.realpath(out.parent)) / f".{out.name}.lock"
         self.out = out
         self.command = command
         self.fd = None
 
     def __enter__(self):
-        try:
-            fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
-        except OSError as exc:
-            raise OutputError(f"--out {str(self.out)!r}: cannot create the lock file "
-                              f"{str(self.path)!r}: {exc.strerror or exc}") from exc
-        try:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
-            holder = os.pread(fd, 4096, 0).decode(errors="replace")
-            os.close(fd)
+        for _ in range(100):
+            fd = self._open()
             try:
-                info = json.loads(holder)
-                who = (f"`ahv-analysis {info.get('command')}`, process {info.get('pid')}, "
-                       f"since {info.get('since')}")
-            except ValueError:
-                who = "another process"
-            raise OutputBusy(f"--out {str(self.out)!r} is being written by {who}; wait "
-                             "for it to finish or choose another folder") from None
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                holder = os.pread(fd, 4096, 0).decode(errors="replace")
+                os.close(fd)
+                raise OutputBusy(f"--out {str(self.out)!r} is being written by "
+                                 f"{_holder(holder)}; wait for it to finish or choose "
+                                 "another folder") from None
+            if self._current(fd):
+                break
+            os.close(fd)            # removed by its last holder meanwhile: again
+        else:
+            raise OutputError(f"--out {str(self.out)!r}: the lock file "
+                              f"{str(self.path)!r} keeps being replaced")
         os.ftruncate(fd, 0)
         os.pwrite(fd, json.dumps({"command": self.command, "pid": os.getpid(),
                                   "since": _now()}).encode(), 0)
         self.fd = fd
         return self
 
+    def _open(self):
+        try:
+            return os.open(self.path, os.O_RDWR | os.O_CREAT | os.O_NOFOLLOW, 0o666)
+        except OSError as exc:
+            raise OutputError(f"--out {str(self.out)!r}: cannot create the lock file "
+                              f"{str(self.path)!r}: {exc.strerror or exc}") from exc
+
+    def _current(self, fd):
+        try:
+            now = os.stat(self.path, follow_symlinks=False)
+        except FileNotFoundError:
+            return False
+        mine = os.fstat(fd)
+        return (now.st_dev, now.st_ino) == (mine.st_dev, mine.st_ino)
+
     def __exit__(self, *exc):
-        # The lock file stays: removing it would let a third process lock a new file
-        # while a second one still waits on the old one.
+        with contextlib.suppress(FileNotFoundError):
+            os.unlink(self.path)
         fcntl.flock(self.fd, fcntl.LOCK_UN)
         os.close(self.fd)
         self.fd = None
         return False
+
+
+def _holder(text):
+    try:
+        info = json.loads(text)
+        return (f"`ahv-analysis {info.get('command')}`, process {info.get('pid')}, "
+                f"since {info.get('since')}")
+    except (ValueError, AttributeError):
+        return "another process"
+
+
+def _umask():
+    """The process's umask (read from /proc where it can be, without changing it)."""
+    try:
+        for line in Path("/proc/self/status").read_text().splitlines():
+            if line.startswith("Umask:"):
+                return int(line.split()[1], 8)
+    except (OSError, ValueError, IndexError):
+        pass
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
+
+
+def _refuse_link(out, *, force):
+    """Refuse a symbolic ``--out`` unless ``force`` (which replaces the link alone)."""
+    if force:
+        return
+    target = os.readlink(out)
+    state = "" if out.exists() else ", which does not exist"
+    raise OutputError(f"--out {str(out)!r} is a symbolic link (to {target!r}{state}); an "
+                      "output is never written through a link: give the real path, or "
+                      "pass --force to replace the link itself (what it points to is "
+                      "left as it is)")
 
 
 def _target(out):
@@ -319,16 +381,14 @@ def _write_marker(folder, command):
         indent=2) + "\n")
 
 
-def _check_owned(out, command, *, force, known):
+def _check_owned(out, command, *, force):
+    """Ownership by :data:`MARKER` alone: never by the names of the files there."""
     entries = _entries(out)
     if not entries and not (out / MARKER).exists():
         return
     marker = _read_marker(out)
     if marker is not None and marker.get("command") == command:
         return
-    if marker is None and entries and known and all(
-            any(Path(e).match(pattern) for pattern in known) for e in entries):
-        return      # an output of the command written before markers existed
     if force:
         _refuse_dangerous(out)
         return
@@ -356,27 +416,32 @@ def _refuse_dangerous(out):
 
 
 def _swap_in(staging, out):
-    if out.exists():
+    if os.path.lexists(out):
         old = Path(tempfile.mkdtemp(prefix=f".{out.name}.old-", dir=out.parent))
         os.rmdir(old)
-        os.rename(out, old)
+        os.rename(out, old)             # a link is renamed itself, not followed
         os.rename(staging, out)
-        shutil.rmtree(old, ignore_errors=True)
+        _remove(old)
     else:
         os.rename(staging, out)
+
+
+def _remove(path):
+    """Remove a folder, a file or a link (a link alone, never what it points to)."""
+    if path.is_symlink() or not path.is_dir():
+        path.unlink(missing_ok=True)
+    else:
+        shutil.rmtree(path, ignore_errors=True)
 
 
 def _recover(out):
     """Under the lock: remove staging folders of dead writers, put back a lost output."""
     parent = out.parent
-    olds = sorted(parent.glob(f".{out.name}.old-*"), key=lambda p: p.stat().st_mtime)
-    if olds and not out.exists():
+    olds = sorted(parent.glob(f".{out.name}.old-*"), key=lambda p: p.lstat().st_mtime)
+    if olds and not os.path.lexists(out):
         os.rename(olds.pop(), out)
     for stale in olds + list(parent.glob(f".{out.name}.tmp-*")):
-        if stale.is_dir():
-            shutil.rmtree(stale, ignore_errors=True)
-        else:
-            stale.unlink(missing_ok=True)
+        _remove(stale)
 
 
 def _now():

@@ -39,8 +39,7 @@ def main(argv=None):
     # The sweep appends each run to runs.csv and resumes from it: the folder is locked
     # for the sweep's life and refused if it holds anything but this sweep.
     try:
-        with hold_study_folder(args.out, "gain-tradeoff", resume=True,
-                               study_file="runs.csv") as out:
+        with hold_study_folder(args.out, "gain-tradeoff", resume=True) as out:
             table = gain_sweep(scenario, factors, gains=gains, out_csv=out / "runs.csv")
             fig = plot_gain_tradeoff(table)
             atomic_savefig(fig, out / "gain_tradeoff.png", dpi=110)

@@ -172,23 +172,182 @@ def test_rerun_replaces_its_own_output_and_a_kill_leaves_the_previous_one(tmp_pa
     assert not list(tmp_path.glob(".reproduce.tmp-*"))
 
 
-def test_an_output_from_before_markers_is_recognised_by_its_file_names(tmp_path):
-    # A folder written by an earlier version (no marker) holds only reproduce's files:
-    # the README's `reproduce --out out/reproduce` keeps replacing it.
-    out = tmp_path / "reproduce"
-    out.mkdir()
-    for name in ("summary.json", "timeseries.csv", "index.html", "fig2_velocity.png"):
-        (out / name).write_text("old")
-    assert main(["reproduce", "--out", str(out), "--duration", "1", "--nominal",
-                 "--no-progress"]) == status.OK
-    assert json.loads((out / "summary.json").read_text())["scenario"]["duration"] == 1.0
-    assert (out / MARKER).is_file()
-    # One file of another kind among them and it is no longer taken as an output.
-    (out / MARKER).unlink()
-    (out / "thesis.tex").write_text("mine")
-    assert main(["reproduce", "--out", str(out), "--duration", "1", "--nominal",
-                 "--no-progress"]) == status.REFUSED
-    assert (out / "thesis.tex").read_text() == "mine"
+# Every command that writes --out, with the flags of a tiny run, the function that
+# starts its work (replaced by one that fails, to show a refusal comes before it),
+# the kind of --out (a folder written whole, a file, a study folder) and file names
+# it writes (a user's files of those names are still the user's: no marker).
+_ONE_POINT = ["--velocity-points", "1", "--velocity-min", "6000", "--velocity-max", "6000",
+              "--altitude-points", "1", "--altitude-min", "80000", "--altitude-max",
+              "80000", "--no-progress"]
+WRITERS = {
+    "reproduce": (["--duration", "0.5", "--nominal", "--no-progress"],
+                  "ahv_analysis.controllers.closedloop", "build_closed_loop", "folder",
+                  ("index.html", "summary.json")),
+    "envelope": (_ONE_POINT, "ahv_analysis.commands.envelope", "sweep_envelope", "folder",
+                 ("envelope.csv",)),
+    "compare": (["--controllers", "tangent", "--runs", "0", "--duration", "0.5",
+                 "--no-timing", "--no-figures", "--engine", "reference", "--nominal"],
+                "ahv_analysis.comparison.study", "run_comparison", "folder",
+                ("compare.json", "compare.md")),
+    "sensitivity": (["--quick", "--duration", "0.5"], "ahv_analysis.simulation.sensitivity",
+                    "run_sensitivity", "folder", ("sensitivity.json",)),
+    "certify": (["--no-progress", "--max-boxes", "50", "--tolerance", "0.5"],
+                "ahv_analysis.certify.certificate", "certify", "file", ()),
+    "montecarlo": (["--runs", "1", "--duration", "0.5", "--workers", "1", "--engine",
+                    "reference", "--no-progress", "--no-rerun"],
+                   "ahv_analysis.commands.montecarlo", "run_montecarlo", "study",
+                   ("study.json", "summary.json")),
+    "robustness-map": (["--engine", "reference", "--uncertainty", "0", "--limits", "30",
+                        "--actuators", "ideal", "--worst-corner-evals", "0", "--duration",
+                        "0.5", "--no-progress", "--workers", "1"],
+                       "ahv_analysis.comparison.robustness_map", "run_robustness_map",
+                       "study", ("map.json", "index.html")),
+}
+
+
+def _no_work(monkeypatch, command):
+    """Make the command's work fail loudly (status 70, not 2) if it ever starts."""
+    import importlib
+
+    _, module, name, _, _ = WRITERS[command]
+
+    def work(*args, **kwargs):
+        raise AssertionError(f"{command}: the work started")
+    monkeypatch.setattr(importlib.import_module(module), name, work)
+
+
+def _leftovers(root):
+    """Lock files, staging and old copies anywhere under ``root`` (none may stay)."""
+    return sorted(str(p.relative_to(root)) for p in root.rglob(".*")
+                  if p.name.endswith(".lock") or ".tmp-" in p.name or ".old-" in p.name)
+
+
+def _tree(path):
+    return {str(p.relative_to(path)): p.read_text() for p in sorted(path.rglob("*"))
+            if p.is_file()}
+
+
+_OUT_CASES = ["file", "user_folder", "dangling_link", "link"]
+
+
+@pytest.mark.parametrize("case", _OUT_CASES)
+@pytest.mark.parametrize("command", list(WRITERS))
+def test_every_writer_refuses_a_bad_out_before_any_work(tmp_path, capsys, monkeypatch,
+                                                        command, case):
+    """Issue 21, items 1 and 5: the --out rule of ahv_analysis.outputs, command by command.
+
+    The user's things are left as they were, nothing is left beside them (no lock, no
+    staging), and the refusal (status 2, one line naming --out) comes before the work.
+    """
+    argv, _, _, kind, names = WRITERS[command]
+    _no_work(monkeypatch, command)
+    out = tmp_path / "out"
+    mine = tmp_path / "mine"
+    if kind == "file":
+        mine.mkdir()
+        (mine / "notes.txt").write_text("mine")
+    else:
+        mine.mkdir()
+        for name in names:          # the command's own file names, but the user's files
+            (mine / name).write_text("mine")
+    if case == "file":
+        if kind == "file":
+            out.mkdir()
+            expected = "is a folder; give a file name"
+        else:
+            out.write_text("mine")
+            expected = "is a file; give a folder"
+    elif case == "user_folder":
+        if kind == "file":
+            out.write_text("my notes")
+            expected = "exists and is not an output of `ahv-analysis certify`; pass --force"
+        else:
+            out = mine
+            expected = "holds other files (" if kind == "folder" else \
+                f"not a `{command}` study; choose another folder, or pass --force"
+    elif case == "dangling_link":
+        out.symlink_to(tmp_path / "nowhere")
+        expected = f"is a symbolic link (to {str(tmp_path / 'nowhere')!r}, which does not exist)"
+    else:
+        out.symlink_to(mine / "notes.txt" if kind == "file" else mine)
+        expected = "is a symbolic link (to "
+    before = _tree(tmp_path)
+    code = main([command, "--out", str(out), *argv])
+    err = capsys.readouterr().err
+    assert code == status.REFUSED, err
+    assert f"ahv-analysis {command}: error: --out {str(out)!r}" in err and expected in err
+    assert len(err.strip().splitlines()) == 1
+    assert _tree(tmp_path) == before
+    assert _leftovers(tmp_path) == []
+    assert not (tmp_path / "nowhere").exists()
+
+
+@pytest.mark.parametrize("resume", [False, True], ids=["writers", "resumers"])
+@pytest.mark.parametrize("command", list(WRITERS))
+def test_a_second_writer_or_resumer_is_refused_at_once(tmp_path, capsys, monkeypatch,
+                                                       command, resume):
+    """One lock per --out: the second command is refused before its work, naming the
+    holder; the holder's lock file is gone once it ends."""
+    from ahv_analysis.outputs import hold_study_folder
+
+    argv, _, _, kind, _ = WRITERS[command]
+    if resume and kind != "study":
+        pytest.skip("only studies resume")
+    _no_work(monkeypatch, command)
+    out = tmp_path / ("cert.json" if kind == "file" else "out")
+    holder = {"file": lambda: owned_file(out, command),
+              "folder": lambda: owned_output(out, command),
+              "study": lambda: hold_study_folder(out, command, resume=resume)}[kind]
+    with holder():
+        code = main([command, "--out", str(out), *argv, *(["--resume"] if resume else [])])
+        err = capsys.readouterr().err
+        assert code == status.REFUSED, err
+        assert f"is being written by `ahv-analysis {command}`, process {os.getpid()}" in err
+    assert _leftovers(tmp_path) == []
+
+
+@pytest.mark.parametrize("command", ["reproduce", "certify", "montecarlo"])
+def test_force_on_a_link_replaces_the_link_and_not_what_it_points_to(tmp_path, capsys,
+                                                                     command):
+    """--force through a symbolic --out: the link becomes the output; the folder (or
+    file) it pointed to keeps every byte, and no renamed link or copy stays behind.
+    One command per function of ahv_analysis.outputs (owned_output, owned_file,
+    hold_study_folder)."""
+    argv, _, _, kind, _ = WRITERS[command]
+    target = tmp_path / "mine"
+    target.mkdir()
+    (target / "notes.txt").write_text("mine")
+    out = tmp_path / "out"
+    out.symlink_to(target / "notes.txt" if kind == "file" else target)
+    before = _tree(target)
+    code = main([command, "--out", str(out), "--force", *argv])
+    assert code == status.OK, capsys.readouterr().err
+    assert not out.is_symlink()
+    if kind == "file":
+        assert out.is_file() and "chain" in json.loads(out.read_text())
+    else:
+        assert json.loads((out / MARKER).read_text())["command"] == command
+    assert _tree(target) == before
+    assert _leftovers(tmp_path) == []
+
+
+def test_modes_follow_the_umask(tmp_path):
+    """A folder and a file written through ahv_analysis.outputs get 0o777 / 0o666 less
+    the umask, as mkdir and open give (not mkdtemp's 0o700 and mkstemp's 0o600)."""
+    previous = os.umask(0o022)
+    try:
+        for mask in (0o022, 0o027):
+            os.umask(mask)
+            folder, file = tmp_path / f"d{mask:o}", tmp_path / f"f{mask:o}.json"
+            with owned_output(folder, "reproduce") as staging:
+                (staging / "a.txt").write_text("x")
+            with owned_file(file, "certify") as staging:
+                staging.write_text("{}")
+            assert folder.stat().st_mode & 0o777 == 0o777 & ~mask
+            assert (folder / "a.txt").stat().st_mode & 0o777 == 0o666 & ~mask
+            assert file.stat().st_mode & 0o777 == 0o666 & ~mask
+    finally:
+        os.umask(previous)
 
 
 def test_folder_holding_something_else_is_refused_unless_force(tmp_path, capsys):

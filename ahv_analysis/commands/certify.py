@@ -38,11 +38,12 @@ certificate that ``--out FILE`` writes.
 """
 
 import json
+import os
 import time
 from pathlib import Path
 
 from ahv_analysis.commands import status
-from ahv_analysis.outputs import add_force_argument, owned_file
+from ahv_analysis.outputs import add_force_argument, atomic_savefig, owned_file
 
 __all__ = ["add_arguments", "run", "NOT_DOMINATED", "RECHECK_FAILED"]
 
@@ -189,6 +190,25 @@ def _is_search(path):
     return isinstance(data, dict) and all(k in data for k in ("settings", "best", "grid"))
 
 
+def _check_figure(out, figure, *, force):
+    """The search's figure beside ``--out``: replaced only if that search wrote it.
+
+    Checked before the search (the rule of :mod:`ahv_analysis.outputs`): a file there
+    that the search at ``--out`` does not name as its figure needs ``--force``.
+    """
+    if force or not os.path.lexists(figure):
+        return
+    try:
+        named = json.loads(Path(out).read_text()).get("figure") if _is_search(out) else None
+    except (OSError, ValueError, AttributeError):
+        named = None
+    if figure.is_symlink() or named is None or \
+            os.path.abspath(named) != os.path.abspath(figure):
+        raise ValueError(f"--out {str(out)!r}: its figure {str(figure)!r} exists and is "
+                         "not the figure of a search written there; pass --force to "
+                         "replace it")
+
+
 def _is_certificate(path):
     """True when ``path`` is a certificate (so that ``--out`` may replace it)."""
     try:
@@ -207,6 +227,7 @@ def _search(args, envelope, start):
     out = Path(args.out)
     figure = out.with_suffix(".png")
     with owned_file(out, "certify", force=args.force, owned=_is_search) as staging:
+        _check_figure(out, figure, force=args.force)
         result = closure_search(envelope, surface_limit_deg=args.surface_limit_deg,
                                 max_iterations=args.max_iterations,
                                 tolerance=args.tolerance, max_boxes=args.max_boxes,
@@ -222,10 +243,7 @@ def _search(args, envelope, start):
         result["figure"] = str(figure)
         result["wall_time_s"] = time.perf_counter() - start
         staging.write_text(json.dumps(_jsonable(result), indent=1))
-        fig = plot_closure(result)
-        fig_staging = figure.with_name(f".{figure.name}.tmp")
-        fig.savefig(fig_staging, dpi=120, format="png")
-        fig_staging.replace(figure)
+        atomic_savefig(plot_closure(result), figure, dpi=120, format="png")
     if args.json:
         keys = ("closed_any", "best", "by_uncertainty", "invariant_envelope", "figure",
                 "flown", "fly")

@@ -20,7 +20,7 @@ from ahv_analysis.commands import status
 from ahv_analysis.commands.reproduce import add_scenario_arguments, scenario_from_args
 from ahv_analysis.outputs import add_force_argument, owned_output
 
-#: File names ``compare`` writes (an older output without marker is recognised by them).
+#: File names ``compare`` writes (ownership is decided by the marker alone, not by them).
 OUTPUT_FILES = ("compare.json", "compare.csv", "compare.md", "trajectories.png",
                 "complexity.png", "perturbed.png")
 
@@ -65,8 +65,7 @@ def run(args):
     if args.runs < 0:
         raise ValueError(f"--runs {args.runs}: must be >= 0")
     runs = 0 if args.nominal else args.runs
-    with owned_output(args.out, "compare", force=args.force,
-                      known=OUTPUT_FILES) as staging:
+    with owned_output(args.out, "compare", force=args.force) as staging:
         result = run_comparison(scenario, controllers=names, runs=runs,
                                 timing=not args.no_timing, engine=args.engine,
                                 progress=lambda msg: print(msg, file=sys.stderr))

@@ -62,7 +62,7 @@ def run(args):
     pset = load_parameters(args.params)
     out = Path(args.out)
     names = ("envelope.csv", "unstable_pole.png", "rhp_zeros.png")
-    with owned_output(out, "envelope", force=args.force, known=names) as staging:
+    with owned_output(out, "envelope", force=args.force) as staging:
         table = sweep_envelope(velocities, altitudes, gamma=math.radians(args.gamma_deg),
                                alpha_rule=rule, params=pset, progress=not args.no_progress,
                                **_envelope_kw(args))

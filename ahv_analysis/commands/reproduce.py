@@ -16,7 +16,7 @@ from ahv_analysis.controllers.scenario import (ScenarioError, check_duration, lo
                                                paper_scenario, parse_field)
 from ahv_analysis.outputs import add_force_argument, owned_output
 
-#: File names ``reproduce`` writes (an older output without marker is recognised by them).
+#: File names ``reproduce`` writes (ownership is decided by the marker alone, not by them).
 OUTPUT_FILES = ("fig*_*.png", "timeseries.csv", "timeseries.parquet", "summary.json",
                 "index.html")
 
@@ -130,8 +130,7 @@ def run(args):
 
     scenario = scenario_from_args(args)
     sensitivity = _read_sensitivity(getattr(args, "sensitivity", None))
-    with owned_output(args.out, "reproduce", force=args.force,
-                      known=OUTPUT_FILES) as staging:
+    with owned_output(args.out, "reproduce", force=args.force) as staging:
         if args.fast:
             from ahv_analysis.simulation.fast import simulate_fast
 

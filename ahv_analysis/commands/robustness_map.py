@@ -10,6 +10,8 @@ level; writes ``map.json``, ``timing.json``, a heat map per controller and
 import json
 import sys
 
+from ahv_analysis.outputs import hold_study_folder
+
 __all__ = ["add_arguments", "run", "DEFAULT_RUNS_PER_CELL", "QUICK"]
 
 DEFAULT_RUNS_PER_CELL = 40
@@ -23,7 +25,9 @@ def add_arguments(parser):
     grid = parser.add_argument_group("map")
     grid.add_argument("--out", default="out/robustness-map", metavar="DIR",
                       help="map folder (default out/robustness-map); must be empty unless "
-                           "--resume")
+                           "--resume (or --force)")
+    grid.add_argument("--force", action="store_true",
+                      help="start a new map in --out, discarding what it holds")
     grid.add_argument("--controllers", default="tangent", metavar="NAMES",
                       help="comma-separated controllers: tangent, log_ppc, lqr, abs "
                            "(default tangent)")
@@ -108,11 +112,18 @@ def run(args):
         else QUICK["worst_corner_evals"] if quick else DEFAULT_WORST_CORNER_EVALS,
         worst_corner_limit_deg=args.worst_corner_limit,
         worst_corner_actuators=args.worst_corner_actuators)
+    if args.resume and args.force:
+        raise ValueError("--resume and --force: give one (finish the map, or start a new "
+                         "one)")
     try:
-        result = run_robustness_map(base, settings, out_dir=args.out, workers=args.workers,
-                                    scheduler=args.scheduler, resume=args.resume,
-                                    engine=args.engine, progress=not args.no_progress,
-                                    connect_timeout=args.connect_timeout)
+        # One lock for writers and resumers alike, the folder checked before any cell.
+        with hold_study_folder(args.out, "robustness-map", resume=args.resume,
+                               force=args.force):
+            result = run_robustness_map(base, settings, out_dir=args.out,
+                                        workers=args.workers, scheduler=args.scheduler,
+                                        resume=args.resume, engine=args.engine,
+                                        progress=not args.no_progress,
+                                        connect_timeout=args.connect_timeout)
     except KeyboardInterrupt:
         print(f"ahv-analysis robustness-map: interrupted; finished cells are in {args.out}: "
               "run again with --resume to finish", file=sys.stderr)

@@ -6,19 +6,24 @@ from the scenario the flags describe (default: the paper's, uncalibrated), and w
 ``quick``, ``wall_time_s``) and one tornado figure per headline number
 (``tornado_<key>.png``) to ``--out``
 (:mod:`ahv_analysis.simulation.sensitivity`).  ``--quick`` runs about 25 runs, the
-full study about 60; both on the compiled fast path.
+full study about 60; both on the compiled fast path.  ``--out`` follows the rule of
+:mod:`ahv_analysis.outputs`: checked and locked before the first run, written whole
+and atomically, a folder it did not write replaced only with ``--force``.
 """
 
 import json
 
 from ahv_analysis.commands.reproduce import add_scenario_arguments, scenario_from_args
+from ahv_analysis.outputs import add_force_argument, owned_output
 
 __all__ = ["add_arguments", "run"]
 
 
 def add_arguments(parser):
     parser.add_argument("--out", default="out/sensitivity", metavar="DIR",
-                        help="output folder (default out/sensitivity)")
+                        help="output folder (default out/sensitivity; a previous output "
+                             "of sensitivity there is replaced)")
+    add_force_argument(parser)
     parser.add_argument("--quick", action="store_true",
                         help="two or three values per factor (under 30 s)")
     parser.add_argument("--factors", metavar="NAMES",
@@ -34,8 +39,9 @@ def run(args):
     baseline = scenario_from_args(args)
     factors = None if args.factors is None else [
         f.strip() for f in args.factors.split(",") if f.strip()]
-    study = run_sensitivity(baseline=baseline, quick=args.quick, factors=factors)
-    write_sensitivity(study, args.out)
+    with owned_output(args.out, "sensitivity", force=args.force) as staging:
+        study = run_sensitivity(baseline=baseline, quick=args.quick, factors=factors)
+        write_sensitivity(study, staging)
     if args.json:
         print(json.dumps(study["attribution"], indent=2))
     else:

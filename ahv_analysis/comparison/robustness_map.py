@@ -653,7 +653,10 @@ def _fly(fields, controller, deviations, engine):
 
 
 def _check_folder(out, header, *, resume):
-    exists = out.exists() and any(out.iterdir())
+    from ahv_analysis.outputs import MARKER
+
+    # The command's ownership marker (ahv_analysis.outputs.MARKER) is not map content.
+    exists = out.exists() and any(p.name != MARKER for p in out.iterdir())
     if exists and not resume:
         raise MonteCarloError(f"out_dir = {str(out)!r} is not empty; pass resume=True "
                               "(--resume) to finish the map there, or choose a new folder")
