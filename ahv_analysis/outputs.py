@@ -41,7 +41,8 @@ import tempfile
 from pathlib import Path
 
 __all__ = ["MARKER", "OutputError", "OutputBusy", "owned_output", "owned_file",
-           "hold_study_folder", "atomic_write_text", "atomic_savefig", "add_force_argument"]
+           "hold_study_folder", "atomic_write_text", "atomic_savefig", "add_force_argument",
+           "finite_or_null"]
 
 MARKER = ".ahv-analysis-output.json"
 
@@ -203,6 +204,40 @@ def hold_study_folder(out, command, *, resume=False, force=False):
             if created and not _entries(out):
                 shutil.rmtree(out, ignore_errors=True)
             raise
+
+
+def finite_or_null(data):
+    """``data`` made strict JSON: every NaN or infinity replaced by ``None`` (null).
+
+    ``json.dumps`` writes ``NaN`` and ``Infinity`` by default, which strict JSON parsers
+    (JavaScript's, ``jq``, ``json.loads(parse_constant=...)``) reject; a report that
+    holds a missing number says ``null`` and counts it instead.
+
+    Returns
+    -------
+    tuple
+        ``(clean, missing)``: a copy of ``data`` (dicts, lists, tuples as lists,
+        NumPy scalars as Python numbers) and the key paths (``a.b[2]``) of the
+        values replaced, in order.
+    """
+    import math
+
+    missing = []
+
+    def clean(value, path):
+        if isinstance(value, dict):
+            return {k: clean(v, f"{path}.{k}" if path else str(k)) for k, v in value.items()}
+        if isinstance(value, (list, tuple)):
+            return [clean(v, f"{path}[{i}]") for i, v in enumerate(value)]
+        if hasattr(value, "item") and not isinstance(value, (str, bytes)) and \
+                getattr(value, "ndim", None) == 0:
+            value = value.item()            # a NumPy scalar
+        if isinstance(value, float) and not math.isfinite(value):
+            missing.append(path)
+            return None
+        return value
+
+    return clean(data, ""), missing
 
 
 def atomic_write_text(path, text):

@@ -114,7 +114,7 @@ def replicate(seed_dir, folder, runs, seed_runs):
     import pyarrow.compute as pc
     import pyarrow.parquet as pq
 
-    from ahv_analysis.simulation.montecarlo import CHUNK_DIR, STUDY_FILE
+    from ahv_analysis.simulation.montecarlo import CHUNK_DIR, STUDY_FILE, write_chunk
 
     os.makedirs(os.path.join(folder, CHUNK_DIR))
     with open(os.path.join(seed_dir, STUDY_FILE)) as f:
@@ -123,7 +123,8 @@ def replicate(seed_dir, folder, runs, seed_runs):
     with open(os.path.join(folder, STUDY_FILE), "w") as f:
         json.dump(study, f)
     chunks = [pq.read_table(os.path.join(seed_dir, CHUNK_DIR, name))
-              for name in sorted(os.listdir(os.path.join(seed_dir, CHUNK_DIR)))]
+              for name in sorted(os.listdir(os.path.join(seed_dir, CHUNK_DIR)))
+              if name.endswith(".parquet")]
     offset = 0
     while offset < runs:
         for chunk in chunks:
@@ -132,9 +133,8 @@ def replicate(seed_dir, folder, runs, seed_runs):
                 continue
             shifted = keep.set_column(keep.schema.get_field_index("run"), "run",
                                       pc.add(keep["run"], pa.scalar(offset, pa.int64())))
-            first, last = (shifted["run"][0].as_py(), shifted["run"][-1].as_py())
-            pq.write_table(shifted, os.path.join(folder, CHUNK_DIR,
-                                                 f"runs-{first:07d}-{last:07d}.parquet"))
+            # with its checksum, or the report would set it aside
+            write_chunk(os.path.join(folder, CHUNK_DIR), shifted)
         offset += seed_runs
 
 

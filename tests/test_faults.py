@@ -690,13 +690,141 @@ def test_killed_study_with_a_corrupt_chunk_resumes_and_sets_the_chunk_aside(
     victim = _chunks(out)[0]
     data = victim.read_bytes()
     victim.write_bytes(data[: len(data) // 2])          # a truncated chunk
-    with pytest.warns(CorruptChunkWarning, match=f"chunk {victim.name} cannot be read"):
+    with pytest.warns(CorruptChunkWarning, match=f"chunk {victim.name} does not match the "
+                                                 "SHA-256 recorded in"):
         code = main(_mc_args(out, "--resume", "--workers", "1"))
     assert code == status.OK
     aside = victim.with_name(victim.name + ".corrupt-0")
     assert aside.is_file() and aside.stat().st_size == len(data) // 2
     assert _every_run_once(out)
     pd.testing.assert_frame_equal(_results(read_results(out)), uninterrupted)
+
+
+@pytest.fixture(scope="module")
+def finished_study(tmp_path_factory):
+    """A finished study of the CLI (4 chunks of one run), copied by each test."""
+    out = tmp_path_factory.mktemp("finished") / "mc"
+    assert main(_mc_args(out, "--workers", "1")) == status.OK
+    return out
+
+
+def _sha256(path):
+    import hashlib
+
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+
+
+def _rewrite(path, table, *, version="1", checksum=True):
+    """Write ``table`` over a chunk with a schema version, and a matching checksum."""
+    table = table.replace_schema_metadata({"ahv_analysis.chunk_schema": version})
+    pq.write_table(table, path)
+    if checksum:
+        Path(f"{path}.sha256").write_text(f"{_sha256(path)}  {Path(path).name}\n")
+
+
+def _corrupt(victim, kind):
+    """Damage one chunk file as the issue's probes did; the message it must give."""
+    if kind == "bit_flip":                      # one bit of the file, anywhere
+        data = bytearray(victim.read_bytes())
+        data[len(data) // 2] ^= 0x10
+        victim.write_bytes(bytes(data))
+        return "does not match the SHA-256 recorded in"
+    if kind == "status_rewritten":              # the rows' status made null, no new sum
+        table = pq.read_table(victim)
+        i = table.schema.get_field_index("status")
+        _rewrite(victim, table.set_column(i, "status", pa.nulls(len(table), pa.string())),
+                 checksum=False)
+        return "does not match the SHA-256 recorded in"
+    if kind == "empty":
+        victim.write_bytes(b"")
+        return "does not match the SHA-256 recorded in"
+    if kind == "no_checksum":
+        Path(f"{victim}.sha256").unlink()
+        return f"has no SHA-256 recorded beside it ({victim.name}.sha256)"
+    if kind == "wrong_schema":                  # a sound file, checksum and all
+        table = pq.read_table(victim)
+        _rewrite(victim, table.drop_columns(["status"]))
+        return "does not have the study's columns (missing: status; not the study's: none"
+    assert kind == "old_version"
+    _rewrite(victim, pq.read_table(victim), version="0")
+    return "has chunk schema version '0', not '1'"
+
+
+_CORRUPTIONS = ["bit_flip", "status_rewritten", "empty", "no_checksum", "wrong_schema",
+                "old_version"]
+
+
+def test_each_chunk_carries_its_schema_version_and_sha256(finished_study):
+    files = _chunks(finished_study)
+    assert len(files) == RUNS
+    for f in files:
+        recorded = Path(f"{f}.sha256").read_text()
+        assert recorded == f"{_sha256(f)}  {f.name}\n"        # the sha256sum format
+        assert pq.read_schema(f).metadata[b"ahv_analysis.chunk_schema"] == b"1"
+
+
+@pytest.mark.parametrize("kind", _CORRUPTIONS)
+def test_a_chunk_failing_its_checksum_or_schema_is_set_aside(finished_study, tmp_path,
+                                                             kind):
+    """Issue 21, item 3: every damaged chunk is set aside (its runs missing, so a resume
+    flies them again), never read: one flipped bit included."""
+    import shutil
+
+    out = tmp_path / "mc"
+    shutil.copytree(finished_study, out)
+    victim = _chunks(out)[1]                     # run 1
+    expected = _corrupt(victim, kind)
+    with pytest.warns(CorruptChunkWarning, match=re.escape(f"chunk {victim.name} {expected}")):
+        table = read_results(out)
+    assert list(table["run"]) == [0, 2, 3]
+    assert not victim.exists()
+    assert victim.with_name(victim.name + ".corrupt-0").is_file()
+    assert Path(f"{victim}.corrupt-0.sha256").is_file() == (kind != "no_checksum")
+
+
+def test_resume_over_a_chunk_of_the_wrong_schema_equals_the_uninterrupted_study(
+        finished_study, tmp_path, uninterrupted):
+    """The issue's probe: a chunk of another schema made --resume exit 70 (KeyError in
+    the report); it is set aside and flown again."""
+    import shutil
+
+    out = tmp_path / "mc"
+    shutil.copytree(finished_study, out)
+    _corrupt(_chunks(out)[2], "wrong_schema")
+    with pytest.warns(CorruptChunkWarning, match="does not have the study's columns"):
+        code = main(_mc_args(out, "--resume", "--workers", "1"))
+    assert code == status.OK
+    assert _every_run_once(out)
+    pd.testing.assert_frame_equal(_results(read_results(out)), uninterrupted)
+    summary = json.loads((out / "summary.json").read_text(), parse_constant=_no_constant)
+    assert summary["runs"] == RUNS and summary["missing_values"] == {"count": 0, "keys": []}
+
+
+def _no_constant(name):
+    raise AssertionError(f"{name} in a strict JSON report")
+
+
+def test_summary_json_is_strict_json_with_the_missing_values_counted(finished_study,
+                                                                      tmp_path):
+    """Two runs whose status is null (a chunk written so, with its checksum): the
+    report says null for them and counts 2 missing values, with no literal NaN."""
+    import shutil
+
+    from ahv_analysis.reporting.robustness import write_robustness_report
+    from ahv_analysis.simulation.montecarlo import write_chunk
+
+    out = tmp_path / "mc"
+    shutil.copytree(finished_study, out)
+    for victim in _chunks(out)[:2]:              # runs 0 and 1
+        table = pq.read_table(victim)
+        i = table.schema.get_field_index("status")
+        write_chunk(victim.parent, table.set_column(i, "status",
+                                                    pa.nulls(len(table), pa.string())))
+    summary = write_robustness_report(out, rerun_worst=False)
+    written = json.loads((out / "summary.json").read_text(), parse_constant=_no_constant)
+    assert written == summary
+    assert summary["missing_values"]["count"] == 2
+    assert all(key.endswith(".status") for key in summary["missing_values"]["keys"])
 
 
 def test_second_study_on_a_locked_folder_and_study_folder_rules(tmp_path, capsys):

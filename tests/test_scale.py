@@ -337,6 +337,9 @@ def test_finished_waits_on_each_chunk_once(monkeypatch):
         def add_done_callback(self, fn):
             self.callbacks.append(fn)
 
+        def result(self, timeout=None):
+            return [{"run": self.i}]
+
     futures = {Future(i): [i] for i in range(6)}
     monkeypatch.setattr(mc, "_worker_count", lambda client, timeout: 1)
 
@@ -347,5 +350,6 @@ def test_finished_waits_on_each_chunk_once(monkeypatch):
 
     threading.Timer(0.2, finish).start()
     got = list(mc._finished(None, futures, 1.0, "out"))
-    assert [f.i for f in got] == [5, 4, 3, 2, 1, 0]
+    assert [f.i for f, _ in got] == [5, 4, 3, 2, 1, 0]
+    assert [rows for _, rows in got] == [[{"run": i}] for i in (5, 4, 3, 2, 1, 0)]
     assert all(len(f.callbacks) == 1 for f in futures)

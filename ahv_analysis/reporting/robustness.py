@@ -54,6 +54,10 @@ key                                             meaning
 ``time_varying``                                whether the draws vary in time
 ``duration_s``                                  the simulated duration of each run [s]
 ``max_worker_rss_mb``                           largest worker resident memory seen [MB]
+``missing_values``                              ``count`` of the numbers that were not finite
+                                                (NaN, infinite) and are written as null (the
+                                                file is strict JSON), and the first
+                                                ``keys`` among them (at most 20)
 ``aggregation``                                 how the summary was aggregated: ``chunks`` (tables
                                                 read one at a time), ``exact_quantiles`` (every
                                                 value kept: at most ``EXACT_RUNS`` completed
@@ -83,7 +87,8 @@ matplotlib.use("Agg", force=False)
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from ahv_analysis.outputs import atomic_savefig, atomic_write_text  # noqa: E402
+from ahv_analysis.outputs import (atomic_savefig, atomic_write_text,  # noqa: E402
+                                  finite_or_null)
 from ahv_analysis.reporting.summary import signal  # noqa: E402
 from ahv_analysis.simulation.montecarlo import (iter_results, read_study,  # noqa: E402
                                                 result_columns, simulator)
@@ -521,6 +526,9 @@ def figure_worst_cases(results, *, surface_limit_deg):
     return fig
 
 
+_TOP_MISSING = 20
+
+
 def write_robustness_report(out_dir, *, rerun_worst=True, engine=None):
     """Write ``summary.json`` and the figures of a study folder.
 
@@ -553,7 +561,10 @@ def write_robustness_report(out_dir, *, rerun_worst=True, engine=None):
                          "resume the study first")
     # Each file is renamed into place whole: the study folder is written incrementally
     # (ahv_analysis.outputs.hold_study_folder), so its report is replaced file by file.
-    atomic_write_text(out / "summary.json", json.dumps(summary, indent=2))
+    # Strict JSON: a number that is missing (NaN, infinite) is null, and counted.
+    summary, missing = finite_or_null(summary)
+    summary["missing_values"] = {"count": len(missing), "keys": missing[:_TOP_MISSING]}
+    atomic_write_text(out / "summary.json", json.dumps(summary, indent=2, allow_nan=False))
     limit = summary["surface_limit_deg"]
     figures = {"histograms": figure_histograms(chunks, surface_limit_deg=limit),
                "sensitivity": figure_sensitivity(summary)}

@@ -28,9 +28,16 @@ Layout of a study folder::
                               one entry per session (wall time, runs computed, and
                               ``startup_s``: connecting or starting the cluster and
                               loading the compiled module on every worker)
-    <out>/chunks/*.parquet    one row per run, columns of :func:`result_columns`
-    <out>/chunks/*.corrupt-N  a chunk that could not be read, set aside (its runs
-                              count as missing and a resume flies them again)
+    <out>/chunks/*.parquet    one row per run, columns of :func:`result_columns`; the
+                              file's schema metadata carries ``ahv_analysis.chunk_schema``
+                              (:data:`CHUNK_SCHEMA`)
+    <out>/chunks/*.parquet.sha256  the chunk's SHA-256, written before the chunk is
+                              renamed into place (``sha256sum`` format: ``sha256sum -c``
+                              checks it)
+    <out>/chunks/*.corrupt-N  a chunk set aside: it could not be read, its bytes differ
+                              from its recorded SHA-256 (or none is recorded), or its
+                              schema version or columns are not the study's; its runs
+                              count as missing and a resume flies them again
     <out>/.ahv-analysis-output.json   written by the command line: the folder is a
                               ``montecarlo`` study (:mod:`ahv_analysis.outputs`)
 
@@ -107,8 +114,8 @@ from ahv_analysis._types import PathLike
 
 __all__ = ["MonteCarloError", "SchedulerError", "CorruptChunkWarning", "StudyResult",
            "run_montecarlo", "gather_bounded", "run_seeds", "read_results", "iter_results",
-           "read_study", "resolve_engine", "simulator",
-           "result_columns", "METRIC_COLUMNS", "TIMING_COLUMNS", "ENGINES",
+           "read_study", "resolve_engine", "simulator", "result_columns", "write_chunk",
+           "METRIC_COLUMNS", "TIMING_COLUMNS", "ENGINES", "CHUNK_SCHEMA",
            "STUDY_FILE", "CHUNK_DIR", "LOCAL_CLUSTER_CONFIG"]
 
 ENGINES = ("fast", "reference")
@@ -116,6 +123,10 @@ STUDY_FILE = "study.json"
 CHUNK_DIR = "chunks"
 # 2: metrics located on the trajectory (1: on the output samples)
 _FORMAT = 2
+#: Version of a chunk file's layout, in its Parquet schema metadata: a chunk of another
+#: version is set aside and its runs flown again (1: issue 21, with a SHA-256 beside it).
+CHUNK_SCHEMA = 1
+_SCHEMA_KEY = b"ahv_analysis.chunk_schema"
 
 # Run metrics kept per run, with the names of their Arrow types (None -> null): every
 # metric of the metrics module with a column type (see its table).
@@ -461,11 +472,14 @@ def read_results(out_dir, columns=None):
 def iter_results(out_dir, columns=None):
     """The runs of a study folder, one chunk file at a time (bounded memory).
 
-    Yields one ``pandas.DataFrame`` per readable chunk file, in file-name order (the
+    Yields one ``pandas.DataFrame`` per sound chunk file, in file-name order (the
     chunks hold disjoint ranges of runs, named by their first run, so this is the
     order of the runs), each sorted by ``run``; a run already yielded from an earlier
-    file is dropped.  A file that cannot be read is set aside as
-    :func:`read_results` does (:class:`CorruptChunkWarning`).
+    file is dropped.  A chunk is read only when its bytes match the SHA-256 recorded
+    beside it, its schema version is :data:`CHUNK_SCHEMA` and its columns are the
+    study's (:func:`result_columns`); any other is set aside
+    (``<name>.corrupt-<n>``, :class:`CorruptChunkWarning`) and its runs count as
+    missing, so a resume flies them again.
 
     Parameters
     ----------
@@ -480,14 +494,22 @@ def iter_results(out_dir, columns=None):
     files = sorted(folder.glob("runs-*.parquet")) if folder.is_dir() else []
     if not files:
         return
+    import pyarrow as pa
     import pyarrow.parquet as pq
 
+    schema = result_columns(_study_params(out_dir))
     seen = np.zeros(0, dtype=bool)   # one flag per run index: the runs yielded so far
     for f in files:
-        try:
-            frame = pq.ParquetFile(f).read(columns=columns).to_pandas()
-        except Exception as exc:    # pyarrow raises ArrowInvalid, OSError, ...
-            _set_aside(f, exc)
+        data, problem = _checked_chunk(f, schema)
+        if problem is None:
+            try:
+                frame = pq.ParquetFile(pa.BufferReader(data)).read(
+                    columns=columns).to_pandas()
+            except Exception as exc:    # pyarrow raises ArrowInvalid, OSError, ...
+                problem = f"cannot be read ({type(exc).__name__}: " \
+                    f"{' '.join(str(exc).split())[:200]})"
+        if problem is not None:
+            _set_aside(f, problem)
             continue
         runs = frame["run"].to_numpy(dtype=np.int64)
         if runs.size and runs.max() >= seen.size:
@@ -516,15 +538,58 @@ def _study_params(out_dir):
         else Scenario.params
 
 
-def _set_aside(path, exc):
-    """Rename an unreadable chunk to ``<name>.corrupt-<n>``: its runs are then missing."""
+def _checksum_file(path):
+    return path.with_name(path.name + ".sha256")
+
+
+def _checked_chunk(path, schema):
+    """``(bytes, None)`` of a sound chunk, or ``(None, what is wrong with it)``."""
+    import hashlib
+
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    side = _checksum_file(path)
+    try:
+        recorded = side.read_text().split()[0]
+    except (OSError, IndexError):
+        return None, f"has no SHA-256 recorded beside it ({side.name})"
+    try:
+        data = path.read_bytes()
+    except OSError as exc:
+        return None, f"cannot be read ({exc.strerror or exc})"
+    if hashlib.sha256(data).hexdigest() != recorded:
+        return None, (f"does not match the SHA-256 recorded in {side.name} (its bytes "
+                      "changed after it was written)")
+    try:
+        found = pq.read_schema(pa.BufferReader(data))
+    except Exception as exc:        # pyarrow raises ArrowInvalid, OSError, ...
+        return None, f"cannot be read ({type(exc).__name__}: {str(exc)[:200]})"
+    version = (found.metadata or {}).get(_SCHEMA_KEY, b"").decode(errors="replace")
+    if version != str(CHUNK_SCHEMA):
+        return None, (f"has chunk schema version {version or 'none'!r}, not "
+                      f"{str(CHUNK_SCHEMA)!r}")
+    if not found.remove_metadata().equals(schema):
+        missing = [n for n in schema.names if n not in found.names]
+        extra = [n for n in found.names if n not in schema.names]
+        return None, ("does not have the study's columns (missing: "
+                      f"{', '.join(missing[:5]) or 'none'}; not the study's: "
+                      f"{', '.join(extra[:5]) or 'none'}; or of other types)")
+    return data, None
+
+
+def _set_aside(path, problem):
+    """Rename a chunk that fails its checks to ``<name>.corrupt-<n>`` (its checksum file
+    too): its runs are then missing."""
     n = 0
     while (aside := path.with_name(f"{path.name}.corrupt-{n}")).exists():
         n += 1
     os.replace(path, aside)
-    warnings.warn(f"chunk {path.name} cannot be read ({type(exc).__name__}: "
-                  f"{' '.join(str(exc).split())[:200]}); set aside as {aside.name}: its "
-                  "runs count as missing and --resume flies them again",
+    side = _checksum_file(path)
+    if side.exists():
+        os.replace(side, _checksum_file(aside))
+    warnings.warn(f"chunk {path.name} {problem}; set aside as {aside.name}: its runs "
+                  "count as missing and --resume flies them again",
                   CorruptChunkWarning, stacklevel=3)
 
 
@@ -1080,13 +1145,34 @@ def _signals_held():
 
 def _write_chunk(folder, rows, schema):
     import pyarrow as pa
+
+    write_chunk(folder, pa.Table.from_pylist(rows, schema=schema))
+
+
+def write_chunk(folder, table):
+    """Write one chunk of a study: ``runs-<first>-<last>.parquet`` and its SHA-256.
+
+    ``table`` holds the rows (columns of :func:`result_columns`, sorted by ``run``);
+    the file carries :data:`CHUNK_SCHEMA` in its schema metadata, and its checksum is
+    renamed into place before the chunk, so a chunk present always has its own.
+    """
+    import hashlib
+
     import pyarrow.parquet as pq
 
-    table = pa.Table.from_pylist(rows, schema=schema)
-    first, last = rows[0]["run"], rows[-1]["run"]
+    table = table.replace_schema_metadata({_SCHEMA_KEY: str(CHUNK_SCHEMA).encode()})
+    runs = table.column("run")
+    first, last = runs[0].as_py(), runs[-1].as_py()
+    folder = Path(folder)
     final = folder / f"runs-{first:07d}-{last:07d}.parquet"
     tmp = final.with_suffix(".parquet.tmp")
     pq.write_table(table, tmp)
+    # The checksum first: a chunk in place always has its own beside it.
+    digest = hashlib.sha256(tmp.read_bytes()).hexdigest()
+    side = _checksum_file(final)
+    side_tmp = side.with_name(side.name + ".tmp")
+    side_tmp.write_text(f"{digest}  {final.name}\n")
+    os.replace(side_tmp, side)
     os.replace(tmp, final)
 
 
