@@ -83,6 +83,9 @@ def main(argv: list[str] | None = None) -> int:
         print(f"ahv-analysis {args.command}: error: {exc}", file=sys.stderr)
         return status.UNFINISHED
     except (ValueError, TypeError, FileNotFoundError, RuntimeError) as exc:
+        if hasattr(exc, "for_command"):
+            # a refusal that can name a flag: only if this command has it
+            exc = exc.for_command(hasattr(args, "outside_envelope"))
         print(f"ahv-analysis {args.command}: error: {_short(exc)}", file=sys.stderr)
         return status.REFUSED
     except OSError as exc:

@@ -601,6 +601,60 @@ def test_trim_outside_the_validated_envelope_is_refused_with_its_bounds(capsys):
     assert math.isfinite(json.loads(captured.out)["Phi"])
 
 
+def test_linearize_outside_the_envelope_warns_as_the_readme_promises(capsys):
+    # 115,000 ft is above the validated 110,000 ft (VALIDATED_ENVELOPE).
+    assert main(["linearize", "--velocity", "9900", "--altitude", "115000",
+                 "--outside-envelope", "--json"]) == status.OK
+    captured = capsys.readouterr()
+    assert "ahv-analysis linearize: warning: h beyond the model's validated envelope" in \
+        captured.err
+    assert json.loads(captured.out)["poles"]
+
+
+@pytest.mark.parametrize("command, has_flag", [("trim", True), ("linearize", True),
+                                               ("reproduce", False)])
+def test_an_envelope_refusal_names_only_the_commands_own_flags(tmp_path, capsys,
+                                                               command, has_flag):
+    argv = ["--velocity", "12000"] if has_flag else \
+        ["--set", "V0=12000", "--out", str(tmp_path / "r"), "--no-progress"]
+    assert main([command, *argv]) == status.REFUSED
+    err = capsys.readouterr().err
+    assert "V = 12000 ft/s outside [4500, 10000] ft/s: beyond the model's validated" in err
+    assert ("--outside-envelope" in err) == has_flag
+    assert "outside_envelope=True" not in err
+    assert not (tmp_path / "r").exists()
+
+
+def test_a_parameter_file_extending_itself_through_dotdot_is_found_by_its_path(
+        tmp_path, monkeypatch, capsys):
+    sub = tmp_path / "sub"
+    sub.mkdir()
+    body = "\n[coefficients.mass]\nvalue = 300.0\n"
+    (sub / "a.toml").write_text('[meta]\nextends = "../sub/a.toml"' + body)
+    (sub / "c.toml").write_text('[meta]\nextends = "../b.toml"' + body)
+    (tmp_path / "b.toml").write_text('[meta]\nextends = "sub/c.toml"' + body)
+    monkeypatch.chdir(sub)
+    for name, chain in (("a.toml", "a.toml -> a.toml"),
+                        ("c.toml", "c.toml -> b.toml -> c.toml")):
+        assert main(["trim", "--params", name]) == status.REFUSED
+        err = capsys.readouterr().err.strip()
+        assert err == (f"ahv-analysis trim: error: parameter file "
+                       f"{str(sub / name)!r} extends itself ({chain})")
+
+
+def test_a_folder_given_as_a_file_is_refused_as_a_folder(tmp_path, capsys):
+    folder = tmp_path / "dir"
+    folder.mkdir()
+    assert main(["trim", "--params", str(folder)]) == status.REFUSED
+    assert f"parameter file {str(folder)!r} is a folder; give a .toml file" in \
+        capsys.readouterr().err
+    assert main(["reproduce", "--scenario", str(folder), "--out", str(tmp_path / "o"),
+                 "--no-progress"]) == status.REFUSED
+    assert f"scenario file {str(folder)!r} is a folder; give a TOML or JSON file" in \
+        capsys.readouterr().err
+    assert not (tmp_path / "o").exists()
+
+
 def test_a_domain_error_in_the_trim_is_reported_with_the_flight_condition(monkeypatch):
     import ahv_analysis.analysis.trim as trim_mod
 
@@ -855,6 +909,41 @@ def test_stopped_runs_exit_1_for_reproduce_and_0_for_compare(tmp_path):
         == status.OK
     data = json.loads((tmp_path / "c" / "compare.json").read_text())
     assert data["controllers"][0]["nominal"]["completed"] is False
+
+
+@pytest.mark.parametrize("damage", ["truncated", "garbage"])
+def test_a_damaged_fast_path_cache_module_is_generated_again(tmp_path, monkeypatch,
+                                                             damage):
+    """Issue 21: a damaged module in the fast path's cache gave status 70; it is
+    written again.  A truncated module fails its SHA-256 seal; garbage without a seal
+    (as a module from before seals could become) fails to import.  In a cache folder
+    of this test's own (AHV_ANALYSIS_CACHE): the shared one is not touched."""
+    import ahv_analysis.simulation.fast.cache as cache
+    import ahv_analysis.simulation.fast.system as fast_system
+    from ahv_analysis.controllers.closedloop import build_closed_loop
+
+    monkeypatch.setenv("AHV_ANALYSIS_CACHE", str(tmp_path))
+    system = build_closed_loop(CLI_SCENARIO).system
+
+    def compiled():
+        monkeypatch.setattr(fast_system, "_COMPILED", {})
+        for name in [n for n in sys.modules if n.startswith("ahv_fast_")]:
+            monkeypatch.delitem(sys.modules, name)
+        return fast_system.compile_closed_loop(system)
+
+    first = compiled()
+    path = Path(first.source)
+    assert path.parent == tmp_path / "fast" and cache.intact(path)
+    sound = path.read_text()
+    path.write_text(sound[: len(sound) // 2] if damage == "truncated" else "def rhs(:\n")
+    for name in [n for n in sys.modules if n.startswith("ahv_fast_")]:
+        monkeypatch.delitem(sys.modules, name)
+    with pytest.raises(cache.DamagedModule, match="is damaged" if damage == "truncated"
+                       else "does not import"):
+        cache.import_module(path)
+    again = compiled()
+    assert Path(again.source) == path and path.read_text() == sound
+    assert callable(again.module.rhs)
 
 
 def test_help_states_the_exit_statuses(capsys):

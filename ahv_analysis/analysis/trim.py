@@ -60,6 +60,25 @@ class TrimError(ValueError):
     """A trim that cannot be found or is not physical."""
 
 
+class OutsideEnvelopeError(TrimError):
+    """A trim refused because its condition is beyond :data:`VALIDATED_ENVELOPE`.
+
+    Its message names the API keyword that allows it; :meth:`for_command` gives the
+    message a command prints, naming ``--outside-envelope`` only where the command has
+    that flag (``trim``, ``linearize``, ``envelope``), never elsewhere.
+    """
+
+    def __init__(self, condition):
+        self.condition = condition
+        super().__init__(f"{condition}; pass outside_envelope=True to trim there anyway")
+
+    def for_command(self, has_flag):
+        """The refusal of a command with (or without) the ``--outside-envelope`` flag."""
+        if has_flag:
+            return f"{self.condition}; pass --outside-envelope to trim there anyway"
+        return f"{self.condition}; give a flight condition inside it"
+
+
 @dataclasses.dataclass(frozen=True)
 class TrimResult:
     """A converged trim point.
@@ -180,9 +199,9 @@ def find_trim(V: float, h: float, gamma: float = 0.0, *, alpha: float | None = N
     V, h, gamma = _check_condition(V, h, gamma)
     beyond = envelope_violations(V, h)
     if beyond and not outside_envelope:
-        raise TrimError(f"flight condition {'; '.join(beyond)}: beyond the model's "
-                        "validated envelope (V, h bounds in VALIDATED_ENVELOPE); pass "
-                        "outside_envelope=True (--outside-envelope) to trim there anyway")
+        raise OutsideEnvelopeError(f"flight condition {'; '.join(beyond)}: beyond the "
+                                   "model's validated envelope (V, h bounds in "
+                                   "VALIDATED_ENVELOPE)")
     if alpha is not None and delta_c is not None:
         raise TrimError(f"give alpha or delta_c, not both (alpha = {alpha!r}, "
                         f"delta_c = {delta_c!r}): the trim has three unknowns")

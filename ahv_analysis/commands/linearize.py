@@ -2,7 +2,8 @@
 
 The flight-condition flags are those of ``ahv-analysis trim`` (``--velocity``,
 ``--altitude``, ``--gamma-deg``, ``--alpha-deg`` | ``--delta-c-deg``, ``--params``),
-plus ``--method central|symbolic`` and ``--json``.
+plus ``--method central|symbolic`` and ``--json``; with ``--outside-envelope`` a trim
+beyond the validated envelope is linearised, with a warning on stderr.
 
 ``--json`` prints exactly the keys ``states inputs outputs A B C D poles modes zeros
 rhp_zeros nonminimum_phase`` (:meth:`Linearization.to_dict`): poles and zeros as
@@ -14,7 +15,8 @@ list of channels with a right-half-plane zero.
 import json
 
 from ahv_analysis.analysis.linearize import linearize_at_trim
-from ahv_analysis.commands.trim import add_condition_arguments, trim_from_args
+from ahv_analysis.commands.trim import (add_condition_arguments, trim_from_args,
+                                        warn_outside_envelope)
 
 __all__ = ["add_arguments", "run"]
 
@@ -32,6 +34,7 @@ def add_arguments(parser):
 def run(args):
     """Trim, linearise and print poles, modes, zeros and the NMP report."""
     trim, pset = trim_from_args(args)
+    warn_outside_envelope(trim, "linearize")
     lin = linearize_at_trim(trim, method=args.method)
     if args.json:
         print(json.dumps(lin.to_dict(), indent=2))

@@ -21,7 +21,7 @@ from ahv_analysis.analysis.trim import VALIDATED_ENVELOPE, find_trim
 from ahv_analysis.model.parameters import DEFAULT_SET, load_parameters
 
 __all__ = ["JSON_KEYS", "add_arguments", "add_condition_arguments", "run",
-           "trim_from_args", "trim_rule_from_args"]
+           "trim_from_args", "trim_rule_from_args", "warn_outside_envelope"]
 
 JSON_KEYS = ("alpha_deg", "Phi", "delta_c_deg", "delta_e_deg", "eta1", "eta2", "Mach",
              "qbar", "Phi_choke", "residual_norm")
@@ -80,13 +80,18 @@ def trim_from_args(args):
     return trim, pset
 
 
+def warn_outside_envelope(trim, command):
+    """The warning on stderr of a trim made beyond the validated envelope (if it was)."""
+    if trim.outside_envelope:
+        print(f"ahv-analysis {command}: warning: {', '.join(trim.outside_envelope)} beyond "
+              "the model's validated envelope (--outside-envelope)", file=sys.stderr)
+
+
 def run(args):
     """Trim and print the result (human-readable or JSON)."""
     trim, pset = trim_from_args(args)
     summary = trim.to_dict()
-    if trim.outside_envelope:
-        print(f"ahv-analysis trim: warning: {', '.join(trim.outside_envelope)} beyond the "
-              "model's validated envelope (--outside-envelope)", file=sys.stderr)
+    warn_outside_envelope(trim, "trim")
     if args.json:
         print(json.dumps({k: summary[k] for k in JSON_KEYS}, indent=2))
         return 0

@@ -274,6 +274,9 @@ def load_scenario(path: PathLike, **overrides: Any) -> Scenario:
         scenario.
     """
     path = Path(path)
+    if path.is_dir():
+        raise ScenarioError(f"scenario file {str(path)!r} is a folder; give a TOML or JSON "
+                            "file")
     if not path.is_file():
         raise ScenarioError(f"scenario file {str(path)!r} does not exist")
     try:

@@ -325,9 +325,15 @@ def _load(name_or_path, *, seen):
     text_name = str(name_or_path)
     path = Path(text_name)
     if path.suffix == ".toml" or path.exists():
+        if path.is_dir():
+            raise ParameterError(f"parameter file {text_name!r} is a folder; give a .toml "
+                                 "file or the name of a shipped set")
         if not path.is_file():
             raise ParameterError(f"parameter file {text_name!r} does not exist")
         origin = str(path)
+        # A cycle is found by the file itself (its resolved path), not by the spelling
+        # of ``extends``: a file extending itself through ``../`` is still itself.
+        ident = str(path.resolve())
         try:
             data = tomllib.loads(path.read_text())
         except (OSError, tomllib.TOMLDecodeError) as exc:
@@ -337,11 +343,12 @@ def _load(name_or_path, *, seen):
         if text_name not in names:
             raise ParameterError(f"unknown parameter set {text_name!r}; shipped sets: "
                                  f"{', '.join(names)} (or give a .toml file)")
-        origin = f"{text_name}.toml (package data)"
+        origin = ident = f"{text_name}.toml (package data)"
         resource = resources.files("ahv_analysis.model") / "data" / f"{text_name}.toml"
         data = tomllib.loads(resource.read_text())
-    if origin in seen:
-        raise ParameterError(f"parameter file {origin!r} extends itself")
+    if ident in seen:
+        chain = " -> ".join(Path(k).name for k in seen[seen.index(ident):] + (ident,))
+        raise ParameterError(f"parameter file {ident!r} extends itself ({chain})")
     unknown = sorted(set(data) - set(_SECTIONS))
     if unknown:
         raise ParameterError(f"{origin}: unknown section(s) {', '.join(unknown)}; a "
@@ -365,7 +372,7 @@ def _load(name_or_path, *, seen):
         if path.suffix == ".toml" and not Path(extends).is_absolute() \
                 and (path.parent / extends).exists():
             parent_ref = path.parent / extends
-        table = dict(_load(parent_ref, seen=seen + (origin,)).coefficients)
+        table = dict(_load(parent_ref, seen=seen + (ident,)).coefficients)
     for key, entry in raw.items():
         table[key] = _parse_entry(key, entry, origin=origin, defaults=table.get(key))
     _validate(table, origin=origin)

@@ -11,7 +11,7 @@ import numba
 import sympy as sp
 from sympy.printing.pycode import PythonCodePrinter
 
-from ahv_analysis.simulation.fast.cache import cache_dir, import_module
+from ahv_analysis.simulation.fast.cache import cache_dir, import_module, intact, seal
 from ahv_analysis.simulation.fast.rodas import solver_source
 
 __all__ = ["cache_dir", "Signals", "Equations", "dependency_order", "generated_module",
@@ -135,8 +135,12 @@ def dependency_order(assignments):
 # Code generation
 
 
-def generated_module(eqs):
-    """Path of the generated module of ``eqs``, writing it when it is not cached."""
+def generated_module(eqs, *, rewrite=False):
+    """Path of the generated module of ``eqs``, writing it when it is not cached.
+
+    A cached module that fails its seal (:func:`~ahv_analysis.simulation.fast.cache.intact`),
+    or any with ``rewrite`` (one that did not import), is written again.
+    """
     digest = hashlib.sha256()
     for part in (_CODEGEN_VERSION, sp.__version__, numba.__version__,
                  repr(eqs.param_names), repr(eqs.state_labels), repr(eqs.output_labels),
@@ -148,9 +152,9 @@ def generated_module(eqs):
         digest.update(sp.srepr(expr).encode())
     folder = cache_dir()
     path = folder / f"closed_loop_{digest.hexdigest()[:20]}.py"
-    if not path.is_file():
+    if rewrite or not path.is_file() or not intact(path):
         folder.mkdir(parents=True, exist_ok=True)
-        text = _module_source(eqs)
+        text = seal(_module_source(eqs))
         tmp = path.with_suffix(f".{os.getpid()}.tmp")
         tmp.write_text(text)
         os.replace(tmp, path)

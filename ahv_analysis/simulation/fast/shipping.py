@@ -31,7 +31,7 @@ from pathlib import Path
 import numpy as np
 from distributed import WorkerPlugin
 
-from ahv_analysis.simulation.fast.cache import cache_dir, import_module
+from ahv_analysis.simulation.fast.cache import cache_dir, import_module, intact
 from ahv_analysis.simulation.fast.system import FastSystem
 
 __all__ = ["ModuleBundle", "ShipModule", "bundle", "install", "installed"]
@@ -131,7 +131,7 @@ def install(shipped):
         return cached
     folder = cache_dir()
     path = folder / f"{shipped.key}.py"
-    wrote = not path.is_file()
+    wrote = not path.is_file() or not intact(path)
     if wrote:
         folder.mkdir(parents=True, exist_ok=True)
         _write(path, shipped.source.encode(), shipped.source_mtime_ns)

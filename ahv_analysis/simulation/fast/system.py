@@ -23,7 +23,7 @@ from ahv_analysis.controllers.monitor import (
 from ahv_analysis.controllers.scenario import paper_scenario
 from ahv_analysis.controllers.trajectory import Trajectory
 from ahv_analysis.model.propulsion import ChokingModel
-from ahv_analysis.simulation.fast.cache import cache_dir, import_module
+from ahv_analysis.simulation.fast.cache import DamagedModule, cache_dir, import_module
 from ahv_analysis.simulation.fast.rodas import CODE_COMPLETED, CODE_EVENT, CODE_MESSAGES
 
 from ahv_analysis.model.aliases import ChokingLike
@@ -344,9 +344,14 @@ def compile_closed_loop(system, *, monitor=True):
                         if monitor and nor in labels)
         choking = system.params.get("choking")
         path = generated_module(eqs)
+        try:
+            module = import_module(path)
+        except DamagedModule:
+            # damaged in the cache (truncated, edited, a disk error): generated again
+            module = import_module(generated_module(eqs, rewrite=True))
         fast = FastSystem(eqs.state_labels, labels, eqs.param_names, watched,
                           choking.kind if isinstance(choking, ChokingModel) else "none",
-                          path, import_module(path))
+                          path, module)
         if index is not None:
             _write_index(index, fast)
     _COMPILED[key] = fast
@@ -404,8 +409,8 @@ def _from_index(index):
         return FastSystem(tuple(entry["state_labels"]), tuple(entry["output_labels"]),
                           tuple(entry["param_names"]), tuple(entry["watched"]),
                           entry["choking"], path, import_module(path))
-    except (OSError, ValueError, KeyError, TypeError):
-        return None  # an unreadable entry: generate again
+    except (OSError, ValueError, KeyError, TypeError, DamagedModule):
+        return None  # an unreadable entry or a damaged module: generate again
 
 
 def _write_index(index, fast):
