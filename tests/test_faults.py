@@ -655,6 +655,31 @@ def test_a_folder_given_as_a_file_is_refused_as_a_folder(tmp_path, capsys):
     assert not (tmp_path / "o").exists()
 
 
+def test_leaving_the_validated_envelope_along_a_run_is_flagged_with_its_time():
+    """Issue 21: the envelope was checked at the trim only (a loop commanded to
+    V_cmd = 1500 ft/s went unflagged until a domain error).  Trimmed at 4700 ft/s and
+    commanded down, V crosses the validated 4500 ft/s (VALIDATED_ENVELOPE) mid-run: the
+    time reported is where the trajectory's interpolant is 4500 ft/s (to 1e-6 ft/s);
+    the paper's own run stays inside (null)."""
+    import numpy as np
+
+    from ahv_analysis.reporting.summary import summarize_run
+    from ahv_analysis.simulation.fast import simulate_fast
+
+    down = simulate_fast(paper_scenario(V0=4700.0, h0=70000.0, V_cmd=1500.0,
+                                        h_cmd=70000.0, duration=60.0, n_points=601,
+                                        nominal=True))
+    at = summarize_run(down)["left_validated_envelope_at_s"]
+    assert 0.0 < at < 60.0
+    V = down.trajectory.outputs(np.array([at]))[list(down.trajectory.output_labels).index(
+        "V")][0]
+    assert V == pytest.approx(4500.0, abs=1e-6)
+    assert (down.trajectory.step_outputs[list(down.trajectory.output_labels).index("V")]
+            [down.trajectory.step_times < at] > 4500.0).all()
+    inside = simulate_fast(paper_scenario(duration=5.0, n_points=51, nominal=True))
+    assert summarize_run(inside)["left_validated_envelope_at_s"] is None
+
+
 def test_a_domain_error_in_the_trim_is_reported_with_the_flight_condition(monkeypatch):
     import ahv_analysis.analysis.trim as trim_mod
 

@@ -10,7 +10,10 @@ the paper reports for its own run (Sect. 4).  Its keys before the metrics module
 ``max_abs_delta_e_deg``, ``surface_limit_deg``, ``surface_limit_exceeded``,
 ``all_bounds_held``, ``completed``, ``diagnostic``, ``duration_s``, ``nfev``,
 ``wall_time_s``, ``paper``) are kept with their meaning.  It adds the scenario's initial
-errors ``e_V0_ftps`` (``V(0) - V_ref(0)``) and ``e_h0_ft`` (``h(0) - h_ref(0)``).
+errors ``e_V0_ftps`` (``V(0) - V_ref(0)``) and ``e_h0_ft`` (``h(0) - h_ref(0)``), and
+``left_validated_envelope_at_s``: the first time [s] the run's ``V`` or ``h`` is beyond
+:data:`~ahv_analysis.analysis.trim.VALIDATED_ENVELOPE` (the trim checks it at the start
+only), located on the trajectory between its steps; ``null`` when the run stays inside.
 """
 
 from ahv_analysis.controllers.scenario import PAPER_REPORTED
@@ -37,5 +40,45 @@ def summarize_run(result, *, surface_limit_deg=None):
     scenario = result.closed_loop.scenario
     out["e_V0_ftps"] = float(scenario.e_V0)
     out["e_h0_ft"] = float(scenario.e_h0)
+    out["left_validated_envelope_at_s"] = left_validated_envelope_at(result)
     out["paper"] = dict(PAPER_REPORTED)
     return out
+
+
+def left_validated_envelope_at(result):
+    """First time [s] ``V`` or ``h`` of a run is beyond the validated envelope (or None).
+
+    Read on the run's trajectory (every accepted step; between the step before and the
+    first step outside, the crossing is located on the interpolant by bisection).
+    """
+    import numpy as np
+
+    from ahv_analysis.analysis.trim import VALIDATED_ENVELOPE
+    from ahv_analysis.metrics import RunView
+
+    view = RunView(result)
+    if not view.has("V", "h"):
+        return None
+
+    def outside(t, get):
+        beyond = np.zeros(np.shape(t), dtype=bool)
+        for name in ("V", "h"):
+            low, high, _ = VALIDATED_ENVELOPE[name]
+            value = np.asarray(get(name), dtype=float)
+            beyond |= ~((value >= low) & (value <= high))
+        return beyond
+
+    steps = view.at_steps(outside).astype(bool)
+    if not steps.any():
+        return None
+    k = int(np.argmax(steps))
+    if k == 0:
+        return float(view.t[0])
+    lo, hi = float(view.t[k - 1]), float(view.t[k])
+    for _ in range(60):
+        mid = 0.5 * (lo + hi)
+        if view.at(outside, mid)[0]:
+            hi = mid
+        else:
+            lo = mid
+    return hi
