@@ -105,7 +105,8 @@ def _every_run_once(out):
 # ---------------------------------------------------------------------------------
 # 1. Outputs: locked, owned, atomic, checked before any work
 # ---------------------------------------------------------------------------------
-def test_second_writer_on_one_folder_is_refused_by_another_process(tmp_path, capsys):
+def test_second_writer_on_one_folder_is_refused_by_another_process(tmp_path, capsys,
+                                                                   monkeypatch):
     out = tmp_path / "run"
     holder = subprocess.Popen(
         [sys.executable, "-c",
@@ -117,16 +118,16 @@ def test_second_writer_on_one_folder_is_refused_by_another_process(tmp_path, cap
         stdout=subprocess.PIPE, text=True, env=_env())
     try:
         assert holder.stdout.readline().strip() == "locked"
-        start = time.monotonic()
-        code = main(["reproduce", "--out", str(out), "--duration", "1", "--no-progress"])
-        elapsed = time.monotonic() - start
+        with monkeypatch.context() as patch:
+            _no_work(patch, "reproduce")        # refused before any simulation
+            code = main(["reproduce", "--out", str(out), "--duration", "1",
+                         "--no-progress"])
         err = capsys.readouterr().err
     finally:
         holder.kill()
         holder.wait(timeout=10)
     assert code == status.REFUSED
     assert f"is being written by `ahv-analysis reproduce`, process {holder.pid}" in err
-    assert elapsed < 5.0                  # refused at once, before any simulation
     assert not out.exists()               # the holder was killed before renaming
     # The kernel released the dead holder's lock: the folder can be written now.
     assert main(["reproduce", "--out", str(out), "--duration", "1", "--no-progress",
@@ -350,14 +351,16 @@ def test_modes_follow_the_umask(tmp_path):
         os.umask(previous)
 
 
-def test_folder_holding_something_else_is_refused_unless_force(tmp_path, capsys):
+def test_folder_holding_something_else_is_refused_unless_force(tmp_path, capsys,
+                                                              monkeypatch):
     out = tmp_path / "mine"
     out.mkdir()
     (out / "notes.txt").write_text("keep me")
-    start = time.monotonic()
-    assert main(["compare", "--out", str(out), "--controllers", "tangent", "--runs", "0",
-                 "--duration", "1", "--no-timing", "--no-figures"]) == status.REFUSED
-    assert time.monotonic() - start < 5.0          # before any run
+    with monkeypatch.context() as patch:
+        _no_work(patch, "compare")              # refused before any run
+        assert main(["compare", "--out", str(out), "--controllers", "tangent", "--runs",
+                     "0", "--duration", "1", "--no-timing", "--no-figures"]) == \
+            status.REFUSED
     err = capsys.readouterr().err
     assert "holds other files (notes.txt), not an output of `ahv-analysis compare`" in err
     assert "--force" in err and (out / "notes.txt").read_text() == "keep me"
@@ -380,15 +383,15 @@ def test_folder_holding_something_else_is_refused_unless_force(tmp_path, capsys)
         [MARKER, "envelope.csv", "rhp_zeros.png", "unstable_pole.png"])
 
 
-def test_out_that_cannot_be_written_is_refused_before_the_simulation(tmp_path, capsys):
+def test_out_that_cannot_be_written_is_refused_before_the_simulation(tmp_path, capsys,
+                                                                     monkeypatch):
     afile = tmp_path / "afile"
     afile.write_text("x")
+    _no_work(monkeypatch, "reproduce")          # a simulation started would give 70
     for out, message in ((afile, "is a file; give a folder"),
                          (afile / "sub", "is a file, not a folder")):
-        start = time.monotonic()
         assert main(["reproduce", "--out", str(out), "--duration", "200",
                      "--no-progress"]) == status.REFUSED
-        assert time.monotonic() - start < 5.0   # a 200-s run would take ~10 s
         assert message in capsys.readouterr().err
     assert main(["certify", "--out", str(tmp_path), "--no-progress"]) == status.REFUSED
     assert "is a folder; give a file name" in capsys.readouterr().err
@@ -543,12 +546,12 @@ def test_scenario_file_shapes_refused(tmp_path, text, message):
     (["--set", "n_points=1000000000"], "n_points = 1000000000 must be an integer in"),
     (["--set", "k_Q"], "--set 'k_Q': expected FIELD=VALUE"),
 ])
-def test_cli_values_refused_with_status_2(tmp_path, capsys, argv, message):
-    start = time.monotonic()
+def test_cli_values_refused_with_status_2(tmp_path, capsys, monkeypatch, argv, message):
+    _no_work(monkeypatch, "reproduce")
     code = main(["reproduce", "--out", str(tmp_path / "o"), "--no-progress"] + argv)
     assert code == status.REFUSED
     assert message in capsys.readouterr().err
-    assert time.monotonic() - start < 5.0 and not (tmp_path / "o").exists()
+    assert not (tmp_path / "o").exists()
 
 
 @pytest.mark.parametrize("argv, message", [
@@ -561,13 +564,19 @@ def test_cli_values_refused_with_status_2(tmp_path, capsys, argv, message):
     (["--duration", "inf"], "--duration inf: must be a finite number > 0"),
     (["--set", "seed=-4"], "seed = -4 must be a non-negative integer"),
 ])
-def test_montecarlo_flags_refused_before_any_cluster(tmp_path, capsys, argv, message):
-    start = time.monotonic()
+def test_montecarlo_flags_refused_before_any_cluster(tmp_path, capsys, monkeypatch, argv,
+                                                    message):
+    import ahv_analysis.simulation.montecarlo as mc
+
+    def no_cluster(*args, **kwargs):
+        raise AssertionError("a cluster was started or connected")
+    monkeypatch.setattr(mc, "_local_cluster", no_cluster)
+    monkeypatch.setattr(mc, "_connect", no_cluster)
     out = tmp_path / "mc"
     assert main(["montecarlo", "--out", str(out), "--no-progress"] + argv) == \
         status.REFUSED
     assert message in capsys.readouterr().err
-    assert time.monotonic() - start < 5.0 and not out.exists()
+    assert not out.exists()
 
 
 @pytest.mark.parametrize("text, message", [
