@@ -1115,7 +1115,8 @@ def test_a_scheduler_with_no_worker_ends_within_the_timeout(scheduler, tmp_path,
     assert elapsed < 15.0
 
 
-def test_workers_killed_mid_study_then_resumed(scheduler, tmp_path, uninterrupted, capsys):
+def test_a_worker_killed_mid_study_while_another_remains(scheduler, tmp_path,
+                                                         uninterrupted):
     out = tmp_path / "mc"
     workers = [_start_worker(scheduler), _start_worker(scheduler)]
     try:
@@ -1131,28 +1132,7 @@ def test_workers_killed_mid_study_then_resumed(scheduler, tmp_path, uninterrupte
         assert code == status.OK and workers[0].poll() is not None
         assert _every_run_once(out)
         pd.testing.assert_frame_equal(_results(read_results(out)), uninterrupted)
-
-        # The last worker killed mid-study: the watchdog ends it, resumable.
-        again = tmp_path / "mc2"
-        killer = threading.Thread(target=lambda: (
-            _wait_for(lambda: _chunks(again), 120, "a chunk"), _stop(workers[1])))
-        killer.start()
-        start = time.monotonic()
-        code = main(_mc_args(again, "--scheduler", scheduler, "--connect-timeout", "3"))
-        elapsed = time.monotonic() - start
-        killer.join(10)
-        err = capsys.readouterr().err
-        assert code == status.UNFINISHED, err
-        assert "no Dask worker for 3 s (--connect-timeout)" in err and "resume" in err
-        assert elapsed < 90.0
-        left = len(_chunks(again))
-        assert 1 <= left < RUNS
-        assert [s["runs_computed"] for s in read_study(again)["sessions"]] == [left]
-        workers.append(_start_worker(scheduler))
-        _wait_for(lambda: _worker_count(scheduler) == 1, 60, "a new worker", 0.5)
-        assert main(_mc_args(again, "--resume", "--scheduler", scheduler)) == status.OK
-        assert _every_run_once(again)
-        pd.testing.assert_frame_equal(_results(read_results(again)), uninterrupted)
+        # (The last worker killed: test_only_worker_killed_at_each_point_... below.)
     finally:
         for proc in workers:
             _stop(proc)
