@@ -33,7 +33,7 @@ Writes ``runs.csv`` (one row per run: the constants, ``a_V``, final ``|e_V|``, p
 
 import argparse
 import math
-from pathlib import Path
+import sys
 
 import matplotlib
 
@@ -43,6 +43,7 @@ import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
 from ahv_analysis.controllers.scenario import paper_scenario, parameter_sets  # noqa: E402
+from ahv_analysis.outputs import OutputError, add_force_argument, owned_output  # noqa: E402
 from ahv_analysis.reporting.summary import signal, summarize_run  # noqa: E402
 
 THETA_PHI = ("CTPhi_3", "CTPhi_2", "CTPhi_1", "CTPhi_0")
@@ -154,18 +155,27 @@ def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", default="out/velocity_adaptation")
     parser.add_argument("--quick", action="store_true", help="fewer values, 60-s runs")
+    add_force_argument(parser)
     args = parser.parse_args(argv)
-    table, histories = run_study(quick=args.quick, duration=60.0 if args.quick else 250.0)
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    table.to_csv(out / "runs.csv", index=False)
-    plot_final(table).savefig(out / "final_eV.png", dpi=110)
-    plot_estimates(histories).savefig(out / "estimates.png", dpi=110)
+    # The one output rule (ahv_analysis.outputs): --out checked and locked before the
+    # runs, written whole, a folder it did not write replaced only with --force.
+    try:
+        with owned_output(args.out, "velocity-adaptation", force=args.force) as staging:
+            table, histories = run_study(quick=args.quick,
+                                         duration=60.0 if args.quick else 250.0)
+            table.to_csv(staging / "runs.csv", index=False)
+            plot_final(table).savefig(staging / "final_eV.png", dpi=110)
+            plot_estimates(histories).savefig(staging / "estimates.png", dpi=110)
+    except OutputError as exc:
+        print(f"velocity_adaptation: error: {exc}", file=sys.stderr)
+        return 2
+    out = args.out
     with_nan = table.replace({math.nan: None})
     print(with_nan.drop(columns=[c for c in table if c.startswith("final_CT")]).to_string(
         index=False))
     print(f"table and figures in {out}")
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())
