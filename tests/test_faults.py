@@ -1218,6 +1218,29 @@ def test_only_worker_killed_at_each_point_gives_status_4_then_resume(
         _stop(worker)
 
 
+def test_installing_the_compiled_module_is_a_bounded_wait(monkeypatch):
+    """The workers' install of the shipped module (fast path) is waited on with the
+    watchdog running and under a ceiling, like every other wait of the client."""
+    import ahv_analysis.simulation.montecarlo as mc
+    from ahv_analysis.simulation.errors import SchedulerError
+
+    never = threading.Event()
+    monkeypatch.setattr(mc, "_worker_count", lambda client, timeout: 0)
+    watchdog = mc._Watchdog(None, 0.5, "out", lambda left: "the module to install")
+    with pytest.raises(SchedulerError, match=r"no Dask worker for 0\.5 s \(--connect-"
+                                             r"timeout\) with the module to install"):
+        mc._bounded_call(never.wait, watchdog, ceiling=600.0, what="installing")
+    monkeypatch.setattr(mc, "_worker_count", lambda client, timeout: 1)
+    watchdog = mc._Watchdog(None, 0.5, "out", lambda left: "the module to install")
+    with pytest.raises(SchedulerError, match=r"installing took more than 0\.5 s"):
+        mc._bounded_call(never.wait, watchdog, ceiling=0.5, what="installing")
+    assert mc._bounded_call(lambda: 3, watchdog, ceiling=600.0, what="installing") == 3
+    with pytest.raises(KeyError, match="raised by the call"):
+        mc._bounded_call(lambda: {}["raised by the call"], watchdog, ceiling=600.0,
+                         what="installing")
+    never.set()
+
+
 def test_local_cluster_listens_on_loopback_only_without_dashboard(tmp_path, monkeypatch):
     import psutil
 

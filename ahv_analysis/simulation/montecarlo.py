@@ -870,8 +870,13 @@ def _execute(missing, seeds, payload, flown, out, study, session, *, workers,
         with client:
             if plugin is not None:
                 # Every worker installs the shipped module and runs it once, all at the
-                # same time; workers that join later do it when they join.
-                client.register_plugin(plugin)
+                # same time; workers that join later do it when they join.  Waited on
+                # with the watchdog running and under a ceiling, as every other wait.
+                _bounded_call(lambda: client.register_plugin(plugin),
+                              _Watchdog(client, connect_timeout, out, lambda left: (
+                                  "the compiled module still to install on the workers")),
+                              ceiling=_INSTALL_CEILING_S,
+                              what="installing the compiled module on the workers")
             session["startup_s"] = time.perf_counter() - started
             folder = out / CHUNK_DIR
             folder.mkdir(parents=True, exist_ok=True)
@@ -1030,6 +1035,41 @@ class _Watchdog:
                 f"no Dask worker for {self.patience:g} s (--connect-timeout) with "
                 f"{self.describe(pending)}; what is finished is in {str(self.out)!r}: "
                 "start workers, then resume to finish")
+
+
+#: Longest wait [s] for the workers to install the study's compiled module (each one
+#: loads it and flies it once; without shipped machine code numba compiles it first).
+_INSTALL_CEILING_S = 1800.0
+
+
+def _bounded_call(fn, watchdog, *, ceiling, what):
+    """``fn()`` in a thread of its own, waited on with ``watchdog`` and a ``ceiling`` [s].
+
+    :class:`SchedulerError` when the watchdog sees no worker for its patience, or
+    after ``ceiling`` seconds; an exception of ``fn`` is raised here.
+    """
+    box = {}
+
+    def call():
+        try:
+            box["value"] = fn()
+        except BaseException as exc:    # reported in the caller's thread
+            box["error"] = exc
+
+    thread = threading.Thread(target=call, name="ahv-bounded", daemon=True)
+    thread.start()
+    deadline = time.monotonic() + ceiling
+    while thread.is_alive():
+        thread.join(watchdog.poll)
+        if not thread.is_alive():
+            break
+        watchdog.check(("call",))
+        if time.monotonic() > deadline:
+            raise SchedulerError(f"{what} took more than {ceiling:g} s; the finished "
+                                 f"chunks are in {str(watchdog.out)!r}: resume to finish")
+    if "error" in box:
+        raise box["error"]
+    return box.get("value")
 
 
 def _worker_count(client, timeout):
