@@ -365,15 +365,25 @@ def test_against_a_simulation(certificate, tmp_path):
 
 
 def _fake_study(tmp_path):
+    import pyarrow as pa
+
+    from ahv_analysis.simulation.montecarlo import result_columns, write_chunk
+
     (tmp_path / "study.json").write_text(json.dumps({"scenario": {"params": "an2020-substitute"}}))
     (tmp_path / "chunks").mkdir()
-    pd.DataFrame({
+    columns = {
         "run": [0, 1], "status": ["completed", "completed"],
         "max_ratio_eV_betaV": [0.1, 0.2], "max_ratio_egamma_betagamma": [0.05, 0.3],
         "max_ratio_ealpha_betaalpha": [1e-4, 2e-4], "max_ratio_eQ_betaQ": [0.01, 0.02],
         "d_CL_alpha": [0.1, -0.25], "tv_amp_CL_alpha": [0.0, 0.0],
         "d_CD_0": [0.05, 0.0], "tv_amp_CD_0": [0.1, 0.0],
-    }).to_parquet(tmp_path / "chunks" / "runs-0-1.parquet")
+    }
+    # A chunk as a study writes it (every column, its schema version and checksum):
+    # the other coefficients undrawn (0), the other columns null.
+    schema = result_columns("an2020-substitute")
+    undrawn = {n: 0.0 for n in schema.names if n.startswith(("d_", "tv_"))}
+    rows = [dict(undrawn, **{k: v[i] for k, v in columns.items()}) for i in range(2)]
+    write_chunk(tmp_path / "chunks", pa.Table.from_pylist(rows, schema=schema))
     return tmp_path
 
 
