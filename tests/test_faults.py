@@ -283,8 +283,12 @@ def test_every_writer_refuses_a_bad_out_before_any_work(tmp_path, capsys, monkey
     assert not (tmp_path / "nowhere").exists()
 
 
-@pytest.mark.parametrize("resume", [False, True], ids=["writers", "resumers"])
-@pytest.mark.parametrize("command", list(WRITERS))
+_SECONDS = [(c, False) for c in WRITERS] + [(c, True) for c in WRITERS
+                                            if WRITERS[c][3] == "study"]
+
+
+@pytest.mark.parametrize("command, resume", _SECONDS,
+                         ids=[f"{c}-{'resumers' if r else 'writers'}" for c, r in _SECONDS])
 def test_a_second_writer_or_resumer_is_refused_at_once(tmp_path, capsys, monkeypatch,
                                                        command, resume):
     """One lock per --out: the second command is refused before its work, naming the
@@ -292,8 +296,6 @@ def test_a_second_writer_or_resumer_is_refused_at_once(tmp_path, capsys, monkeyp
     from ahv_analysis.outputs import hold_study_folder
 
     argv, _, _, kind, _ = WRITERS[command]
-    if resume and kind != "study":
-        pytest.skip("only studies resume")
     _no_work(monkeypatch, command)
     out = tmp_path / ("cert.json" if kind == "file" else "out")
     holder = {"file": lambda: owned_file(out, command),
