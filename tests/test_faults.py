@@ -82,10 +82,6 @@ def uninterrupted():
     return _results(table.to_pandas())
 
 
-def _no_run(*args, **kwargs):
-    raise AssertionError("a run was started before the refusal")
-
-
 def _wait_for(predicate, timeout, what, interval=0.05):
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
@@ -97,34 +93,6 @@ def _wait_for(predicate, timeout, what, interval=0.05):
 
 def _chunks(out):
     return sorted((Path(out) / "chunks").glob("runs-*.parquet"))
-
-
-def _guarded(argv, timeout):
-    """The command line run in a subprocess; ``timeout`` [s] only guards against a hang
-    (the test asserts the status and the reason, never the time taken)."""
-    return subprocess.run(_cli(*argv), env=_env(), capture_output=True, text=True,
-                          timeout=timeout)
-
-
-@pytest.fixture
-def no_simulation(monkeypatch):
-    """Any closed-loop run in this process fails the command (status 70, not 2): a
-    refusal "before any simulation" is checked by its outcome, not by a stopwatch."""
-    import ahv_analysis.simulation.engines as engines
-
-    monkeypatch.setattr(engines, "simulate_with", _no_run)
-
-
-@pytest.fixture
-def no_cluster(monkeypatch):
-    """Starting or reaching a Dask cluster fails the command (status 70, not 2)."""
-    import ahv_analysis.simulation.montecarlo as mc
-
-    def refuse(*args, **kwargs):
-        raise AssertionError("a cluster was started before the refusal")
-
-    monkeypatch.setattr(mc, "_local_cluster", refuse)
-    monkeypatch.setattr(mc, "_connect", refuse)
 
 
 def _every_run_once(out):
@@ -150,11 +118,8 @@ def test_second_writer_on_one_folder_is_refused_by_another_process(tmp_path, cap
         stdout=subprocess.PIPE, text=True, env=_env())
     try:
         assert holder.stdout.readline().strip() == "locked"
-        with monkeypatch.context() as m:
-            # refused at once: no run is started (a run here fails with status 70)
-            import ahv_analysis.simulation.engines as engines
-
-            m.setattr(engines, "simulate_with", _no_run)
+        with monkeypatch.context() as patch:
+            _no_work(patch, "reproduce")        # refused before any simulation
             code = main(["reproduce", "--out", str(out), "--duration", "1",
                          "--no-progress"])
         err = capsys.readouterr().err
@@ -208,34 +173,193 @@ def test_rerun_replaces_its_own_output_and_a_kill_leaves_the_previous_one(tmp_pa
     assert not list(tmp_path.glob(".reproduce.tmp-*"))
 
 
-def test_an_output_from_before_markers_is_recognised_by_its_file_names(tmp_path):
-    # A folder written by an earlier version (no marker) holds only reproduce's files:
-    # the README's `reproduce --out out/reproduce` keeps replacing it.
-    out = tmp_path / "reproduce"
-    out.mkdir()
-    for name in ("summary.json", "timeseries.csv", "index.html", "fig2_velocity.png"):
-        (out / name).write_text("old")
-    assert main(["reproduce", "--out", str(out), "--duration", "1", "--nominal",
-                 "--no-progress"]) == status.OK
-    assert json.loads((out / "summary.json").read_text())["scenario"]["duration"] == 1.0
-    assert (out / MARKER).is_file()
-    # One file of another kind among them and it is no longer taken as an output.
-    (out / MARKER).unlink()
-    (out / "thesis.tex").write_text("mine")
-    assert main(["reproduce", "--out", str(out), "--duration", "1", "--nominal",
-                 "--no-progress"]) == status.REFUSED
-    assert (out / "thesis.tex").read_text() == "mine"
+# Every command that writes --out, with the flags of a tiny run, the function that
+# starts its work (replaced by one that fails, to show a refusal comes before it),
+# the kind of --out (a folder written whole, a file, a study folder) and file names
+# it writes (a user's files of those names are still the user's: no marker).
+_ONE_POINT = ["--velocity-points", "1", "--velocity-min", "6000", "--velocity-max", "6000",
+              "--altitude-points", "1", "--altitude-min", "80000", "--altitude-max",
+              "80000", "--no-progress"]
+WRITERS = {
+    "reproduce": (["--duration", "0.5", "--nominal", "--no-progress"],
+                  "ahv_analysis.controllers.closedloop", "build_closed_loop", "folder",
+                  ("index.html", "summary.json")),
+    "envelope": (_ONE_POINT, "ahv_analysis.commands.envelope", "sweep_envelope", "folder",
+                 ("envelope.csv",)),
+    "compare": (["--controllers", "tangent", "--runs", "0", "--duration", "0.5",
+                 "--no-timing", "--no-figures", "--engine", "reference", "--nominal"],
+                "ahv_analysis.comparison.study", "run_comparison", "folder",
+                ("compare.json", "compare.md")),
+    "sensitivity": (["--quick", "--duration", "0.5"], "ahv_analysis.simulation.sensitivity",
+                    "run_sensitivity", "folder", ("sensitivity.json",)),
+    "certify": (["--no-progress", "--max-boxes", "50", "--tolerance", "0.5"],
+                "ahv_analysis.certify.certificate", "certify", "file", ()),
+    "montecarlo": (["--runs", "1", "--duration", "0.5", "--workers", "1", "--engine",
+                    "reference", "--no-progress", "--no-rerun"],
+                   "ahv_analysis.commands.montecarlo", "run_montecarlo", "study",
+                   ("study.json", "summary.json")),
+    "robustness-map": (["--engine", "reference", "--uncertainty", "0", "--limits", "30",
+                        "--actuators", "ideal", "--worst-corner-evals", "0", "--duration",
+                        "0.5", "--no-progress", "--workers", "1"],
+                       "ahv_analysis.comparison.robustness_map", "run_robustness_map",
+                       "study", ("map.json", "index.html")),
+}
+
+
+def _no_work(monkeypatch, command):
+    """Make the command's work fail loudly (status 70, not 2) if it ever starts."""
+    import importlib
+
+    _, module, name, _, _ = WRITERS[command]
+
+    def work(*args, **kwargs):
+        raise AssertionError(f"{command}: the work started")
+    monkeypatch.setattr(importlib.import_module(module), name, work)
+
+
+def _leftovers(root):
+    """Lock files, staging and old copies anywhere under ``root`` (none may stay)."""
+    return sorted(str(p.relative_to(root)) for p in root.rglob(".*")
+                  if p.name.endswith(".lock") or ".tmp-" in p.name or ".old-" in p.name)
+
+
+def _tree(path):
+    return {str(p.relative_to(path)): p.read_text() for p in sorted(path.rglob("*"))
+            if p.is_file()}
+
+
+_OUT_CASES = ["file", "user_folder", "dangling_link", "link"]
+
+
+@pytest.mark.parametrize("case", _OUT_CASES)
+@pytest.mark.parametrize("command", list(WRITERS))
+def test_every_writer_refuses_a_bad_out_before_any_work(tmp_path, capsys, monkeypatch,
+                                                        command, case):
+    """Issue 21, items 1 and 5: the --out rule of ahv_analysis.outputs, command by command.
+
+    The user's things are left as they were, nothing is left beside them (no lock, no
+    staging), and the refusal (status 2, one line naming --out) comes before the work.
+    """
+    argv, _, _, kind, names = WRITERS[command]
+    _no_work(monkeypatch, command)
+    out = tmp_path / "out"
+    mine = tmp_path / "mine"
+    if kind == "file":
+        mine.mkdir()
+        (mine / "notes.txt").write_text("mine")
+    else:
+        mine.mkdir()
+        for name in names:          # the command's own file names, but the user's files
+            (mine / name).write_text("mine")
+    if case == "file":
+        if kind == "file":
+            out.mkdir()
+            expected = "is a folder; give a file name"
+        else:
+            out.write_text("mine")
+            expected = "is a file; give a folder"
+    elif case == "user_folder":
+        if kind == "file":
+            out.write_text("my notes")
+            expected = "exists and is not an output of `ahv-analysis certify`; pass --force"
+        else:
+            out = mine
+            expected = "holds other files (" if kind == "folder" else \
+                f"not a `{command}` study; choose another folder, or pass --force"
+    elif case == "dangling_link":
+        out.symlink_to(tmp_path / "nowhere")
+        expected = f"is a symbolic link (to {str(tmp_path / 'nowhere')!r}, which does not exist)"
+    else:
+        out.symlink_to(mine / "notes.txt" if kind == "file" else mine)
+        expected = "is a symbolic link (to "
+    before = _tree(tmp_path)
+    code = main([command, "--out", str(out), *argv])
+    err = capsys.readouterr().err
+    assert code == status.REFUSED, err
+    assert f"ahv-analysis {command}: error: --out {str(out)!r}" in err and expected in err
+    assert len(err.strip().splitlines()) == 1
+    assert _tree(tmp_path) == before
+    assert _leftovers(tmp_path) == []
+    assert not (tmp_path / "nowhere").exists()
+
+
+_SECONDS = [(c, False) for c in WRITERS] + [(c, True) for c in WRITERS
+                                            if WRITERS[c][3] == "study"]
+
+
+@pytest.mark.parametrize("command, resume", _SECONDS,
+                         ids=[f"{c}-{'resumers' if r else 'writers'}" for c, r in _SECONDS])
+def test_a_second_writer_or_resumer_is_refused_at_once(tmp_path, capsys, monkeypatch,
+                                                       command, resume):
+    """One lock per --out: the second command is refused before its work, naming the
+    holder; the holder's lock file is gone once it ends."""
+    from ahv_analysis.outputs import hold_study_folder
+
+    argv, _, _, kind, _ = WRITERS[command]
+    _no_work(monkeypatch, command)
+    out = tmp_path / ("cert.json" if kind == "file" else "out")
+    holder = {"file": lambda: owned_file(out, command),
+              "folder": lambda: owned_output(out, command),
+              "study": lambda: hold_study_folder(out, command, resume=resume)}[kind]
+    with holder():
+        code = main([command, "--out", str(out), *argv, *(["--resume"] if resume else [])])
+        err = capsys.readouterr().err
+        assert code == status.REFUSED, err
+        assert f"is being written by `ahv-analysis {command}`, process {os.getpid()}" in err
+    assert _leftovers(tmp_path) == []
+
+
+@pytest.mark.parametrize("command", ["reproduce", "certify", "montecarlo"])
+def test_force_on_a_link_replaces_the_link_and_not_what_it_points_to(tmp_path, capsys,
+                                                                     command):
+    """--force through a symbolic --out: the link becomes the output; the folder (or
+    file) it pointed to keeps every byte, and no renamed link or copy stays behind.
+    One command per function of ahv_analysis.outputs (owned_output, owned_file,
+    hold_study_folder)."""
+    argv, _, _, kind, _ = WRITERS[command]
+    target = tmp_path / "mine"
+    target.mkdir()
+    (target / "notes.txt").write_text("mine")
+    out = tmp_path / "out"
+    out.symlink_to(target / "notes.txt" if kind == "file" else target)
+    before = _tree(target)
+    code = main([command, "--out", str(out), "--force", *argv])
+    assert code == status.OK, capsys.readouterr().err
+    assert not out.is_symlink()
+    if kind == "file":
+        assert out.is_file() and "chain" in json.loads(out.read_text())
+    else:
+        assert json.loads((out / MARKER).read_text())["command"] == command
+    assert _tree(target) == before
+    assert _leftovers(tmp_path) == []
+
+
+def test_modes_follow_the_umask(tmp_path):
+    """A folder and a file written through ahv_analysis.outputs get 0o777 / 0o666 less
+    the umask, as mkdir and open give (not mkdtemp's 0o700 and mkstemp's 0o600)."""
+    previous = os.umask(0o022)
+    try:
+        for mask in (0o022, 0o027):
+            os.umask(mask)
+            folder, file = tmp_path / f"d{mask:o}", tmp_path / f"f{mask:o}.json"
+            with owned_output(folder, "reproduce") as staging:
+                (staging / "a.txt").write_text("x")
+            with owned_file(file, "certify") as staging:
+                staging.write_text("{}")
+            assert folder.stat().st_mode & 0o777 == 0o777 & ~mask
+            assert (folder / "a.txt").stat().st_mode & 0o777 == 0o666 & ~mask
+            assert file.stat().st_mode & 0o777 == 0o666 & ~mask
+    finally:
+        os.umask(previous)
 
 
 def test_folder_holding_something_else_is_refused_unless_force(tmp_path, capsys,
-                                                                monkeypatch):
+                                                              monkeypatch):
     out = tmp_path / "mine"
     out.mkdir()
     (out / "notes.txt").write_text("keep me")
-    with monkeypatch.context() as m:
-        import ahv_analysis.simulation.engines as engines
-
-        m.setattr(engines, "simulate_with", _no_run)        # refused before any run
+    with monkeypatch.context() as patch:
+        _no_work(patch, "compare")              # refused before any run
         assert main(["compare", "--out", str(out), "--controllers", "tangent", "--runs",
                      "0", "--duration", "1", "--no-timing", "--no-figures"]) == \
             status.REFUSED
@@ -262,9 +386,10 @@ def test_folder_holding_something_else_is_refused_unless_force(tmp_path, capsys,
 
 
 def test_out_that_cannot_be_written_is_refused_before_the_simulation(tmp_path, capsys,
-                                                                     no_simulation):
+                                                                     monkeypatch):
     afile = tmp_path / "afile"
     afile.write_text("x")
+    _no_work(monkeypatch, "reproduce")          # a simulation started would give 70
     for out, message in ((afile, "is a file; give a folder"),
                          (afile / "sub", "is a file, not a folder")):
         assert main(["reproduce", "--out", str(out), "--duration", "200",
@@ -423,7 +548,8 @@ def test_scenario_file_shapes_refused(tmp_path, text, message):
     (["--set", "n_points=1000000000"], "n_points = 1000000000 must be an integer in"),
     (["--set", "k_Q"], "--set 'k_Q': expected FIELD=VALUE"),
 ])
-def test_cli_values_refused_with_status_2(tmp_path, capsys, argv, message, no_simulation):
+def test_cli_values_refused_with_status_2(tmp_path, capsys, monkeypatch, argv, message):
+    _no_work(monkeypatch, "reproduce")
     code = main(["reproduce", "--out", str(tmp_path / "o"), "--no-progress"] + argv)
     assert code == status.REFUSED
     assert message in capsys.readouterr().err
@@ -440,8 +566,14 @@ def test_cli_values_refused_with_status_2(tmp_path, capsys, argv, message, no_si
     (["--duration", "inf"], "--duration inf: must be a finite number > 0"),
     (["--set", "seed=-4"], "seed = -4 must be a non-negative integer"),
 ])
-def test_montecarlo_flags_refused_before_any_cluster(tmp_path, capsys, argv, message,
-                                                     no_cluster, no_simulation):
+def test_montecarlo_flags_refused_before_any_cluster(tmp_path, capsys, monkeypatch, argv,
+                                                    message):
+    import ahv_analysis.simulation.montecarlo as mc
+
+    def no_cluster(*args, **kwargs):
+        raise AssertionError("a cluster was started or connected")
+    monkeypatch.setattr(mc, "_local_cluster", no_cluster)
+    monkeypatch.setattr(mc, "_connect", no_cluster)
     out = tmp_path / "mc"
     assert main(["montecarlo", "--out", str(out), "--no-progress"] + argv) == \
         status.REFUSED
@@ -478,6 +610,85 @@ def test_trim_outside_the_validated_envelope_is_refused_with_its_bounds(capsys):
     captured = capsys.readouterr()
     assert "warning: h beyond the model's validated envelope" in captured.err
     assert math.isfinite(json.loads(captured.out)["Phi"])
+
+
+def test_linearize_outside_the_envelope_warns_as_the_readme_promises(capsys):
+    # 115,000 ft is above the validated 110,000 ft (VALIDATED_ENVELOPE).
+    assert main(["linearize", "--velocity", "9900", "--altitude", "115000",
+                 "--outside-envelope", "--json"]) == status.OK
+    captured = capsys.readouterr()
+    assert "ahv-analysis linearize: warning: h beyond the model's validated envelope" in \
+        captured.err
+    assert json.loads(captured.out)["poles"]
+
+
+@pytest.mark.parametrize("command, has_flag", [("trim", True), ("linearize", True),
+                                               ("reproduce", False)])
+def test_an_envelope_refusal_names_only_the_commands_own_flags(tmp_path, capsys,
+                                                               command, has_flag):
+    argv = ["--velocity", "12000"] if has_flag else \
+        ["--set", "V0=12000", "--out", str(tmp_path / "r"), "--no-progress"]
+    assert main([command, *argv]) == status.REFUSED
+    err = capsys.readouterr().err
+    assert "V = 12000 ft/s outside [4500, 10000] ft/s: beyond the model's validated" in err
+    assert ("--outside-envelope" in err) == has_flag
+    assert "outside_envelope=True" not in err
+    assert not (tmp_path / "r").exists()
+
+
+def test_a_parameter_file_extending_itself_through_dotdot_is_found_by_its_path(
+        tmp_path, monkeypatch, capsys):
+    sub = tmp_path / "sub"
+    sub.mkdir()
+    body = "\n[coefficients.mass]\nvalue = 300.0\n"
+    (sub / "a.toml").write_text('[meta]\nextends = "../sub/a.toml"' + body)
+    (sub / "c.toml").write_text('[meta]\nextends = "../b.toml"' + body)
+    (tmp_path / "b.toml").write_text('[meta]\nextends = "sub/c.toml"' + body)
+    monkeypatch.chdir(sub)
+    for name, chain in (("a.toml", "a.toml -> a.toml"),
+                        ("c.toml", "c.toml -> b.toml -> c.toml")):
+        assert main(["trim", "--params", name]) == status.REFUSED
+        err = capsys.readouterr().err.strip()
+        assert err == (f"ahv-analysis trim: error: parameter file "
+                       f"{str(sub / name)!r} extends itself ({chain})")
+
+
+def test_a_folder_given_as_a_file_is_refused_as_a_folder(tmp_path, capsys):
+    folder = tmp_path / "dir"
+    folder.mkdir()
+    assert main(["trim", "--params", str(folder)]) == status.REFUSED
+    assert f"parameter file {str(folder)!r} is a folder; give a .toml file" in \
+        capsys.readouterr().err
+    assert main(["reproduce", "--scenario", str(folder), "--out", str(tmp_path / "o"),
+                 "--no-progress"]) == status.REFUSED
+    assert f"scenario file {str(folder)!r} is a folder; give a TOML or JSON file" in \
+        capsys.readouterr().err
+    assert not (tmp_path / "o").exists()
+
+
+def test_leaving_the_validated_envelope_along_a_run_is_flagged_with_its_time():
+    """Issue 21: the envelope was checked at the trim only (a loop commanded to
+    V_cmd = 1500 ft/s went unflagged until a domain error).  Trimmed at 4700 ft/s and
+    commanded down, V crosses the validated 4500 ft/s (VALIDATED_ENVELOPE) mid-run: the
+    time reported is where the trajectory's interpolant is 4500 ft/s (to 1e-6 ft/s);
+    the paper's own run stays inside (null)."""
+    import numpy as np
+
+    from ahv_analysis.reporting.summary import summarize_run
+    from ahv_analysis.simulation.fast import simulate_fast
+
+    down = simulate_fast(paper_scenario(V0=4700.0, h0=70000.0, V_cmd=1500.0,
+                                        h_cmd=70000.0, duration=60.0, n_points=601,
+                                        nominal=True))
+    at = summarize_run(down)["left_validated_envelope_at_s"]
+    assert 0.0 < at < 60.0
+    V = down.trajectory.outputs(np.array([at]))[list(down.trajectory.output_labels).index(
+        "V")][0]
+    assert V == pytest.approx(4500.0, abs=1e-6)
+    assert (down.trajectory.step_outputs[list(down.trajectory.output_labels).index("V")]
+            [down.trajectory.step_times < at] > 4500.0).all()
+    inside = simulate_fast(paper_scenario(duration=5.0, n_points=51, nominal=True))
+    assert summarize_run(inside)["left_validated_envelope_at_s"] is None
 
 
 def test_a_domain_error_in_the_trim_is_reported_with_the_flight_condition(monkeypatch):
@@ -569,13 +780,141 @@ def test_killed_study_with_a_corrupt_chunk_resumes_and_sets_the_chunk_aside(
     victim = _chunks(out)[0]
     data = victim.read_bytes()
     victim.write_bytes(data[: len(data) // 2])          # a truncated chunk
-    with pytest.warns(CorruptChunkWarning, match=f"chunk {victim.name} cannot be read"):
+    with pytest.warns(CorruptChunkWarning, match=f"chunk {victim.name} does not match the "
+                                                 "SHA-256 recorded in"):
         code = main(_mc_args(out, "--resume", "--workers", "1"))
     assert code == status.OK
     aside = victim.with_name(victim.name + ".corrupt-0")
     assert aside.is_file() and aside.stat().st_size == len(data) // 2
     assert _every_run_once(out)
     pd.testing.assert_frame_equal(_results(read_results(out)), uninterrupted)
+
+
+@pytest.fixture(scope="module")
+def finished_study(tmp_path_factory):
+    """A finished study of the CLI (4 chunks of one run), copied by each test."""
+    out = tmp_path_factory.mktemp("finished") / "mc"
+    assert main(_mc_args(out, "--workers", "1")) == status.OK
+    return out
+
+
+def _sha256(path):
+    import hashlib
+
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+
+
+def _rewrite(path, table, *, version="1", checksum=True):
+    """Write ``table`` over a chunk with a schema version, and a matching checksum."""
+    table = table.replace_schema_metadata({"ahv_analysis.chunk_schema": version})
+    pq.write_table(table, path)
+    if checksum:
+        Path(f"{path}.sha256").write_text(f"{_sha256(path)}  {Path(path).name}\n")
+
+
+def _corrupt(victim, kind):
+    """Damage one chunk file as the issue's probes did; the message it must give."""
+    if kind == "bit_flip":                      # one bit of the file, anywhere
+        data = bytearray(victim.read_bytes())
+        data[len(data) // 2] ^= 0x10
+        victim.write_bytes(bytes(data))
+        return "does not match the SHA-256 recorded in"
+    if kind == "status_rewritten":              # the rows' status made null, no new sum
+        table = pq.read_table(victim)
+        i = table.schema.get_field_index("status")
+        _rewrite(victim, table.set_column(i, "status", pa.nulls(len(table), pa.string())),
+                 checksum=False)
+        return "does not match the SHA-256 recorded in"
+    if kind == "empty":
+        victim.write_bytes(b"")
+        return "does not match the SHA-256 recorded in"
+    if kind == "no_checksum":
+        Path(f"{victim}.sha256").unlink()
+        return f"has no SHA-256 recorded beside it ({victim.name}.sha256)"
+    if kind == "wrong_schema":                  # a sound file, checksum and all
+        table = pq.read_table(victim)
+        _rewrite(victim, table.drop_columns(["status"]))
+        return "does not have the study's columns (missing: status; not the study's: none"
+    assert kind == "old_version"
+    _rewrite(victim, pq.read_table(victim), version="0")
+    return "has chunk schema version '0', not '1'"
+
+
+_CORRUPTIONS = ["bit_flip", "status_rewritten", "empty", "no_checksum", "wrong_schema",
+                "old_version"]
+
+
+def test_each_chunk_carries_its_schema_version_and_sha256(finished_study):
+    files = _chunks(finished_study)
+    assert len(files) == RUNS
+    for f in files:
+        recorded = Path(f"{f}.sha256").read_text()
+        assert recorded == f"{_sha256(f)}  {f.name}\n"        # the sha256sum format
+        assert pq.read_schema(f).metadata[b"ahv_analysis.chunk_schema"] == b"1"
+
+
+@pytest.mark.parametrize("kind", _CORRUPTIONS)
+def test_a_chunk_failing_its_checksum_or_schema_is_set_aside(finished_study, tmp_path,
+                                                             kind):
+    """Issue 21, item 3: every damaged chunk is set aside (its runs missing, so a resume
+    flies them again), never read: one flipped bit included."""
+    import shutil
+
+    out = tmp_path / "mc"
+    shutil.copytree(finished_study, out)
+    victim = _chunks(out)[1]                     # run 1
+    expected = _corrupt(victim, kind)
+    with pytest.warns(CorruptChunkWarning, match=re.escape(f"chunk {victim.name} {expected}")):
+        table = read_results(out)
+    assert list(table["run"]) == [0, 2, 3]
+    assert not victim.exists()
+    assert victim.with_name(victim.name + ".corrupt-0").is_file()
+    assert Path(f"{victim}.corrupt-0.sha256").is_file() == (kind != "no_checksum")
+
+
+def test_resume_over_a_chunk_of_the_wrong_schema_equals_the_uninterrupted_study(
+        finished_study, tmp_path, uninterrupted):
+    """The issue's probe: a chunk of another schema made --resume exit 70 (KeyError in
+    the report); it is set aside and flown again."""
+    import shutil
+
+    out = tmp_path / "mc"
+    shutil.copytree(finished_study, out)
+    _corrupt(_chunks(out)[2], "wrong_schema")
+    with pytest.warns(CorruptChunkWarning, match="does not have the study's columns"):
+        code = main(_mc_args(out, "--resume", "--workers", "1"))
+    assert code == status.OK
+    assert _every_run_once(out)
+    pd.testing.assert_frame_equal(_results(read_results(out)), uninterrupted)
+    summary = json.loads((out / "summary.json").read_text(), parse_constant=_no_constant)
+    assert summary["runs"] == RUNS and summary["missing_values"] == {"count": 0, "keys": []}
+
+
+def _no_constant(name):
+    raise AssertionError(f"{name} in a strict JSON report")
+
+
+def test_summary_json_is_strict_json_with_the_missing_values_counted(finished_study,
+                                                                      tmp_path):
+    """Two runs whose status is null (a chunk written so, with its checksum): the
+    report says null for them and counts 2 missing values, with no literal NaN."""
+    import shutil
+
+    from ahv_analysis.reporting.robustness import write_robustness_report
+    from ahv_analysis.simulation.montecarlo import write_chunk
+
+    out = tmp_path / "mc"
+    shutil.copytree(finished_study, out)
+    for victim in _chunks(out)[:2]:              # runs 0 and 1
+        table = pq.read_table(victim)
+        i = table.schema.get_field_index("status")
+        write_chunk(victim.parent, table.set_column(i, "status",
+                                                    pa.nulls(len(table), pa.string())))
+    summary = write_robustness_report(out, rerun_worst=False)
+    written = json.loads((out / "summary.json").read_text(), parse_constant=_no_constant)
+    assert written == summary
+    assert summary["missing_values"]["count"] == 2
+    assert all(key.endswith(".status") for key in summary["missing_values"]["keys"])
 
 
 def test_second_study_on_a_locked_folder_and_study_folder_rules(tmp_path, capsys):
@@ -606,6 +945,41 @@ def test_stopped_runs_exit_1_for_reproduce_and_0_for_compare(tmp_path):
         == status.OK
     data = json.loads((tmp_path / "c" / "compare.json").read_text())
     assert data["controllers"][0]["nominal"]["completed"] is False
+
+
+@pytest.mark.parametrize("damage", ["truncated", "garbage"])
+def test_a_damaged_fast_path_cache_module_is_generated_again(tmp_path, monkeypatch,
+                                                             damage):
+    """Issue 21: a damaged module in the fast path's cache gave status 70; it is
+    written again.  A truncated module fails its SHA-256 seal; garbage without a seal
+    (as a module from before seals could become) fails to import.  In a cache folder
+    of this test's own (AHV_ANALYSIS_CACHE): the shared one is not touched."""
+    import ahv_analysis.simulation.fast.cache as cache
+    import ahv_analysis.simulation.fast.system as fast_system
+    from ahv_analysis.controllers.closedloop import build_closed_loop
+
+    monkeypatch.setenv("AHV_ANALYSIS_CACHE", str(tmp_path))
+    system = build_closed_loop(CLI_SCENARIO).system
+
+    def compiled():
+        monkeypatch.setattr(fast_system, "_COMPILED", {})
+        for name in [n for n in sys.modules if n.startswith("ahv_fast_")]:
+            monkeypatch.delitem(sys.modules, name)
+        return fast_system.compile_closed_loop(system)
+
+    first = compiled()
+    path = Path(first.source)
+    assert path.parent == tmp_path / "fast" and cache.intact(path)
+    sound = path.read_text()
+    path.write_text(sound[: len(sound) // 2] if damage == "truncated" else "def rhs(:\n")
+    for name in [n for n in sys.modules if n.startswith("ahv_fast_")]:
+        monkeypatch.delitem(sys.modules, name)
+    with pytest.raises(cache.DamagedModule, match="is damaged" if damage == "truncated"
+                       else "does not import"):
+        cache.import_module(path)
+    again = compiled()
+    assert Path(again.source) == path and path.read_text() == sound
+    assert callable(again.module.rhs)
 
 
 def test_help_states_the_exit_statuses(capsys):
@@ -660,13 +1034,14 @@ def http_listener():
 
 
 @pytest.mark.parametrize("listener", ["bare_listener", "http_listener"])
-def test_a_listener_that_is_not_dask_fails_within_the_deadline(request, tmp_path, capsys,
+def test_a_listener_that_is_not_dask_fails_within_the_deadline(request, tmp_path,
                                                                listener):
     address = request.getfixturevalue(listener)
-    # no hang: the subprocess's timeout is a guard only (the study gives up after the
-    # 1-s --connect-timeout); the test asserts its status and reason
-    done = _guarded(_mc_args(tmp_path / "x", "--scheduler", address, "--connect-timeout",
-                             "1"), timeout=120)
+    # The subprocess's timeout is the issue's target (connect timeout + 30 s), a guard
+    # against a hang only: the outcome is what is asserted.
+    done = subprocess.run(_cli(*_mc_args(tmp_path / "x", "--scheduler", address,
+                                         "--connect-timeout", "1")),
+                          env=_env(), capture_output=True, text=True, timeout=1 + 30)
     assert done.returncode == status.UNFINISHED, done.stderr
     assert f"scheduler = {address!r}: cannot connect within 1.0 s (no Dask answer" in \
         done.stderr
@@ -732,16 +1107,17 @@ def _worker_count(address):
         return len(client.scheduler_info()["workers"])
 
 
-def test_a_scheduler_with_no_worker_ends_within_the_timeout(scheduler, tmp_path, capsys):
+def test_a_scheduler_with_no_worker_ends_within_the_timeout(scheduler, tmp_path):
     assert _worker_count(scheduler) == 0
-    # no hang: the subprocess's timeout is a guard only
-    done = _guarded(_mc_args(tmp_path / "x", "--scheduler", scheduler, "--connect-timeout",
-                             "2"), timeout=120)
+    done = subprocess.run(_cli(*_mc_args(tmp_path / "x", "--scheduler", scheduler,
+                                         "--connect-timeout", "2")),
+                          env=_env(), capture_output=True, text=True, timeout=2 + 30)
     assert done.returncode == status.UNFINISHED, done.stderr
     assert "has no worker after 2 s (--connect-timeout)" in done.stderr
 
 
-def test_workers_killed_mid_study_then_resumed(scheduler, tmp_path, uninterrupted, capsys):
+def test_a_worker_killed_mid_study_while_another_remains(scheduler, tmp_path,
+                                                         uninterrupted):
     out = tmp_path / "mc"
     workers = [_start_worker(scheduler), _start_worker(scheduler)]
     try:
@@ -757,31 +1133,113 @@ def test_workers_killed_mid_study_then_resumed(scheduler, tmp_path, uninterrupte
         assert code == status.OK and workers[0].poll() is not None
         assert _every_run_once(out)
         pd.testing.assert_frame_equal(_results(read_results(out)), uninterrupted)
-
-        # The last worker killed mid-study: the watchdog ends it, resumable.
-        again = tmp_path / "mc2"
-        killer = threading.Thread(target=lambda: (
-            _wait_for(lambda: _chunks(again), 120, "a chunk"), _stop(workers[1])))
-        killer.start()
-        # no hang: the subprocess's timeout is a guard only; the watchdog's outcome
-        # (status 4, its reason) is what is asserted
-        done = _guarded(_mc_args(again, "--scheduler", scheduler, "--connect-timeout",
-                                 "3"), timeout=300)
-        killer.join(10)
-        err = done.stderr
-        assert done.returncode == status.UNFINISHED, err
-        assert "no Dask worker for 3 s (--connect-timeout)" in err and "resume" in err
-        left = len(_chunks(again))
-        assert 1 <= left < RUNS
-        assert [s["runs_computed"] for s in read_study(again)["sessions"]] == [left]
-        workers.append(_start_worker(scheduler))
-        _wait_for(lambda: _worker_count(scheduler) == 1, 60, "a new worker", 0.5)
-        assert main(_mc_args(again, "--resume", "--scheduler", scheduler)) == status.OK
-        assert _every_run_once(again)
-        pd.testing.assert_frame_equal(_results(read_results(again)), uninterrupted)
+        # (The last worker killed: test_only_worker_killed_at_each_point_... below.)
     finally:
         for proc in workers:
             _stop(proc)
+
+
+def _keys_in_memory(address):
+    from distributed import Client
+
+    with Client(address, timeout="10s") as client:
+        return {k for keys in client.has_what().values() for k in keys}
+
+
+def _kill_at(point, worker, address):
+    """A hook on the client's chunk writing (or its chunking) that kills ``worker``.
+
+    ``before``: as the client cuts the runs into chunks, connected, nothing submitted.
+    ``during``: as the first chunk is written (the worker busy with the next one).
+    ``after``: as the first chunk is written, once the worker holds the *next* chunk's
+    finished rows that the client has not fetched yet (their only copy dies with it).
+    """
+    import ahv_analysis.simulation.montecarlo as mc
+
+    fired = []
+
+    def kill():
+        if not fired:
+            fired.append(point)
+            _stop(worker)
+
+    if point == "before":
+        real_chunks = mc._chunks
+
+        def chunks(*args, **kwargs):
+            kill()
+            return real_chunks(*args, **kwargs)
+        return "_chunks", chunks, fired
+    real_write = mc._write_chunk
+
+    def write(folder, rows, schema):
+        real_write(folder, rows, schema)
+        if point == "after" and not fired:
+            mine = f"ahv-montecarlo-{rows[0]['run']}-{rows[-1]['run']}-"
+            _wait_for(lambda: any(not k.startswith(mine) and k.startswith("ahv-montecarlo")
+                                  for k in _keys_in_memory(address)),
+                      120, "the next chunk's rows held by the worker", 0.1)
+        kill()
+    return "_write_chunk", write, fired
+
+
+@pytest.mark.parametrize("point", ["before", "during", "after"])
+def test_only_worker_killed_at_each_point_gives_status_4_then_resume(
+        scheduler, tmp_path, uninterrupted, capsys, monkeypatch, point):
+    """Issue 21: the only worker ``kill -9``-ed before, during or right after a chunk.
+
+    Right after a chunk, an unbounded ``future.result()`` waited for ever for rows
+    that died with the worker; now every fetch is bounded and the watchdog ends the
+    study (status 4, its reason), which a resume on a new worker then completes.
+    """
+    import ahv_analysis.simulation.montecarlo as mc
+
+    out = tmp_path / "mc"
+    _wait_for(lambda: _worker_count(scheduler) == 0, 60, "no worker left", 0.5)
+    worker = _start_worker(scheduler)
+    try:
+        _wait_for(lambda: _worker_count(scheduler) == 1, 60, "the worker", 0.5)
+        name, hook, fired = _kill_at(point, worker, scheduler)
+        with monkeypatch.context() as patch:
+            patch.setattr(mc, name, hook)
+            code = main(_mc_args(out, "--scheduler", scheduler, "--connect-timeout", "2"))
+        err = capsys.readouterr().err
+        assert fired == [point] and worker.poll() is not None
+        assert code == status.UNFINISHED, err
+        assert "no Dask worker for 2 s (--connect-timeout)" in err and "resume" in err
+        written = len(_chunks(out))
+        assert (written == 0) if point == "before" else (1 <= written < RUNS)
+        assert sum(s["runs_computed"] for s in read_study(out)["sessions"]) == written
+        worker = _start_worker(scheduler)
+        _wait_for(lambda: _worker_count(scheduler) == 1, 60, "a new worker", 0.5)
+        assert main(_mc_args(out, "--resume", "--scheduler", scheduler)) == status.OK
+        assert _every_run_once(out)
+        pd.testing.assert_frame_equal(_results(read_results(out)), uninterrupted)
+    finally:
+        _stop(worker)
+
+
+def test_installing_the_compiled_module_is_a_bounded_wait(monkeypatch):
+    """The workers' install of the shipped module (fast path) is waited on with the
+    watchdog running and under a ceiling, like every other wait of the client."""
+    import ahv_analysis.simulation.montecarlo as mc
+    from ahv_analysis.simulation.errors import SchedulerError
+
+    never = threading.Event()
+    monkeypatch.setattr(mc, "_worker_count", lambda client, timeout: 0)
+    watchdog = mc._Watchdog(None, 0.5, "out", lambda left: "the module to install")
+    with pytest.raises(SchedulerError, match=r"no Dask worker for 0\.5 s \(--connect-"
+                                             r"timeout\) with the module to install"):
+        mc._bounded_call(never.wait, watchdog, ceiling=600.0, what="installing")
+    monkeypatch.setattr(mc, "_worker_count", lambda client, timeout: 1)
+    watchdog = mc._Watchdog(None, 0.5, "out", lambda left: "the module to install")
+    with pytest.raises(SchedulerError, match=r"installing took more than 0\.5 s"):
+        mc._bounded_call(never.wait, watchdog, ceiling=0.5, what="installing")
+    assert mc._bounded_call(lambda: 3, watchdog, ceiling=600.0, what="installing") == 3
+    with pytest.raises(KeyError, match="raised by the call"):
+        mc._bounded_call(lambda: {}["raised by the call"], watchdog, ceiling=600.0,
+                         what="installing")
+    never.set()
 
 
 def test_local_cluster_listens_on_loopback_only_without_dashboard(tmp_path, monkeypatch):

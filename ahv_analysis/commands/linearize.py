@@ -2,7 +2,8 @@
 
 The flight-condition flags are those of ``ahv-analysis trim`` (``--velocity``,
 ``--altitude``, ``--gamma-deg``, ``--alpha-deg`` | ``--delta-c-deg``, ``--params``),
-plus ``--method central|symbolic`` and ``--json``.
+plus ``--method central|symbolic`` and ``--json``; with ``--outside-envelope`` a trim
+beyond the validated envelope is linearised, with a warning on stderr.
 
 ``--json`` prints exactly the keys ``states inputs outputs A B C D poles modes zeros
 rhp_zeros nonminimum_phase`` (:meth:`Linearization.to_dict`): poles and zeros as
@@ -13,7 +14,8 @@ list of channels with a right-half-plane zero.
 
 import json
 
-from ahv_analysis.commands.trim import add_condition_arguments, trim_from_args
+from ahv_analysis.commands.trim import (add_condition_arguments, trim_from_args,
+                                        warn_outside_envelope)
 
 # The linearisation (python-control, sympy) is imported by run(): --help stays light.
 
@@ -33,6 +35,7 @@ def add_arguments(parser):
 def run(args):
     """Trim, linearise and print poles, modes, zeros and the NMP report."""
     trim, pset = trim_from_args(args)       # a refused input is said before the import
+    warn_outside_envelope(trim, "linearize")
     from ahv_analysis.analysis.linearize import linearize_at_trim
 
     lin = linearize_at_trim(trim, method=args.method)

@@ -23,7 +23,7 @@ from ahv_analysis.controllers.scenario import (ScenarioError, check_duration, lo
 from ahv_analysis.outputs import add_force_argument, owned_output
 from ahv_analysis.simulation.engines import ENGINE_HELP, ENGINES
 
-#: File names ``reproduce`` writes (an older output without marker is recognised by them).
+#: File names ``reproduce`` writes (ownership is decided by the marker alone, not by them).
 OUTPUT_FILES = ("fig*_*.png", "timeseries.csv", "timeseries.parquet", "summary.json",
                 "index.html")
 
@@ -170,8 +170,7 @@ def run(args):
     from ahv_analysis.reporting.report import write_run
     from ahv_analysis.simulation.engines import simulate_with
 
-    with owned_output(args.out, "reproduce", force=args.force,
-                      known=OUTPUT_FILES) as staging:
+    with owned_output(args.out, "reproduce", force=args.force) as staging:
         cl = build_closed_loop(scenario, progress=not args.no_progress and engine != "fast")
         result = simulate_with(cl, engine)
         summary = write_run(result, staging,

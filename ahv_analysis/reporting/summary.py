@@ -23,6 +23,9 @@ where the run started (:mod:`ahv_analysis.controllers.start`):
 ``initial_commands``
     Each matched command at ``t = 0`` beside the trim's input: ``{name: {"run":
     value, "trim": value}}`` [rad, FER]; ``{}`` for ``zero-error``.
+``left_validated_envelope_at_s``: the first time [s] the run's ``V`` or ``h`` is beyond
+:data:`~ahv_analysis.analysis.trim.VALIDATED_ENVELOPE` (the trim checks it at the start
+only), located on the trajectory between its steps; ``null`` when the run stays inside.
 """
 
 from ahv_analysis.controllers.scenario import PAPER_REPORTED
@@ -55,5 +58,45 @@ def summarize_run(result, *, surface_limit_deg=None):
     out["initial_commands"] = {k: {"run": v[0], "trim": v[1]}
                                for k, v in (start.commands if start is not None
                                             else {}).items()}
+    out["left_validated_envelope_at_s"] = left_validated_envelope_at(result)
     out["paper"] = dict(PAPER_REPORTED)
     return out
+
+
+def left_validated_envelope_at(result):
+    """First time [s] ``V`` or ``h`` of a run is beyond the validated envelope (or None).
+
+    Read on the run's trajectory (every accepted step; between the step before and the
+    first step outside, the crossing is located on the interpolant by bisection).
+    """
+    import numpy as np
+
+    from ahv_analysis.analysis.trim import VALIDATED_ENVELOPE
+    from ahv_analysis.metrics import RunView
+
+    view = RunView(result)
+    if not view.has("V", "h"):
+        return None
+
+    def outside(t, get):
+        beyond = np.zeros(np.shape(t), dtype=bool)
+        for name in ("V", "h"):
+            low, high, _ = VALIDATED_ENVELOPE[name]
+            value = np.asarray(get(name), dtype=float)
+            beyond |= ~((value >= low) & (value <= high))
+        return beyond
+
+    steps = view.at_steps(outside).astype(bool)
+    if not steps.any():
+        return None
+    k = int(np.argmax(steps))
+    if k == 0:
+        return float(view.t[0])
+    lo, hi = float(view.t[k - 1]), float(view.t[k])
+    for _ in range(60):
+        mid = 0.5 * (lo + hi)
+        if view.at(outside, mid)[0]:
+            hi = mid
+        else:
+            lo = mid
+    return hi

@@ -28,9 +28,16 @@ Layout of a study folder::
                               one entry per session (wall time, runs computed, and
                               ``startup_s``: connecting or starting the cluster and
                               loading the compiled module on every worker)
-    <out>/chunks/*.parquet    one row per run, columns of :func:`result_columns`
-    <out>/chunks/*.corrupt-N  a chunk that could not be read, set aside (its runs
-                              count as missing and a resume flies them again)
+    <out>/chunks/*.parquet    one row per run, columns of :func:`result_columns`; the
+                              file's schema metadata carries ``ahv_analysis.chunk_schema``
+                              (:data:`CHUNK_SCHEMA`)
+    <out>/chunks/*.parquet.sha256  the chunk's SHA-256, written before the chunk is
+                              renamed into place (``sha256sum`` format: ``sha256sum -c``
+                              checks it)
+    <out>/chunks/*.corrupt-N  a chunk set aside: it could not be read, its bytes differ
+                              from its recorded SHA-256 (or none is recorded), or its
+                              schema version or columns are not the study's; its runs
+                              count as missing and a resume flies them again
     <out>/.ahv-analysis-output.json   written by the command line: the folder is a
                               ``montecarlo`` study (:mod:`ahv_analysis.outputs`)
 
@@ -106,9 +113,9 @@ from ahv_analysis._types import PathLike
 # about 60 MB smaller (the target is 500 MB per worker).
 
 __all__ = ["MonteCarloError", "SchedulerError", "CorruptChunkWarning", "StudyResult",
-           "run_montecarlo",
-           "run_seeds", "read_results", "iter_results", "read_study", "resolve_engine", "simulator",
-           "result_columns", "METRIC_COLUMNS", "TIMING_COLUMNS", "ENGINES",
+           "run_montecarlo", "gather_bounded", "run_seeds", "read_results", "iter_results",
+           "read_study", "resolve_engine", "simulator", "result_columns", "write_chunk",
+           "METRIC_COLUMNS", "TIMING_COLUMNS", "ENGINES", "CHUNK_SCHEMA",
            "STUDY_FILE", "CHUNK_DIR", "LOCAL_CLUSTER_CONFIG"]
 
 ENGINES = ("fast", "compiled-iosys", "reference")
@@ -116,6 +123,10 @@ STUDY_FILE = "study.json"
 CHUNK_DIR = "chunks"
 # 2: metrics located on the trajectory (1: on the output samples)
 _FORMAT = 2
+#: Version of a chunk file's layout, in its Parquet schema metadata: a chunk of another
+#: version is set aside and its runs flown again (1: issue 21, with a SHA-256 beside it).
+CHUNK_SCHEMA = 1
+_SCHEMA_KEY = b"ahv_analysis.chunk_schema"
 
 # Run metrics kept per run, with the names of their Arrow types (None -> null): every
 # metric of the metrics module with a column type (see its table).
@@ -456,11 +467,14 @@ def read_results(out_dir, columns=None):
 def iter_results(out_dir, columns=None):
     """The runs of a study folder, one chunk file at a time (bounded memory).
 
-    Yields one ``pandas.DataFrame`` per readable chunk file, in file-name order (the
+    Yields one ``pandas.DataFrame`` per sound chunk file, in file-name order (the
     chunks hold disjoint ranges of runs, named by their first run, so this is the
     order of the runs), each sorted by ``run``; a run already yielded from an earlier
-    file is dropped.  A file that cannot be read is set aside as
-    :func:`read_results` does (:class:`CorruptChunkWarning`).
+    file is dropped.  A chunk is read only when its bytes match the SHA-256 recorded
+    beside it, its schema version is :data:`CHUNK_SCHEMA` and its columns are the
+    study's (:func:`result_columns`); any other is set aside
+    (``<name>.corrupt-<n>``, :class:`CorruptChunkWarning`) and its runs count as
+    missing, so a resume flies them again.
 
     Parameters
     ----------
@@ -475,14 +489,22 @@ def iter_results(out_dir, columns=None):
     files = sorted(folder.glob("runs-*.parquet")) if folder.is_dir() else []
     if not files:
         return
+    import pyarrow as pa
     import pyarrow.parquet as pq
 
+    schema = result_columns(_study_params(out_dir))
     seen = np.zeros(0, dtype=bool)   # one flag per run index: the runs yielded so far
     for f in files:
-        try:
-            frame = pq.ParquetFile(f).read(columns=columns).to_pandas()
-        except Exception as exc:    # pyarrow raises ArrowInvalid, OSError, ...
-            _set_aside(f, exc)
+        data, problem = _checked_chunk(f, schema)
+        if problem is None:
+            try:
+                frame = pq.ParquetFile(pa.BufferReader(data)).read(
+                    columns=columns).to_pandas()
+            except Exception as exc:    # pyarrow raises ArrowInvalid, OSError, ...
+                problem = f"cannot be read ({type(exc).__name__}: " \
+                    f"{' '.join(str(exc).split())[:200]})"
+        if problem is not None:
+            _set_aside(f, problem)
             continue
         runs = frame["run"].to_numpy(dtype=np.int64)
         if runs.size and runs.max() >= seen.size:
@@ -511,15 +533,58 @@ def _study_params(out_dir):
         else Scenario.params
 
 
-def _set_aside(path, exc):
-    """Rename an unreadable chunk to ``<name>.corrupt-<n>``: its runs are then missing."""
+def _checksum_file(path):
+    return path.with_name(path.name + ".sha256")
+
+
+def _checked_chunk(path, schema):
+    """``(bytes, None)`` of a sound chunk, or ``(None, what is wrong with it)``."""
+    import hashlib
+
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    side = _checksum_file(path)
+    try:
+        recorded = side.read_text().split()[0]
+    except (OSError, IndexError):
+        return None, f"has no SHA-256 recorded beside it ({side.name})"
+    try:
+        data = path.read_bytes()
+    except OSError as exc:
+        return None, f"cannot be read ({exc.strerror or exc})"
+    if hashlib.sha256(data).hexdigest() != recorded:
+        return None, (f"does not match the SHA-256 recorded in {side.name} (its bytes "
+                      "changed after it was written)")
+    try:
+        found = pq.read_schema(pa.BufferReader(data))
+    except Exception as exc:        # pyarrow raises ArrowInvalid, OSError, ...
+        return None, f"cannot be read ({type(exc).__name__}: {str(exc)[:200]})"
+    version = (found.metadata or {}).get(_SCHEMA_KEY, b"").decode(errors="replace")
+    if version != str(CHUNK_SCHEMA):
+        return None, (f"has chunk schema version {version or 'none'!r}, not "
+                      f"{str(CHUNK_SCHEMA)!r}")
+    if not found.remove_metadata().equals(schema):
+        missing = [n for n in schema.names if n not in found.names]
+        extra = [n for n in found.names if n not in schema.names]
+        return None, ("does not have the study's columns (missing: "
+                      f"{', '.join(missing[:5]) or 'none'}; not the study's: "
+                      f"{', '.join(extra[:5]) or 'none'}; or of other types)")
+    return data, None
+
+
+def _set_aside(path, problem):
+    """Rename a chunk that fails its checks to ``<name>.corrupt-<n>`` (its checksum file
+    too): its runs are then missing."""
     n = 0
     while (aside := path.with_name(f"{path.name}.corrupt-{n}")).exists():
         n += 1
     os.replace(path, aside)
-    warnings.warn(f"chunk {path.name} cannot be read ({type(exc).__name__}: "
-                  f"{' '.join(str(exc).split())[:200]}); set aside as {aside.name}: its "
-                  "runs count as missing and --resume flies them again",
+    side = _checksum_file(path)
+    if side.exists():
+        os.replace(side, _checksum_file(aside))
+    warnings.warn(f"chunk {path.name} {problem}; set aside as {aside.name}: its runs "
+                  "count as missing and --resume flies them again",
                   CorruptChunkWarning, stacklevel=3)
 
 
@@ -804,8 +869,13 @@ def _execute(missing, seeds, payload, flown, out, study, session, *, workers,
         with client:
             if plugin is not None:
                 # Every worker installs the shipped module and runs it once, all at the
-                # same time; workers that join later do it when they join.
-                client.register_plugin(plugin)
+                # same time; workers that join later do it when they join.  Waited on
+                # with the watchdog running and under a ceiling, as every other wait.
+                _bounded_call(lambda: client.register_plugin(plugin),
+                              _Watchdog(client, connect_timeout, out, lambda left: (
+                                  "the compiled module still to install on the workers")),
+                              ceiling=_INSTALL_CEILING_S,
+                              what="installing the compiled module on the workers")
             session["startup_s"] = time.perf_counter() - started
             folder = out / CHUNK_DIR
             folder.mkdir(parents=True, exist_ok=True)
@@ -823,17 +893,7 @@ def _execute(missing, seeds, payload, flown, out, study, session, *, workers,
                        for c in chunks}
             with progress_bar(total=total, initial=initial, desc="montecarlo", unit="run",
                               enabled=progress) as bar:
-                for future in _finished(client, futures, connect_timeout, out):
-                    c = futures[future]
-                    try:
-                        rows = future.result()
-                    except Exception as exc:
-                        # A task fails only outside a run (worker lost, package
-                        # missing on a remote worker): stop, keeping what is written.
-                        raise SchedulerError(
-                            f"chunk of runs {c[0]}-{c[-1]} failed on a worker "
-                            f"({type(exc).__name__}: {exc}); the finished chunks are in "
-                            f"{str(out)!r}: resume to finish") from exc
+                for future, rows in _finished(client, futures, connect_timeout, out):
                     # The chunk on disk and the session's count of it go together: a
                     # Ctrl-C or SIGTERM arriving in between is delivered after both.
                     with _signals_held():
@@ -874,18 +934,24 @@ def _fast_setup(payload, controller="tangent"):
 
 
 def _finished(client, futures, patience, out):
-    """Yield the futures as they finish; stop when no worker has been there for a while.
+    """Yield ``(future, rows)`` as chunks finish; no wait here is without a deadline.
 
     Each future reports its end once, to a queue (``add_done_callback``): waiting on
     the pending set again and again (``distributed.wait`` with ``FIRST_COMPLETED``)
     would leave a waiter on every pending future at every call, and the client's
     memory would grow with the study's length times its pending chunks.
 
-    The watchdog: every ``patience / 4`` seconds (between 0.25 and 1 s) the
-    scheduler is asked for its workers; when none has been connected for ``patience`` seconds (the
-    ``connect_timeout``), a :class:`SchedulerError` ends the study (the chunks written
-    so far stay, and a resume finishes it).  Without it a study on a scheduler with no
-    worker, or whose last worker died, would wait for ever.
+    A finished future's rows are then fetched with ``Future.result(timeout=...)`` in
+    short tries, the watchdog running between them: a worker killed right after its
+    chunk finished takes the only copy of the rows with it, and the scheduler sends
+    the chunk back to be computed again, so the fetch waits for a worker like any
+    pending chunk (an unbounded ``result()`` waited for ever there, issue 21).
+
+    The watchdog (:class:`_Watchdog`): every ``patience / 4`` seconds (between 0.25
+    and 1 s) the scheduler is asked for its workers; when none has been connected for
+    ``patience`` seconds (the ``connect_timeout``), a :class:`SchedulerError` ends the
+    study (the chunks written so far stay, and a resume finishes it).  A task that
+    failed on a worker ends it too, naming the chunk.
     """
     import queue
 
@@ -893,30 +959,116 @@ def _finished(client, futures, patience, out):
     pending = set(futures)
     for future in futures:
         future.add_done_callback(ended.put)
-    poll = min(1.0, max(0.25, patience / 4.0))
-    seen = checked = time.monotonic()
+    watchdog = _Watchdog(client, patience, out, lambda left: (
+        f"{len(left)} chunk(s) still to run (from run {min(futures[f][0] for f in left)})"))
     while pending:
         try:
-            future = ended.get(timeout=poll)
+            future = ended.get(timeout=watchdog.poll)
         except queue.Empty:
             future = None
         if future is not None and future in pending:
+            c = futures[future]
+            rows = _fetch(future, f"chunk of runs {c[0]}-{c[-1]}", watchdog, pending, out)
             pending.discard(future)
-            yield future
-        if not pending:
-            return
-        if time.monotonic() - checked < poll:
-            continue
-        checked = time.monotonic()
-        # A slow answer from a busy scheduler is not "no worker": give it 2 s at least.
-        if _worker_count(client, max(2.0, poll)) > 0:
-            seen = time.monotonic()
-        elif time.monotonic() - seen > patience:
-            left = sorted(futures[f][0] for f in pending)
+            yield future, rows
+        if pending:
+            watchdog.check(pending)
+
+
+def gather_bounded(client, futures, patience, *, what, out):
+    """The results of ``futures`` in order, every wait bounded (see :func:`_finished`).
+
+    For other task batches on a study's cluster (the robustness map's searches and
+    confirmations): a :class:`SchedulerError` when no worker has been there for
+    ``patience`` seconds or a task failed, instead of ``client.gather`` waiting for
+    ever on a cluster that lost its last worker.
+    """
+    futures = list(futures)
+    pending = set(futures)
+    watchdog = _Watchdog(client, patience, out,
+                         lambda left: f"{len(left)} task(s) of {what} still to run")
+    results = []
+    for future in futures:
+        results.append(_fetch(future, f"a task of {what}", watchdog, pending, out))
+        pending.discard(future)
+    return results
+
+
+def _fetch(future, label, watchdog, pending, out):
+    """The result of a finished task, fetched in bounded tries with the watchdog between."""
+    while True:
+        try:
+            return future.result(timeout=watchdog.poll)
+        except Exception as exc:
+            # A try that timed out (the task's own error has status "error"): the rows
+            # are not here yet, e.g. being computed again after their worker died.
+            if isinstance(exc, TimeoutError) and future.status != "error":
+                watchdog.check(pending)
+                continue
+            # A task fails only outside a run (worker lost, package missing on a
+            # remote worker): stop, keeping what is written.
             raise SchedulerError(
-                f"no Dask worker for {patience:g} s (--connect-timeout) with "
-                f"{len(pending)} chunk(s) still to run (from run {left[0]}); the finished "
-                f"chunks are in {str(out)!r}: start workers, then resume to finish")
+                f"{label} failed on a worker "
+                f"({type(exc).__name__}: {exc}); the finished chunks are in "
+                f"{str(out)!r}: resume to finish") from exc
+
+
+class _Watchdog:
+    """Ends a study (:class:`SchedulerError`) that has had no worker for ``patience`` s."""
+
+    def __init__(self, client, patience, out, describe):
+        self.client, self.patience, self.out, self.describe = client, patience, out, describe
+        self.poll = min(1.0, max(0.25, patience / 4.0))
+        self.seen = self.checked = time.monotonic()
+
+    def check(self, pending):
+        """Ask for the workers at most once a poll; raise when none for too long."""
+        if time.monotonic() - self.checked < self.poll:
+            return
+        self.checked = time.monotonic()
+        # A slow answer from a busy scheduler is not "no worker": give it 2 s at least.
+        if _worker_count(self.client, max(2.0, self.poll)) > 0:
+            self.seen = time.monotonic()
+        elif time.monotonic() - self.seen > self.patience:
+            raise SchedulerError(
+                f"no Dask worker for {self.patience:g} s (--connect-timeout) with "
+                f"{self.describe(pending)}; what is finished is in {str(self.out)!r}: "
+                "start workers, then resume to finish")
+
+
+#: Longest wait [s] for the workers to install the study's compiled module (each one
+#: loads it and flies it once; without shipped machine code numba compiles it first).
+_INSTALL_CEILING_S = 1800.0
+
+
+def _bounded_call(fn, watchdog, *, ceiling, what):
+    """``fn()`` in a thread of its own, waited on with ``watchdog`` and a ``ceiling`` [s].
+
+    :class:`SchedulerError` when the watchdog sees no worker for its patience, or
+    after ``ceiling`` seconds; an exception of ``fn`` is raised here.
+    """
+    box = {}
+
+    def call():
+        try:
+            box["value"] = fn()
+        except BaseException as exc:    # reported in the caller's thread
+            box["error"] = exc
+
+    thread = threading.Thread(target=call, name="ahv-bounded", daemon=True)
+    thread.start()
+    deadline = time.monotonic() + ceiling
+    while thread.is_alive():
+        thread.join(watchdog.poll)
+        if not thread.is_alive():
+            break
+        watchdog.check(("call",))
+        if time.monotonic() > deadline:
+            raise SchedulerError(f"{what} took more than {ceiling:g} s; the finished "
+                                 f"chunks are in {str(watchdog.out)!r}: resume to finish")
+    if "error" in box:
+        raise box["error"]
+    return box.get("value")
 
 
 def _worker_count(client, timeout):
@@ -1032,13 +1184,34 @@ def _signals_held():
 
 def _write_chunk(folder, rows, schema):
     import pyarrow as pa
+
+    write_chunk(folder, pa.Table.from_pylist(rows, schema=schema))
+
+
+def write_chunk(folder, table):
+    """Write one chunk of a study: ``runs-<first>-<last>.parquet`` and its SHA-256.
+
+    ``table`` holds the rows (columns of :func:`result_columns`, sorted by ``run``);
+    the file carries :data:`CHUNK_SCHEMA` in its schema metadata, and its checksum is
+    renamed into place before the chunk, so a chunk present always has its own.
+    """
+    import hashlib
+
     import pyarrow.parquet as pq
 
-    table = pa.Table.from_pylist(rows, schema=schema)
-    first, last = rows[0]["run"], rows[-1]["run"]
+    table = table.replace_schema_metadata({_SCHEMA_KEY: str(CHUNK_SCHEMA).encode()})
+    runs = table.column("run")
+    first, last = runs[0].as_py(), runs[-1].as_py()
+    folder = Path(folder)
     final = folder / f"runs-{first:07d}-{last:07d}.parquet"
     tmp = final.with_suffix(".parquet.tmp")
     pq.write_table(table, tmp)
+    # The checksum first: a chunk in place always has its own beside it.
+    digest = hashlib.sha256(tmp.read_bytes()).hexdigest()
+    side = _checksum_file(final)
+    side_tmp = side.with_name(side.name + ".tmp")
+    side_tmp.write_text(f"{digest}  {final.name}\n")
+    os.replace(side_tmp, side)
     os.replace(tmp, final)
 
 
