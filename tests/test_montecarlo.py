@@ -236,6 +236,7 @@ SUMMARY_KEYS = {
     "runs_surface_limit_exceeded", "runs_bounds_held_only_beyond_surface_limit",
     "runs_bounds_held_within_surface_limit", "surface_limit_deg",
     "runs_mission_completed", "runs_fer_saturated_at_end", "runs_held_and_mission_completed",
+    "failure_probability", "runs_needed_for_target_p",
     "worst_ratio_eV_betaV", "worst_ratio_egamma_betagamma",
     "worst_ratio_ealpha_betaalpha", "worst_ratio_eQ_betaQ",
     "worst_alpha_band_margin_deg", "worst_max_abs_delta_c_deg",
@@ -290,6 +291,12 @@ def test_summary_counts_and_keys_from_hand_set_outcomes():
     assert summary["runs_fer_saturated_at_end"] == 1
     # run 1 held every bound but failed its mission: a failure
     assert summary["runs_held_and_mission_completed"] == 1
+    # 3 of 5 runs fail some way (runs 1 to 4 but run 0): kinds counted per run
+    fp = summary["failure_probability"]
+    assert fp["diverged"]["failures"] == 2 and fp["diverged"]["runs"] == 5
+    assert fp["mission_not_completed"]["failures"] == 4
+    assert fp["any"]["failures"] == 4
+    assert summary["runs_needed_for_target_p"] is None
     assert summary["worst_ratio_eV_betaV"] == 0.9  # over completed runs: not run 3's 0.999
     assert summary["worst_alpha_band_margin_deg"] == -0.2
     assert summary["worst_cases"]["alpha_band_margin_deg"]["run"] == 2

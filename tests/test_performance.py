@@ -50,10 +50,14 @@ def test_tangent_transform_invertible_on_open_interval(e_nor):
 
 @given(st.floats(-0.99, 0.99, **finite), st.floats(-10.0, 10.0, **finite))
 def test_tangent_rate_matches_difference(e_nor, rate):
-    # eq. (19)/(49): d tan(pi e/2)/dt = pi e_dot / (2 cos^2(pi e / 2)).
-    h = 1e-7
-    fd = (tangent_error(e_nor + h * rate) - tangent_error(e_nor - h * rate)) / (2 * h)
-    assert tangent_error_rate(e_nor, rate) == pytest.approx(fd, rel=1e-5, abs=1e-6)
+    # eq. (19)/(49): d tan(pi e/2)/dt = pi e_dot / (2 cos^2(pi e / 2)), against a
+    # central difference in e_nor whose step shrinks with the distance to the pole at
+    # |e_nor| = 1 (truncation ~ (step / (1 - |e|))^2 = 1e-10, rounding ~ 1e-11
+    # relative), times the rate (a fixed step of 1e-7 failed near the pole:
+    # e_nor = 0.984375, 0.8 % off).
+    delta = 1e-5 * (1.0 - abs(e_nor))
+    fd = rate * (tangent_error(e_nor + delta) - tangent_error(e_nor - delta)) / (2 * delta)
+    assert tangent_error_rate(e_nor, rate) == pytest.approx(fd, rel=1e-6, abs=1e-12)
 
 
 def test_tangent_grows_without_bound_near_one():
