@@ -13,7 +13,8 @@ from ahv_analysis.controllers.closedloop import RunResult, build_closed_loop, si
 from ahv_analysis.controllers.scenario import paper_scenario, parameter_sets
 from ahv_analysis.metrics import run_metrics
 from ahv_analysis.simulation.fast import compile_closed_loop, simulate_fast
-from ahv_analysis.simulation.run import ENGINES, fly, fly_compiled, resolve_engine
+from ahv_analysis.simulation.engines import RESOLVED, resolve_engine
+from ahv_analysis.simulation.run import fly, fly_compiled
 
 SHORT = paper_scenario(duration=1.0, n_points=101)
 
@@ -80,11 +81,8 @@ def test_a_baseline_flies_through_its_registry_entry():
 
 
 def test_engine_and_controller_refusals():
-    assert set(ENGINES) >= {"fast", "reference"}
+    assert {"fast", "reference"} <= set(RESOLVED)
     assert resolve_engine("reference") == "reference"
-    with pytest.raises(ValueError, match=r"engine = 'warp' must be 'auto', 'fast' or "
-                                         r"'reference'"):
-        resolve_engine("warp")
     with pytest.raises(ValueError, match=r"engine = 'warp'"):
         fly(SHORT, engine="warp")
     with pytest.raises(ValueError, match=r"controller 'nope' is unknown"):

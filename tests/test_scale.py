@@ -142,11 +142,14 @@ def loopback_cluster(tmp_path):
     logs = open(tmp_path / "cluster.log", "w")
     scheduler = subprocess.Popen(
         [sys.executable, "-m", "distributed.cli.dask_scheduler", "--host", "127.0.0.1",
-         "--port", str(port), "--no-dashboard"], env=env, stdout=logs, stderr=logs)
+         "--port", str(port), "--dashboard-address", "127.0.0.1:0"], env=env, stdout=logs,
+        stderr=logs)
+    # (their HTTP servers on a free loopback port: --no-dashboard alone leaves the
+    # scheduler's on 8787)
     worker = subprocess.Popen(
         [sys.executable, "-m", "distributed.cli.dask_worker", address, "--host",
-         "127.0.0.1", "--nthreads", "1", "--nworkers", "1", "--no-dashboard",
-         "--no-nanny"], env=env, stdout=logs, stderr=logs)
+         "127.0.0.1", "--nthreads", "1", "--nworkers", "1", "--dashboard-address",
+         "127.0.0.1:0", "--no-nanny"], env=env, stdout=logs, stderr=logs)
     try:
         yield address, tmp_path / "worker-cache"
     finally:
@@ -346,6 +349,9 @@ def test_finished_waits_on_each_chunk_once(monkeypatch):
         def add_done_callback(self, fn):
             self.callbacks.append(fn)
 
+        def result(self, timeout=None):
+            return [{"run": self.i}]
+
     futures = {Future(i): [i] for i in range(6)}
     monkeypatch.setattr(mc, "_worker_count", lambda client, timeout: 1)
 
@@ -356,5 +362,6 @@ def test_finished_waits_on_each_chunk_once(monkeypatch):
 
     threading.Timer(0.2, finish).start()
     got = list(mc._finished(None, futures, 1.0, "out"))
-    assert [f.i for f in got] == [5, 4, 3, 2, 1, 0]
+    assert [f.i for f, _ in got] == [5, 4, 3, 2, 1, 0]
+    assert [rows for _, rows in got] == [[{"run": i}] for i in (5, 4, 3, 2, 1, 0)]
     assert all(len(f.callbacks) == 1 for f in futures)

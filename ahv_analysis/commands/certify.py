@@ -38,11 +38,13 @@ certificate that ``--out FILE`` writes.
 """
 
 import json
+import os
 import time
 from pathlib import Path
 
 from ahv_analysis.commands import status
-from ahv_analysis.outputs import add_force_argument, owned_file
+from ahv_analysis.outputs import add_force_argument, atomic_savefig, owned_file
+from ahv_analysis.simulation.engines import ENGINE_HELP, ENGINES
 
 __all__ = ["add_arguments", "run", "NOT_DOMINATED", "RECHECK_FAILED"]
 
@@ -84,6 +86,9 @@ def add_arguments(parser):
                         help="with --search: Monte Carlo runs (fast path) of the best "
                              "setting at the largest uncertainty level, held against its "
                              "certified bounds (default 4; 0: none)")
+    parser.add_argument("--engine", choices=ENGINES, default="fast",
+                        help=f"with --search: simulator of the --fly-runs (default fast; "
+                             f"{ENGINE_HELP})")
     parser.add_argument("--surface-limit-deg", type=float, default=30.0, metavar="DEG",
                         help="with --close: the surfaces' limit (default 30)")
     parser.add_argument("--max-iterations", type=int, default=8, metavar="N",
@@ -189,6 +194,25 @@ def _is_search(path):
     return isinstance(data, dict) and all(k in data for k in ("settings", "best", "grid"))
 
 
+def _check_figure(out, figure, *, force):
+    """The search's figure beside ``--out``: replaced only if that search wrote it.
+
+    Checked before the search (the rule of :mod:`ahv_analysis.outputs`): a file there
+    that the search at ``--out`` does not name as its figure needs ``--force``.
+    """
+    if force or not os.path.lexists(figure):
+        return
+    try:
+        named = json.loads(Path(out).read_text()).get("figure") if _is_search(out) else None
+    except (OSError, ValueError, AttributeError):
+        named = None
+    if figure.is_symlink() or named is None or \
+            os.path.abspath(named) != os.path.abspath(figure):
+        raise ValueError(f"--out {str(out)!r}: its figure {str(figure)!r} exists and is "
+                         "not the figure of a search written there; pass --force to "
+                         "replace it")
+
+
 def _is_certificate(path):
     """True when ``path`` is a certificate (so that ``--out`` may replace it)."""
     try:
@@ -207,6 +231,7 @@ def _search(args, envelope, start):
     out = Path(args.out)
     figure = out.with_suffix(".png")
     with owned_file(out, "certify", force=args.force, owned=_is_search) as staging:
+        _check_figure(out, figure, force=args.force)
         result = closure_search(envelope, surface_limit_deg=args.surface_limit_deg,
                                 max_iterations=args.max_iterations,
                                 tolerance=args.tolerance, max_boxes=args.max_boxes,
@@ -215,17 +240,15 @@ def _search(args, envelope, start):
         flown = result.pop("_flown_certificate")
         if args.fly_runs and result["flown"]["uncertainty"] > 0.0:
             with tempfile.TemporaryDirectory() as tmp:
-                fly = fly_settings(flown, Path(tmp) / "study", runs=args.fly_runs)
+                fly = fly_settings(flown, Path(tmp) / "study", runs=args.fly_runs,
+                                   engine=args.engine)
             result["fly"] = {k: fly[k] for k in ("observed_e_nor", "bound_e_nor",
                                                  "dominates_observed",
                                                  "assumptions_respected", "broken", "runs")}
         result["figure"] = str(figure)
         result["wall_time_s"] = time.perf_counter() - start
         staging.write_text(json.dumps(_jsonable(result), indent=1))
-        fig = plot_closure(result)
-        fig_staging = figure.with_name(f".{figure.name}.tmp")
-        fig.savefig(fig_staging, dpi=120, format="png")
-        fig_staging.replace(figure)
+        atomic_savefig(plot_closure(result), figure, dpi=120, format="png")
     if args.json:
         keys = ("closed_any", "best", "by_uncertainty", "invariant_envelope", "figure",
                 "flown", "fly")

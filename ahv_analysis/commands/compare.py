@@ -18,9 +18,10 @@ import sys
 
 from ahv_analysis.commands import status
 from ahv_analysis.commands.reproduce import add_scenario_arguments, scenario_from_args
+from ahv_analysis.simulation.engines import ENGINE_HELP, ENGINES
 from ahv_analysis.outputs import add_force_argument, owned_output
 
-#: File names ``compare`` writes (an older output without marker is recognised by them).
+#: File names ``compare`` writes (ownership is decided by the marker alone, not by them).
 OUTPUT_FILES = ("compare.json", "compare.csv", "compare.md", "trajectories.png",
                 "complexity.png", "perturbed.png")
 
@@ -43,19 +44,18 @@ def add_arguments(parser):
     parser.add_argument("--no-timing", action="store_true",
                         help="skip the compiled (numba) and Python evaluation timings")
     parser.add_argument("--no-figures", action="store_true", help="tables and JSON only")
-    parser.add_argument("--engine", choices=("auto", "fast", "reference"), default="auto",
-                        help="compiled fast path or python-control for every run (auto: "
-                             "fast when it imports)")
+    parser.add_argument("--engine", choices=ENGINES, default="auto",
+                        help=f"simulator (default auto; {ENGINE_HELP})")
     parser.add_argument("--json", action="store_true", help="print compare.json")
     add_scenario_arguments(parser)
 
 
 def run(args):
+    scenario = scenario_from_args(args)     # a refused scenario is said before the imports
     from ahv_analysis.comparison.controllers import CONTROLLERS
     from ahv_analysis.comparison.study import markdown_tables, run_comparison, \
         write_comparison
 
-    scenario = scenario_from_args(args)
     names = list(CONTROLLERS) if args.controllers is None else \
         [n.strip() for n in args.controllers.split(",") if n.strip()]
     unknown = [n for n in names if n not in CONTROLLERS]
@@ -65,8 +65,7 @@ def run(args):
     if args.runs < 0:
         raise ValueError(f"--runs {args.runs}: must be >= 0")
     runs = 0 if args.nominal else args.runs
-    with owned_output(args.out, "compare", force=args.force,
-                      known=OUTPUT_FILES) as staging:
+    with owned_output(args.out, "compare", force=args.force) as staging:
         result = run_comparison(scenario, controllers=names, runs=runs,
                                 timing=not args.no_timing, engine=args.engine,
                                 progress=lambda msg: print(msg, file=sys.stderr))

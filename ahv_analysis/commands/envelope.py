@@ -22,11 +22,12 @@ from pathlib import Path
 
 import numpy as np
 
-from ahv_analysis.analysis.envelope import (
-    plot_rhp_zero_map, plot_unstable_pole_map, sweep_envelope)
 from ahv_analysis.commands.trim import add_condition_arguments
 from ahv_analysis.model.parameters import load_parameters
 from ahv_analysis.outputs import add_force_argument, owned_output
+
+# The sweep (python-control, scipy, pandas, matplotlib) is imported by run(): --help
+# stays light.
 
 __all__ = ["add_arguments", "run"]
 
@@ -60,9 +61,13 @@ def run(args):
     else:
         rule = {"delta_c_deg": args.delta_c_deg or 0.0}
     pset = load_parameters(args.params)
+    # imported once the flags are checked: a refused input is said at once
+    from ahv_analysis.analysis.envelope import (
+        plot_rhp_zero_map, plot_unstable_pole_map, sweep_envelope)
+
     out = Path(args.out)
     names = ("envelope.csv", "unstable_pole.png", "rhp_zeros.png")
-    with owned_output(out, "envelope", force=args.force, known=names) as staging:
+    with owned_output(out, "envelope", force=args.force) as staging:
         table = sweep_envelope(velocities, altitudes, gamma=math.radians(args.gamma_deg),
                                alpha_rule=rule, params=pset, progress=not args.no_progress,
                                **_envelope_kw(args))

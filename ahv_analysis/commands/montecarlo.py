@@ -25,10 +25,11 @@ import sys
 
 from ahv_analysis.commands import status
 from ahv_analysis.commands.reproduce import scenario_from_args
+from ahv_analysis.simulation.engines import ENGINE_HELP, ENGINES
 from ahv_analysis.outputs import hold_study_folder
-from ahv_analysis.reporting.robustness import write_robustness_report
-from ahv_analysis.simulation.montecarlo import read_study, run_montecarlo
-from ahv_analysis.controllers.scenario import Scenario
+
+# The study and its report (Dask, scipy, matplotlib) are imported where they run:
+# --help stays light.
 
 __all__ = ["add_arguments", "run", "DEFAULT_RUNS", "DEFAULT_UNCERTAINTY_PCT",
            "DEFAULT_SEED", "QUICK_RUNS", "QUICK_DURATION_S"]
@@ -62,9 +63,8 @@ def add_arguments(parser):
     study.add_argument("--quick", action="store_true",
                        help=f"a small study: {QUICK_RUNS} runs of {QUICK_DURATION_S:g} s "
                             "(unless --runs / --duration say otherwise)")
-    study.add_argument("--engine", choices=("auto", "fast", "reference"), default="auto",
-                       help="simulator: the compiled fast path, the python-control "
-                            "reference, or auto (fast when available; default)")
+    study.add_argument("--engine", choices=ENGINES, default="auto",
+                       help=f"simulator (default auto; {ENGINE_HELP})")
     study.add_argument("--out", default="out/montecarlo", metavar="DIR",
                        help="study folder (default out/montecarlo); must be empty "
                             "unless --resume (or --force)")
@@ -100,6 +100,10 @@ def add_arguments(parser):
                      help="do not simulate and draw the worst cases again")
     out.add_argument("--no-progress", action="store_true", help="no progress bar")
     out.add_argument("--json", action="store_true", help="print summary.json")
+    out.add_argument("--target-p", type=float, metavar="P",
+                     help="also state the runs without a failure that would show a "
+                          "failure probability below P at 95 %% confidence "
+                          "(summary.json runs_needed_for_target_p)")
 
 
 def run(args):
@@ -109,6 +113,9 @@ def run(args):
     if args.resume and args.force:
         raise ValueError("--resume and --force: give one (finish the study, or start "
                          "a new one)")
+    target = getattr(args, "target_p", None)
+    if target is not None and not (math.isfinite(target) and 0.0 < target < 1.0):
+        raise ValueError(f"--target-p {target!r}: must be a probability in (0, 1)")
     with hold_study_folder(args.out, "montecarlo", resume=args.resume, force=args.force):
         return _run_locked(args)
 
@@ -116,6 +123,9 @@ def run(args):
 def _run_locked(args):
     study = _existing_study(args.out) if args.resume else None
     scenario = _scenario(args, study)
+    from ahv_analysis.reporting.robustness import write_robustness_report
+    from ahv_analysis.simulation.montecarlo import run_montecarlo
+
     if args.runs is not None:
         runs = args.runs
     elif study is not None:
@@ -139,7 +149,8 @@ def _run_locked(args):
               f"{args.out}: run again with --resume to finish", file=sys.stderr)
         return status.TERMINATED if isinstance(exc, status.Terminated) \
             else status.INTERRUPTED
-    summary = write_robustness_report(args.out, rerun_worst=not args.no_rerun)
+    summary = write_robustness_report(args.out, rerun_worst=not args.no_rerun,
+                                      target_p=getattr(args, "target_p", None))
     if args.json:
         print(json.dumps(summary, indent=2))
     else:
@@ -148,6 +159,15 @@ def _run_locked(args):
             value = summary[key]
             print(f"{key:44s} {value:.6g}" if isinstance(value, float)
                   else f"{key:44s} {value}")
+        for kind, p in (summary.get("failure_probability") or {}).items():
+            bound = (f", one-sided upper {p['upper_one_sided']:.3g}"
+                     if p["upper_one_sided"] is not None else "")
+            print(f"P({kind}) = {p['estimate']:.3g}, 95 % interval [{p['lower']:.3g}, "
+                  f"{p['upper']:.3g}] ({p['failures']} of {p['runs']}{bound})")
+        needed = summary.get("runs_needed_for_target_p")
+        if needed:
+            print(f"runs without a failure to show p < {needed['target_p']:g} at 95 %: "
+                  f"{needed['runs']}")
         for failure in summary["failures"][:10]:
             print(f"run {failure['run']} {failure['status']}: {failure['diagnostic']}")
         print(f"results, summary.json and figures in {args.out}")
@@ -156,6 +176,8 @@ def _run_locked(args):
 
 
 def _existing_study(out):
+    from ahv_analysis.simulation.montecarlo import read_study
+
     try:
         return read_study(out)
     except ValueError:
@@ -169,6 +191,8 @@ def _scenario(args, study):
                    or args.quick or args.duration is not None
                    or args.uncertainty is not None)
     if study is not None and not shaping:
+        from ahv_analysis.controllers.scenario import Scenario
+
         return Scenario(**study["scenario"])
     pct = DEFAULT_UNCERTAINTY_PCT if args.uncertainty is None else args.uncertainty
     if not 0.0 < pct < 100.0:

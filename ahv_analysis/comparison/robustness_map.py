@@ -53,6 +53,9 @@ key                                meaning
 ``worst_max_abs_delta_e_deg``
 ``max_time_at_position_limit_s``   longest time a surface spent at its position limit [s]
 ``max_time_at_rate_limit_s``       longest time a rate limiter was active [s] (null: ideal)
+``failure_probability``            per failure kind the probability with its 95 %
+                                   Clopper-Pearson interval (as a Monte Carlo summary's,
+                                   :mod:`ahv_analysis.reporting.probability`)
 =================================  =============================================================
 
 Worst corner (:func:`worst_corner`): per controller and uncertainty level, at the
@@ -82,8 +85,9 @@ from threadpoolctl import threadpool_limits
 
 from ahv_analysis.controllers.scenario import ACTUATOR_MODELS, Scenario
 from ahv_analysis.metrics import RATIO_KEYS as _RATIO_BY_LOOP
-from ahv_analysis.simulation.montecarlo import (MonteCarloError, resolve_engine,
-                                                run_chunk, run_montecarlo, run_seeds)
+from ahv_analysis.simulation.montecarlo import (MonteCarloError, gather_bounded,
+                                                resolve_engine, run_chunk, run_montecarlo,
+                                                run_seeds)
 
 __all__ = ["MapSettings", "run_robustness_map", "summarize_cell", "run_score",
            "worst_corner", "search_worst_corner", "confirm_worst_corner", "cell_id",
@@ -215,9 +219,9 @@ def run_robustness_map(base, settings, *, out_dir, workers=2, scheduler=None,
     resume : bool, optional
         Keep the finished cells, runs and searches in ``out_dir`` and compute the rest;
         the settings and scenario must be the map's.
-    engine : {"fast", "reference", "auto"}, optional
-        Simulator of the cells and searches (the confirmation always flies the
-        python-control path).
+    engine : {"fast", "compiled-iosys", "reference", "auto"}, optional
+        Simulator of the cells and searches (:mod:`ahv_analysis.simulation.engines`;
+        the confirmation always flies the python-control path).
     progress : bool, optional
         Print one line per finished cell.
     connect_timeout : float, optional
@@ -255,7 +259,7 @@ def run_robustness_map(base, settings, *, out_dir, workers=2, scheduler=None,
     from distributed import LocalCluster
     import logging
 
-    if engine == "fast":
+    if engine in ("fast", "compiled-iosys"):
         _precompile(base, settings)
     cluster = None
     if scheduler is None:
@@ -326,6 +330,8 @@ def summarize_cell(table):
     # a mission that did not complete is a failure whatever the bounds did
     mission = flag("mission_completed") if "mission_completed" in table else completed
     ratios = np.column_stack([column(k) for k in RATIO_KEYS])
+    from ahv_analysis.reporting.probability import failure_flags, failure_probabilities
+
     out = {"runs": runs,
            "fraction_held": float(np.mean(held_bounds & ~at_limit & mission)),
            "fraction_mission_completed": float(np.mean(mission)),
@@ -343,6 +349,8 @@ def summarize_cell(table):
          column("time_at_position_limit_delta_e_s")]))
     out["max_time_at_rate_limit_s"] = _nanmax(np.concatenate(
         [column("time_at_rate_limit_delta_c_s"), column("time_at_rate_limit_delta_e_s")]))
+    out["failure_probability"] = failure_probabilities(
+        {kind: int(flags.sum()) for kind, flags in failure_flags(table).items()}, runs)
     return out
 
 
@@ -537,7 +545,8 @@ def _worst_corners(out, base, settings, engine, address, connect_timeout, timing
     entries, pending = {}, {}
     with Client(address, timeout=f"{connect_timeout}s") as client:
         def map_function(f, xs):
-            return client.gather(client.map(f, list(xs), pure=False))
+            return gather_bounded(client, client.map(f, list(xs), pure=False),
+                                  connect_timeout, what="a worst-corner search", out=out)
 
         for controller, pct in keys:
             ident = f"{controller}-u{pct:g}"
@@ -561,7 +570,8 @@ def _worst_corners(out, base, settings, engine, address, connect_timeout, timing
                 print(f"worst corner {ident}: score {search['score']:.4f} after "
                       f"{search['evaluations']} runs", flush=True)
         for ident, future in pending.items():
-            entries[ident] = future.result()
+            entries[ident], = gather_bounded(client, [future], connect_timeout,
+                                             what=f"the confirmation {ident}", out=out)
             _write_json(folder / f"{ident}.json", entries[ident])
             if progress:
                 print(f"worst corner {ident} on python-control: confirmed "
@@ -625,7 +635,10 @@ def _fly(fields, controller, deviations, engine):
 
 
 def _check_folder(out, header, *, resume):
-    exists = out.exists() and any(out.iterdir())
+    from ahv_analysis.outputs import MARKER
+
+    # The command's ownership marker (ahv_analysis.outputs.MARKER) is not map content.
+    exists = out.exists() and any(p.name != MARKER for p in out.iterdir())
     if exists and not resume:
         raise MonteCarloError(f"out_dir = {str(out)!r} is not empty; pass resume=True "
                               "(--resume) to finish the map there, or choose a new folder")

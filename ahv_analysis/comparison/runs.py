@@ -13,7 +13,9 @@ in by ``replace=`` (the scenario is not touched), with one of two integrations:
 Both integrations exist on the compiled fast path too
 (:func:`~ahv_analysis.simulation.fast.simulate_fast`, generated from the same
 interconnection): ``engine="fast"`` flies every controller compiled, ``"reference"``
-through python-control, ``"auto"`` (default) compiled when the fast path imports.
+through python-control, ``"compiled-iosys"`` through python-control over the compiled
+closed loop, ``"auto"`` (default) compiled when the fast path imports
+(:mod:`ahv_analysis.simulation.engines`).
 
 The perturbed cases are the scenario with ``nominal=False`` and one seed per run
 (``perturb_parameters``: every aerodynamic coefficient drawn within ±``uncertainty``),
@@ -79,7 +81,7 @@ def run_case(case, blocks_factory, *, monitored=True, engine="auto"):
         ``blocks_factory(scenario) -> dict`` of replacement blocks (``replace=``).
     monitored : bool, optional
         Use the bound-monitored integration (see the module docstring).
-    engine : {"auto", "fast", "reference"}, optional
+    engine : {"auto", "fast", "compiled-iosys", "reference"}, optional
         Compiled fast path or python-control (see the module docstring).
 
     Returns
@@ -102,7 +104,7 @@ def run_cases(cases, blocks_factory, *, monitored=True, runner=None, engine="aut
     runner : callable, optional
         ``runner(cases, blocks_factory, monitored) -> list of RunResult`` (a Monte
         Carlo engine); default: a serial loop over :func:`run_case`.
-    engine : {"auto", "fast", "reference"}, optional
+    engine : {"auto", "fast", "compiled-iosys", "reference"}, optional
         For the serial loop (see :func:`run_case`).
 
     Returns

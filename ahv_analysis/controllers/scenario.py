@@ -63,7 +63,7 @@ Choices the paper leaves open (see also ``README.md``):
 * Solver: ``method`` (``Radau``), ``rtol``, ``atol`` (1e-6) of the python-control
   path (the fast path always integrates with Rodas5P at ``rtol``, ``atol``), and the
   python-control path's budget: a run stops after ``max_evaluations`` right-hand-side
-  evaluations (default 1,000,000, about 23 times the 43,165 of the 250-s paper run;
+  evaluations (default 1,000,000, about 24 times the 42,006 of the 250-s paper run;
   raise it for much longer runs) or ``max_wall_s`` seconds of wall time (default
   1800), with a failure diagnostic ("integration failed at t = ... s: the evaluation
   budget was reached ...") and the results kept up to there, as the fast path stops
@@ -306,6 +306,9 @@ def load_scenario(path: PathLike, **overrides: Any) -> Scenario:
         scenario.
     """
     path = Path(path)
+    if path.is_dir():
+        raise ScenarioError(f"scenario file {str(path)!r} is a folder; give a TOML or JSON "
+                            "file")
     if not path.is_file():
         raise ScenarioError(f"scenario file {str(path)!r} does not exist")
     try:

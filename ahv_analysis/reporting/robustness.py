@@ -34,6 +34,17 @@ key                                             meaning
 ``runs_held_and_mission_completed``             held every bound and completed the mission: a
                                                 run that held its bounds but failed the mission
                                                 is a failure
+``failure_probability``                         per failure kind (``bound_reached``,
+                                                ``mission_not_completed``, ``limit_reached``,
+                                                ``diverged``, ``any``;
+                                                :mod:`ahv_analysis.reporting.probability`):
+                                                ``estimate``, ``lower``, ``upper`` (two-sided
+                                                95 % Clopper-Pearson), ``confidence``, ``runs``,
+                                                ``failures``, ``upper_one_sided`` (with zero
+                                                failures: ``1 - 0.05^(1/runs)``, else null)
+``runs_needed_for_target_p``                    with ``montecarlo --target-p P``: ``target_p``,
+                                                ``confidence``, ``runs`` (zero-failure runs that
+                                                show ``p < P``); null otherwise
 ``surface_limit_deg``                           the stated physical deflection limit [deg]
 ``worst_ratio_eV_betaV``                        largest ``max |e_V| / beta_V`` over the completed
                                                 runs
@@ -55,12 +66,17 @@ key                                             meaning
                                                 ``stop_loop``, ``diagnostic``
 ``wall_time_s``                                 wall time of the sessions that computed the runs [s]
 ``runs_per_second``                             runs computed / ``wall_time_s`` (null if none)
-``engine``                                      simulator of the runs (``fast`` or ``reference``)
+``engine``                                      simulator of the runs (``fast``,
+                                                ``compiled-iosys`` or ``reference``)
 ``seed``                                        the study's seed
 ``uncertainty``                                 the relative range of the draws
 ``time_varying``                                whether the draws vary in time
 ``duration_s``                                  the simulated duration of each run [s]
 ``max_worker_rss_mb``                           largest worker resident memory seen [MB]
+``missing_values``                              ``count`` of the numbers that were not finite
+                                                (NaN, infinite) and are written as null (the
+                                                file is strict JSON), and the first
+                                                ``keys`` among them (at most 20)
 ``aggregation``                                 how the summary was aggregated: ``chunks`` (tables
                                                 read one at a time), ``exact_quantiles`` (every
                                                 value kept: at most ``EXACT_RUNS`` completed
@@ -90,7 +106,10 @@ matplotlib.use("Agg", force=False)
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from ahv_analysis.outputs import atomic_savefig, atomic_write_text  # noqa: E402
+from ahv_analysis.outputs import (atomic_savefig, atomic_write_text,  # noqa: E402
+                                  finite_or_null)
+from ahv_analysis.reporting.probability import (  # noqa: E402
+    CONFIDENCE, FAILURE_KINDS, failure_flags, failure_probabilities, runs_for_zero_failures)
 from ahv_analysis.reporting.summary import signal  # noqa: E402
 from ahv_analysis.simulation.montecarlo import (iter_results, read_study,  # noqa: E402
                                                 result_columns, simulator)
@@ -191,6 +210,7 @@ class StudySummary:
              "runs_fer_saturated_at_end", "runs_held_and_mission_completed"), 0)
         self.worst = {}             # metric -> (value, case)
         self.failures = []
+        self.failure_counts = dict.fromkeys(FAILURE_KINDS, 0)
         self.rss = None
         self.chunks = 0
         self.moments = {m: [0, [], math.inf, -math.inf] for m in _DISTRIBUTED}
@@ -220,6 +240,8 @@ class StudySummary:
         if "fer_saturated_at_end" in table:
             c["runs_fer_saturated_at_end"] += int(_flag(table, "fer_saturated_at_end").sum())
         c["runs_held_and_mission_completed"] += int((held & mission).sum())
+        for kind, flags in failure_flags(table).items():
+            self.failure_counts[kind] += int(flags.sum())
         flown = table[completed]
         for metric, direction in WORST_METRICS.items():
             values = flown[metric].astype(float)
@@ -283,6 +305,12 @@ class StudySummary:
         out["sensitivity"] = _sensitivity(sample)
         out["distributions"] = {m: self._quantiles(m) for m in _DISTRIBUTED}
         out["failures"] = list(self.failures)
+        out["failure_probability"] = failure_probabilities(self.failure_counts,
+                                                           self.counts["runs"])
+        target = self.study.get("target_p")
+        out["runs_needed_for_target_p"] = None if target is None else {
+            "target_p": float(target), "confidence": CONFIDENCE,
+            "runs": runs_for_zero_failures(float(target))}
         sessions = study.get("sessions", [])
         wall = float(sum(s["wall_time_s"] for s in sessions))
         computed = int(sum(s["runs_computed"] for s in sessions))
@@ -349,7 +377,7 @@ def rerun_worst_cases(summary, study, *, engine=None, max_failures=3):
         From :func:`summarize_study` (its ``worst_cases`` and ``failures``).
     study : dict
         The study's ``study.json``.
-    engine : {"fast", "reference"}, optional
+    engine : {"fast", "compiled-iosys", "reference"}, optional
         Simulator (default: the study's).
     max_failures : int, optional
         How many of the runs that stopped to fly again (those that could not start
@@ -535,7 +563,10 @@ def figure_worst_cases(results, *, surface_limit_deg):
     return fig
 
 
-def write_robustness_report(out_dir, *, rerun_worst=True, engine=None):
+_TOP_MISSING = 20
+
+
+def write_robustness_report(out_dir, *, rerun_worst=True, engine=None, target_p=None):
     """Write ``summary.json`` and the figures of a study folder.
 
     Parameters
@@ -544,8 +575,11 @@ def write_robustness_report(out_dir, *, rerun_worst=True, engine=None):
         A study folder (:func:`~ahv_analysis.simulation.montecarlo.run_montecarlo`).
     rerun_worst : bool, optional
         Simulate the worst cases again and draw them (``worst_cases.png``).
-    engine : {"fast", "reference"}, optional
+    engine : {"fast", "compiled-iosys", "reference"}, optional
         Simulator of the reruns (default: the study's).
+    target_p : float, optional
+        A failure probability to show: ``runs_needed_for_target_p`` gives the runs
+        without a failure that would show ``p < target_p`` at 95 % confidence.
 
     Returns
     -------
@@ -561,13 +595,17 @@ def write_robustness_report(out_dir, *, rerun_worst=True, engine=None):
         # the number of runs (StudySummary)
         return iter_results(out, columns=columns)
 
-    summary = summarize_study(chunks(), study)
+    summary = summarize_study(chunks(), study if target_p is None
+                              else dict(study, target_p=float(target_p)))
     if summary["runs"] == 0:
         raise ValueError(f"out_dir = {str(out)!r} holds no finished runs yet; run or "
                          "resume the study first")
     # Each file is renamed into place whole: the study folder is written incrementally
     # (ahv_analysis.outputs.hold_study_folder), so its report is replaced file by file.
-    atomic_write_text(out / "summary.json", json.dumps(summary, indent=2))
+    # Strict JSON: a number that is missing (NaN, infinite) is null, and counted.
+    summary, missing = finite_or_null(summary)
+    summary["missing_values"] = {"count": len(missing), "keys": missing[:_TOP_MISSING]}
+    atomic_write_text(out / "summary.json", json.dumps(summary, indent=2, allow_nan=False))
     limit = summary["surface_limit_deg"]
     figures = {"histograms": figure_histograms(chunks, surface_limit_deg=limit),
                "sensitivity": figure_sensitivity(summary)}

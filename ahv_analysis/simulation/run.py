@@ -2,7 +2,8 @@
 
 :func:`fly` takes a scenario and says which controller flies it (a name of the
 controller registry, :data:`~ahv_analysis.baselines.registry.CONTROLLERS`; the paper's
-``tangent`` is an entry like the baselines), on which engine (:data:`ENGINES`), and
+``tangent`` is an entry like the baselines), on which engine (a name of the one
+table, :data:`ahv_analysis.simulation.engines.ENGINES`), and
 optionally the plant's coefficients (``plant_set=``), blocks replaced or added and
 initial values.  The closed loop is assembled by
 :func:`~ahv_analysis.controllers.closedloop.build_closed_loop` and integrated by the
@@ -19,13 +20,15 @@ report's reruns, the sensitivity study and (through it) the calibration.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Mapping
+from collections.abc import Mapping
 from typing import TYPE_CHECKING
 import functools
 
 import numpy as np
 
 from ahv_analysis.controllers.result import ClosedLoop, RunResult
+
+from ahv_analysis.simulation.engines import resolve_engine, simulate_with
 
 # python-control and the controller registry are imported by the functions that build
 # a closed loop: fly_compiled (a Monte Carlo worker) needs neither.
@@ -37,65 +40,7 @@ if TYPE_CHECKING:
     from ahv_analysis.model.parameters import ParameterSet
     from ahv_analysis.simulation.fast import FastSystem
 
-__all__ = ["fly", "fly_compiled", "run_loop", "resolve_engine", "ENGINES"]
-
-
-def _fly_reference(closed_loop, *, monitor, duration):
-    from ahv_analysis.controllers.closedloop import simulate
-
-    return simulate(closed_loop, monitor=monitor, duration=duration)
-
-
-def _fly_fast(closed_loop, *, monitor, duration):
-    from ahv_analysis.simulation.fast import simulate_fast
-
-    return simulate_fast(closed_loop, monitor=monitor, duration=duration)
-
-
-#: The engines by name: ``(closed_loop, *, monitor, duration) -> RunResult``.
-#: ``fast`` is the compiled path (:mod:`ahv_analysis.simulation.fast`, Rodas5P),
-#: ``reference`` python-control (``input_output_response``, the scenario's method).
-ENGINES: dict[str, Callable[..., RunResult]] = {
-    "fast": _fly_fast,
-    "reference": _fly_reference,
-}
-
-
-def resolve_engine(engine: str = "auto", *, error: type[Exception] = ValueError) -> str:
-    """The engine name for ``engine``: ``"auto"`` is ``fast`` when it imports.
-
-    Parameters
-    ----------
-    engine : {"auto", "fast", "reference"}
-        A name of :data:`ENGINES`, or ``"auto"``: ``fast`` when
-        :mod:`ahv_analysis.simulation.fast` imports, else ``reference``.
-    error : type, optional
-        The exception raised for a bad name (a caller's own ``ValueError`` subclass).
-
-    Returns
-    -------
-    str
-        A key of :data:`ENGINES`.
-
-    Raises
-    ------
-    ValueError
-        (or ``error``) An unknown name, or ``fast`` when the fast path does not import.
-    """
-    names = ("auto",) + tuple(ENGINES)
-    if engine not in names:
-        raise error(f"engine = {engine!r} must be "
-                    + ", ".join(repr(n) for n in names[:-1]) + f" or {names[-1]!r}")
-    if engine not in ("auto", "fast"):
-        return engine
-    try:
-        import ahv_analysis.simulation.fast  # noqa: F401
-    except ImportError as exc:
-        if engine == "fast":
-            raise error(f"engine = 'fast': ahv_analysis.simulation.fast does not import "
-                        f"({exc}); use engine 'reference'") from exc
-        return "reference"
-    return "fast"
+__all__ = ["fly", "fly_compiled", "run_loop"]
 
 
 @functools.lru_cache(maxsize=16)
@@ -127,7 +72,7 @@ def fly(scenario: Scenario, *, controller: str = "tangent", engine: str = "auto"
         replace: Mapping[str, ct.InputOutputSystem] | None = None,
         add: Mapping[str, ct.InputOutputSystem] | None = None,
         initial: Mapping[str, float] | None = None, monitor: bool | None = None,
-        duration: float | None = None, progress: bool = False) -> RunResult:
+        progress: bool = False) -> RunResult:
     """Fly one run of ``scenario``.
 
     Parameters
@@ -136,8 +81,9 @@ def fly(scenario: Scenario, *, controller: str = "tangent", engine: str = "auto"
     controller : str, optional
         A name of :data:`~ahv_analysis.baselines.registry.CONTROLLERS` (default the
         paper's ``tangent``); its blocks replace the defaults.
-    engine : {"auto", "fast", "reference"}, optional
-        See :func:`resolve_engine`.
+    engine : str, optional
+        A name of :data:`ahv_analysis.simulation.engines.ENGINES` (``fast``,
+        ``compiled-iosys``, ``reference``, or ``auto``: fast when it imports).
     plant_set : ParameterSet, optional
         The plant's coefficients (default: the scenario's draw).  This is how a run
         flies given coefficients (a worst-corner draw, a Monte Carlo run).
@@ -146,8 +92,6 @@ def fly(scenario: Scenario, *, controller: str = "tangent", engine: str = "auto"
         (:func:`~ahv_analysis.controllers.closedloop.build_closed_loop`).
     monitor : bool, optional
         Use the bound monitor (default: the controller's setting, ``monitored``).
-    duration : float, optional
-        Simulated time [s] (default the scenario's).
     progress : bool, optional
         A progress bar on the reference engine.
 
@@ -170,8 +114,7 @@ def fly(scenario: Scenario, *, controller: str = "tangent", engine: str = "auto"
     name = resolve_engine(engine)
     cl = run_loop(scenario, controller=controller, plant_set=plant_set, replace=replace,
                   add=add, initial=initial, progress=progress)
-    return ENGINES[name](cl, monitor=spec.monitored if monitor is None else bool(monitor),
-                         duration=duration)
+    return simulate_with(cl, name, monitor=spec.monitored if monitor is None else bool(monitor))
 
 
 def fly_compiled(fast: FastSystem, scenario: Scenario, plant_set: ParameterSet, *,

@@ -18,12 +18,12 @@ from pathlib import Path
 import numpy as np
 
 from ahv_analysis.controllers.monitor import (
-    BOUND_THRESHOLD, NORMALIZED_ERRORS, check_initial_errors, failure_diagnostic,
-    stop_diagnostic, watched_errors)
+    BOUND_THRESHOLD, NORMALIZED_ERRORS, bound_event, check_initial_errors,
+    failure_diagnostic, stop_diagnostic, watched_errors)
 from ahv_analysis.controllers.scenario import paper_scenario
 from ahv_analysis.controllers.trajectory import Trajectory
 from ahv_analysis.model.propulsion import ChokingModel
-from ahv_analysis.simulation.fast.cache import cache_dir, import_module
+from ahv_analysis.simulation.fast.cache import DamagedModule, cache_dir, import_module
 from ahv_analysis.simulation.fast.rodas import CODE_COMPLETED, CODE_EVENT, CODE_MESSAGES
 
 from ahv_analysis.model.aliases import ChokingLike
@@ -344,9 +344,14 @@ def compile_closed_loop(system, *, monitor=True):
                         if monitor and nor in labels)
         choking = system.params.get("choking")
         path = generated_module(eqs)
+        try:
+            module = import_module(path)
+        except DamagedModule:
+            # damaged in the cache (truncated, edited, a disk error): generated again
+            module = import_module(generated_module(eqs, rewrite=True))
         fast = FastSystem(eqs.state_labels, labels, eqs.param_names, watched,
                           choking.kind if isinstance(choking, ChokingModel) else "none",
-                          path, import_module(path))
+                          path, module)
         if index is not None:
             _write_index(index, fast)
     _COMPILED[key] = fast
@@ -404,8 +409,8 @@ def _from_index(index):
         return FastSystem(tuple(entry["state_labels"]), tuple(entry["output_labels"]),
                           tuple(entry["param_names"]), tuple(entry["watched"]),
                           entry["choking"], path, import_module(path))
-    except (OSError, ValueError, KeyError, TypeError):
-        return None  # an unreadable entry: generate again
+    except (OSError, ValueError, KeyError, TypeError, DamagedModule):
+        return None  # an unreadable entry or a damaged module: generate again
 
 
 def _write_index(index, fast):
@@ -472,21 +477,34 @@ def compiled_iosys(closed_loop, *, monitor=True, name=None):
     loop's parameters), for ``solve_ivp_kwargs={"jac": sys.jacobian}`` with the implicit
     methods (``Radau``, ``BDF``, ``LSODA``); without it they difference ``f``.
 
+    The bound monitor is its attribute ``bound_event()``: a new terminal ``solve_ivp``
+    event per call (:func:`~ahv_analysis.controllers.monitor.bound_event` on the
+    compiled outputs), so ``solve_ivp_kwargs={"events": [sys.bound_event()]}`` stops
+    the run where a normalized error reaches
+    :data:`~ahv_analysis.controllers.monitor.BOUND_THRESHOLD`, as the other engines do;
+    ``None`` with ``monitor=False``.
+    :func:`~ahv_analysis.controllers.closedloop.simulate` with ``compiled=True`` (the
+    engine ``compiled-iosys``) flies it with that event, the Jacobian and the
+    reference path's diagnostics.  Each evaluation of the update is counted by the
+    closed loop's ``counter`` (its ``nfev`` and progress bar), as the plant block
+    counts them on the reference path.
+
     Parameters
     ----------
     closed_loop : ClosedLoop
         Built by :func:`~ahv_analysis.controllers.closedloop.build_closed_loop` (any
         blocks the fast path can compile).
     monitor : bool, optional
-        Compile the watch of the normalized errors (see :func:`compile_closed_loop`).
-        The system itself never stops a run: ``simulate_fast`` does that.
+        Compile the watch of the normalized errors (see :func:`compile_closed_loop`)
+        and give the system its ``bound_event``.
     name : str, optional
         System name (default: the closed loop's, ``closed_loop``).
 
     Returns
     -------
     control.NonlinearIOSystem
-        No inputs; states and outputs labelled as ``closed_loop.system``.
+        No inputs; states and outputs labelled as ``closed_loop.system``; attributes
+        ``jacobian``, ``bound_event`` and ``fast_system``.
 
     Raises
     ------
@@ -502,13 +520,19 @@ def compiled_iosys(closed_loop, *, monitor=True, name=None):
 
     def _vector(params):
         # python-control passes the same merged dictionary at every call of one
-        # simulation: the vector is rebuilt only when that dictionary changes.
+        # simulation's integration, and equal copies of it when it computes the
+        # outputs at the samples: the vector is rebuilt only when the values change.
         if params is not current["params"]:
-            current["vector"] = fast.params_vector(params)
+            if params != current["params"]:
+                current["vector"] = fast.params_vector(params)
             current["params"] = params
         return current["vector"]
 
+    counter = getattr(closed_loop, "counter", None)
+
     def update(t, x, u, params):
+        if counter is not None:
+            counter(t)
         dx = np.empty(n)
         module.rhs(float(t), np.asarray(x, dtype=float), _vector(params), dx)
         return dx
@@ -528,6 +552,17 @@ def compiled_iosys(closed_loop, *, monitor=True, name=None):
                       name=name or closed_loop.system.name)
     system.jacobian = jacobian
     system.fast_system = fast
+    labels = list(fast.output_labels)
+    watched = watched_errors(labels) if monitor else []
+
+    def outputs_now(t, x):
+        # at the parameters of the simulation under way (as the Jacobian)
+        y = np.empty(m)
+        module.outputs(float(t), np.asarray(x, dtype=float), current["vector"], y)
+        return y
+
+    system.bound_event = (lambda: bound_event(outputs_now, labels, watched)) \
+        if watched else None
     return system
 
 
