@@ -26,7 +26,8 @@ can replace the serial loop.
 
 import dataclasses
 
-from ahv_analysis.simulation.run import ENGINES, fly, resolve_engine
+from ahv_analysis.simulation.engines import ENGINES, resolve_engine
+from ahv_analysis.simulation.run import fly
 
 __all__ = ["Case", "case_list", "run_case", "run_cases", "resolve_engine", "ENGINES"]
 
