@@ -184,7 +184,7 @@ WRITERS = {
     "reproduce": (["--duration", "0.5", "--nominal", "--no-progress"],
                   "ahv_analysis.controllers.closedloop", "build_closed_loop", "folder",
                   ("index.html", "summary.json")),
-    "envelope": (_ONE_POINT, "ahv_analysis.commands.envelope", "sweep_envelope", "folder",
+    "envelope": (_ONE_POINT, "ahv_analysis.analysis.envelope", "sweep_envelope", "folder",
                  ("envelope.csv",)),
     "compare": (["--controllers", "tangent", "--runs", "0", "--duration", "0.5",
                  "--no-timing", "--no-figures", "--engine", "reference", "--nominal"],
@@ -196,7 +196,7 @@ WRITERS = {
                 "ahv_analysis.certify.certificate", "certify", "file", ()),
     "montecarlo": (["--runs", "1", "--duration", "0.5", "--workers", "1", "--engine",
                     "reference", "--no-progress", "--no-rerun"],
-                   "ahv_analysis.commands.montecarlo", "run_montecarlo", "study",
+                   "ahv_analysis.simulation.montecarlo", "run_montecarlo", "study",
                    ("study.json", "summary.json")),
     "robustness-map": (["--engine", "reference", "--uncertainty", "0", "--limits", "30",
                         "--actuators", "ideal", "--worst-corner-evals", "0", "--duration",
@@ -935,8 +935,9 @@ def test_second_study_on_a_locked_folder_and_study_folder_rules(tmp_path, capsys
 def test_stopped_runs_exit_1_for_reproduce_and_0_for_compare(tmp_path):
     # Surfaces limited to 5 deg cannot hold the 12 deg trim elevator: the pitch-rate
     # error reaches its bound (tests/test_closed_loop.py shows the diagnostic).
+    # (the zero-error start: no consistent start exists below the trim elevator)
     stop = ["--nominal", "--duration", "5", "--set", "limit_surfaces=true",
-            "--set", "surface_limit_deg=5"]
+            "--set", "surface_limit_deg=5", "--set", "start=zero-error"]
     assert main(["reproduce", "--out", str(tmp_path / "r"), "--no-progress"] + stop) \
         == status.STOPPED
     assert json.loads((tmp_path / "r" / "summary.json").read_text())["completed"] is False
