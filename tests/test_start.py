@@ -193,6 +193,20 @@ def test_default_run_meets_the_start_targets(default_and_choked):
     assert ok["t_max_abs_delta_e_s"] > 0.1
 
 
+def test_default_run_meets_the_start_targets_on_python_control():
+    # The other path: control.input_output_response (Radau) over the compiled closed
+    # loop, the same 250-s default run; it agrees with the fast path (Rodas5P) on the
+    # peak to the integrators' tolerance.
+    pytest.importorskip("ahv_analysis.simulation.fast")
+    from ahv_analysis.reporting.summary import summarize_run
+    from ahv_analysis.simulation.engines import simulate_with
+
+    run = summarize_run(simulate_with(build_closed_loop(paper_scenario()), "compiled-iosys"))
+    assert run["all_bounds_held"] and run["mission_completed"]
+    assert run["max_abs_delta_e_deg"] <= 20.0 and run["t_max_abs_delta_e_s"] > 0.1
+    assert run["start"] == "consistent"
+
+
 def test_mission_tolerances_follow_the_command():
     # 1 % of the commanded change: 2,000 ft/s and 10,000 ft in Sect. 4
     from ahv_analysis.metrics import mission_tolerances
