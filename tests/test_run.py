@@ -41,7 +41,14 @@ def test_plant_set_flies_given_coefficients_alike_on_both_engines_without_mutati
     fast = fly(tight, engine="fast", plant_set=pset)
     ref = fly(tight, engine="reference", plant_set=pset)
     assert fast.closed_loop.plant_set is pset and ref.closed_loop.plant_set is pset
-    assert fast.closed_loop.system.params["CL_alpha"] == pset["CL_alpha"]
+    assert ref.closed_loop.system.params["CL_alpha"] == pset["CL_alpha"]
+    # and it is the run of the loop built on that set, to the bit
+    built = simulate_fast(build_closed_loop(tight, plant_set=pset))
+    np.testing.assert_array_equal(fast.response.states, built.response.states)
+    # the compiled run flies the scenario's own loop with the set's parameter vector:
+    # that loop's parameters stay the scenario's draw
+    assert fast.closed_loop.system.params["CL_alpha"] == \
+        parameter_sets(tight)[1]["CL_alpha"] != pset["CL_alpha"]
     # the two engines fly the same plant: at tolerances 1e-9 they agree within 1e-4 of
     # each state's scale (7e-4 at 1e-6), while the deviation moves the run by 45 %
     scale = np.max(np.abs(ref.response.states), axis=1)

@@ -112,9 +112,23 @@ def fly(scenario: Scenario, *, controller: str = "tangent", engine: str = "auto"
 
     spec = get_controller(controller)
     name = resolve_engine(engine)
+    monitor = spec.monitored if monitor is None else bool(monitor)
+    if name == "fast" and plant_set is not None and not (replace or add or initial):
+        # Given coefficients on the compiled path: the scenario's closed loop, built
+        # once, flies them through its parameter vector (a worst-corner search flies
+        # thousands); nothing of it is changed.
+        from ahv_analysis.simulation.fast import simulate_fast
+
+        return simulate_fast(_template_loop(scenario, controller), monitor=monitor,
+                             plant_set=plant_set)
     cl = run_loop(scenario, controller=controller, plant_set=plant_set, replace=replace,
                   add=add, initial=initial, progress=progress)
-    return simulate_with(cl, name, monitor=spec.monitored if monitor is None else bool(monitor))
+    return simulate_with(cl, name, monitor=monitor)
+
+
+@functools.lru_cache(maxsize=8)
+def _template_loop(scenario, controller):
+    return run_loop(scenario, controller=controller)
 
 
 def fly_compiled(fast: FastSystem, scenario: Scenario, plant_set: ParameterSet, *,

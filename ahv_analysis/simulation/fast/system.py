@@ -36,6 +36,7 @@ if TYPE_CHECKING:
 
     from ahv_analysis.controllers.closedloop import ClosedLoop, RunResult
     from ahv_analysis.controllers.scenario import Scenario
+    from ahv_analysis.model.parameters import ParameterSet
 
 STATUS_COMPLETED = "completed"
 STATUS_STOPPED = "stopped"
@@ -423,8 +424,9 @@ def _write_index(index, fast):
     os.replace(tmp, index)
 
 
-def fast_inputs(closed_loop: ClosedLoop, *,
-                monitor: bool = True) -> tuple[FastSystem, np.ndarray, np.ndarray]:
+def fast_inputs(closed_loop: ClosedLoop, *, monitor: bool = True,
+                plant_set: ParameterSet | None = None
+                ) -> tuple[FastSystem, np.ndarray, np.ndarray]:
     """The :class:`FastSystem`, parameter vector and initial state of a closed loop.
 
     Parameters
@@ -434,6 +436,10 @@ def fast_inputs(closed_loop: ClosedLoop, *,
         default blocks or any replacement the fast path can compile.
     monitor : bool, optional
         Watch the normalized errors (see :func:`compile_closed_loop`).
+    plant_set : ParameterSet, optional
+        Fly these plant coefficients instead of ``closed_loop.plant_set``: the vector
+        takes the plant's entries from it and the start is solved for it; nothing of
+        ``closed_loop`` is changed.
 
     Returns
     -------
@@ -446,20 +452,33 @@ def fast_inputs(closed_loop: ClosedLoop, *,
         A block that cannot be compiled (a user ``ChokingTable``, a NumPy function that
         does not run on symbols): the message names the block.
     """
+    return _compiled_inputs(closed_loop, monitor=monitor, plant_set=plant_set)[:3]
+
+
+def _compiled_inputs(closed_loop, *, monitor, plant_set):
+    """:func:`fast_inputs` and the run's start (``Start``, or the closed loop's own)."""
     system = compile_closed_loop(closed_loop.system, monitor=monitor)
-    params = system.params_vector(closed_loop.system.params)
+    s = closed_loop.scenario
+    values = closed_loop.system.params
+    if plant_set is not None:
+        from ahv_analysis.model.plant import plant_params
+
+        values = {**values, **plant_params(plant_set, choking=s.choking_model)}
+    params = system.params_vector(values)
     x0 = np.array(closed_loop.x0, dtype=float)
     start = getattr(closed_loop, "start", None)
-    if start is not None and start.mode == "consistent" and start.offsets:
+    if start is not None and start.mode == "consistent" \
+            and (start.offsets or plant_set is not None):
         # The fast path solves the consistent start on its own outputs (the same rule
         # and the same result to 1e-12): a Monte Carlo worker's run of a draw starts
         # from the same bits as this one.
         from ahv_analysis.controllers.start import compiled_start
 
-        s = closed_loop.scenario
-        x0 = compiled_start(s, system, params, closed_loop.plant_set, template=x0,
-                            choking=s.choking_model, initial=start.initial).x0
-    return system, params, x0
+        start = compiled_start(s, system, params,
+                               closed_loop.plant_set if plant_set is None else plant_set,
+                               template=x0, choking=s.choking_model, initial=start.initial)
+        x0 = start.x0
+    return system, params, x0, start
 
 
 def compiled_iosys(closed_loop, *, monitor=True, name=None):
@@ -570,7 +589,7 @@ def simulate_fast(scenario: Scenario | ClosedLoop, *,
                   replace: Mapping[str, ct.InputOutputSystem] | None = None,
                   duration: float | None = None, rtol: float | None = None,
                   atol: float | None = None, n_points: int | None = None,
-                  monitor: bool = True) -> RunResult:
+                  monitor: bool = True, plant_set: ParameterSet | None = None) -> RunResult:
     """Simulate a scenario (or an assembled closed loop) on the compiled fast path.
 
     Parameters
@@ -594,6 +613,11 @@ def simulate_fast(scenario: Scenario | ClosedLoop, *,
         Watch the normalized errors and stop at the bound (as
         :func:`~ahv_analysis.controllers.closedloop.simulate`); ``False`` for laws defined
         everywhere (a linear baseline): no initial-error refusal, no stop.
+    plant_set : ParameterSet, optional
+        Fly these plant coefficients on the compiled closed loop (see
+        :func:`fast_inputs`); the result's ``closed_loop`` is a copy of the given one
+        with this ``plant_set``, the run's ``x0`` and start (its ``system`` is the
+        given interconnection, whose parameters are not changed).
 
     Returns
     -------
@@ -620,7 +644,9 @@ def simulate_fast(scenario: Scenario | ClosedLoop, *,
         cl = scenario
     else:
         cl = build_closed_loop(scenario, replace=replace)
-    system, params, x0 = fast_inputs(cl, monitor=monitor)
+    system, params, x0, start = _compiled_inputs(cl, monitor=monitor, plant_set=plant_set)
+    if plant_set is not None:
+        cl = dataclasses.replace(cl, plant_set=plant_set, x0=x0, start=start)
     s = cl.scenario
     duration = s.duration if duration is None else float(duration)
     n_points = s.n_points if n_points is None else int(n_points)
