@@ -11,7 +11,7 @@ import os
 import sys
 from pathlib import Path
 
-__all__ = ["cache_dir", "import_module"]
+__all__ = ["atomic_write", "cache_dir", "import_module"]
 
 
 def cache_dir():
@@ -22,6 +22,28 @@ def cache_dir():
     xdg = os.environ.get("XDG_CACHE_HOME")
     base = Path(xdg) if xdg else Path.home() / ".cache"
     return base / "ahv_analysis" / "fast"
+
+
+def atomic_write(path, data, *, mtime_ns=None):
+    """Write ``data`` (bytes or str) to ``path`` under a temporary name, then rename it.
+
+    A reader sees the old file or the whole new one, never part of it; an interruption
+    (SIGINT, SIGTERM, an error) removes the temporary file.  ``mtime_ns`` sets the
+    file's modification time [ns] before the rename.
+    """
+    path = Path(path)
+    tmp = path.with_name(f"{path.name}.{os.getpid()}.tmp")
+    try:
+        if isinstance(data, str):
+            tmp.write_text(data)
+        else:
+            tmp.write_bytes(data)
+        if mtime_ns is not None:
+            os.utime(tmp, ns=(mtime_ns, mtime_ns))
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
 
 
 def import_module(path):

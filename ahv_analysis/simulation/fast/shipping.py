@@ -31,16 +31,14 @@ from pathlib import Path
 import numpy as np
 from distributed import WorkerPlugin
 
-from ahv_analysis.simulation.fast.cache import cache_dir, import_module
+from ahv_analysis.simulation.fast.cache import atomic_write, cache_dir, import_module
+from ahv_analysis.simulation.fast.compiler import machine_code_folder
 from ahv_analysis.simulation.fast.system import FastSystem
 
 __all__ = ["ModuleBundle", "ShipModule", "bundle", "install", "installed"]
 
 # FastSystem of every bundle installed in this process, by key.
 _INSTALLED = {}
-# Compiled functions a run calls (the parts of the generated functions are called by
-# them, and compile or load with them).
-_ENTRY_POINTS = ("rhs", "jac", "outputs", "outputs_many", "watch", "integrate")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -98,7 +96,7 @@ def bundle(system, *, machine_code=True):
     path = Path(system.source)
     code = {}
     if machine_code:
-        folder = _machine_code_folder(system.module, path)
+        folder = machine_code_folder(system.module, path)
         if folder.is_dir():
             code = {f.name: f.read_bytes() for f in sorted(folder.glob(f"{path.stem}.*"))
                     if f.suffix in (".nbi", ".nbc")}
@@ -139,7 +137,7 @@ def install(shipped):
     if wrote and shipped.machine_code:
         # numba reads its cache at the first call, not at import: the files go where
         # this process's numba looks for them (beside the source, or NUMBA_CACHE_DIR).
-        code_folder = _machine_code_folder(module, path)
+        code_folder = machine_code_folder(module, path)
         code_folder.mkdir(parents=True, exist_ok=True)
         for name, data in shipped.machine_code.items():
             if not (code_folder / name).exists():
@@ -217,19 +215,5 @@ class ShipModule(WorkerPlugin):
                 "pid": os.getpid()}
 
 
-def _machine_code_folder(module, path):
-    """Where numba keeps the machine code of a generated module."""
-    for name in _ENTRY_POINTS:
-        folder = getattr(getattr(getattr(module, name, None), "_cache", None),
-                         "_cache_path", None)
-        if folder:
-            return Path(folder)
-    return path.parent / "__pycache__"
-
-
 def _write(path, data, mtime_ns):
-    tmp = path.with_name(f"{path.name}.{os.getpid()}.tmp")
-    tmp.write_bytes(data)
-    if mtime_ns is not None:
-        os.utime(tmp, ns=(mtime_ns, mtime_ns))
-    os.replace(tmp, path)
+    atomic_write(path, data, mtime_ns=mtime_ns)

@@ -9,7 +9,6 @@ import functools
 import hashlib
 import json
 import math
-import os
 import re
 import time
 import types
@@ -306,7 +305,7 @@ def fast_system(*, choking: ChokingLike = "rayleigh") -> FastSystem:
 _COMPILED = {}
 
 
-def compile_closed_loop(system, *, monitor=True):
+def compile_closed_loop(system, *, monitor=True, progress=True, processes=None):
     """The :class:`FastSystem` of an interconnected closed loop (cached per process).
 
     The code is generated from ``system`` itself: its blocks' formulations and the
@@ -315,12 +314,24 @@ def compile_closed_loop(system, *, monitor=True):
     of the same structure (:func:`~ahv_analysis.simulation.fast.wiring.structure_key`)
     share one compiled module; their parameter values differ only in the vector.
 
+    Every function of the module is compiled (or its machine code loaded) here
+    (:func:`~ahv_analysis.simulation.fast.compiler.compile_module`); when there is code
+    to generate or to compile, a progress line says so
+    (:func:`ahv_analysis.progress.progress_steps`: "compiling the closed loop <key>
+    once; cached in <folder>").
+
     Parameters
     ----------
     system : control.InterconnectedSystem
         ``build_closed_loop(...).system``.
     monitor : bool, optional
         Compile the stop rule's watch of the normalized errors the system outputs.
+    progress : bool, optional
+        Show the progress line of a compile (also off inside
+        :func:`ahv_analysis.progress.silenced` or with ``AHV_ANALYSIS_PROGRESS=off``).
+    processes : int, optional
+        Child processes compiling the long functions' parts (default: the usable
+        cores; ``1``: none).
 
     Raises
     ------
@@ -328,28 +339,71 @@ def compile_closed_loop(system, *, monitor=True):
         A block that cannot be evaluated on symbols (the message names it), or external
         inputs.
     """
-    from ahv_analysis.simulation.fast.codegen import generated_module
-    from ahv_analysis.simulation.fast.wiring import closed_loop_equations, structure_key
+    from ahv_analysis.simulation.fast.wiring import structure_key
 
     key = structure_key(system, monitor=monitor)
     cached = _COMPILED.get(key)
     if cached is not None:
         return cached
-    index = _index_path(system, key)
-    fast = _from_index(index)
-    if fast is None:
-        eqs = closed_loop_equations(system, monitor=monitor)
-        labels = eqs.output_labels
-        watched = tuple(labels.index(nor) for _, nor, *_ in NORMALIZED_ERRORS
-                        if monitor and nor in labels)
-        choking = system.params.get("choking")
-        path = generated_module(eqs)
-        fast = FastSystem(eqs.state_labels, labels, eqs.param_names, watched,
-                          choking.kind if isinstance(choking, ChokingModel) else "none",
-                          path, import_module(path))
-        if index is not None:
-            _write_index(index, fast)
+    fast = _compile(system, key, monitor, progress=progress, processes=processes)
     _COMPILED[key] = fast
+    return fast
+
+
+def _compile(system, key, monitor, *, progress=True, processes=None, timings=None):
+    """Generate (or find) and compile the module of ``system``: :func:`compile_closed_loop`.
+
+    ``timings`` (a dict) receives the seconds of each phase: ``equations_s``,
+    ``derivatives_s``, ``codegen_s`` and those of
+    :func:`~ahv_analysis.simulation.fast.compiler.compile_module`
+    (``benchmarks/bench_compile.py``).
+    """
+    from ahv_analysis.progress import progress_steps
+    from ahv_analysis.simulation.fast.compiler import compile_module, machine_code_cached
+
+    timings = {} if timings is None else timings
+    index = _index_path(system, key)
+    entry = _read_index(index)
+    folder = cache_dir()
+    if entry is not None:
+        path = folder / f"{entry['module']}.py"
+        if machine_code_cached(import_module(path), path):
+            # machine code there: loading it takes a second or two, said by nothing
+            module = compile_module(path, processes=1, timings=timings)
+            timings["compiled"] = False
+            return _from_entry(entry, path, module)
+        label, steps = entry["module"], ["machine code"]
+    else:
+        digest = hashlib.sha256(repr(key).encode()).hexdigest()[:10]
+        label = f"{system.name} (structure {digest})"
+        steps = ["equations", "derivatives and code", "machine code"]
+    desc = "compiling the closed loop {} once; cached in {}"
+    start = time.perf_counter()
+    with progress_steps(desc.format(label, folder), steps, enabled=progress) as line:
+        if entry is None:
+            from ahv_analysis.simulation.fast.codegen import generated_module
+            from ahv_analysis.simulation.fast.wiring import closed_loop_equations
+
+            line.step("equations")
+            eqs = closed_loop_equations(system, monitor=monitor)
+            timings["equations_s"] = time.perf_counter() - start
+            line.step("derivatives and code")
+            path = generated_module(eqs, timings)
+            line.describe(desc.format(path.stem, folder))
+            labels = eqs.output_labels
+            watched = tuple(labels.index(nor) for _, nor, *_ in NORMALIZED_ERRORS
+                            if monitor and nor in labels)
+            choking = system.params.get("choking")
+            entry = {"module": path.stem, "state_labels": list(eqs.state_labels),
+                     "output_labels": list(labels), "param_names": list(eqs.param_names),
+                     "watched": list(watched),
+                     "choking": choking.kind if isinstance(choking, ChokingModel) else "none"}
+        module = compile_module(path, processes=processes, steps=line, timings=timings)
+        timings["compiled"] = True
+        line.summary = f"compiled in {time.perf_counter() - start:.1f} s"
+    fast = _from_entry(entry, path, module)
+    if index is not None:
+        _write_index(index, fast)
     return fast
 
 
@@ -393,29 +447,36 @@ def _package_digest():
     return digest.hexdigest()
 
 
-def _from_index(index):
+def _read_index(index):
+    """The cache index entry of a structure, ``None`` if absent or unusable."""
     if index is None or not index.is_file():
         return None
     try:
         entry = json.loads(index.read_text())
-        path = index.parent / f"{entry['module']}.py"
-        if not path.is_file():
+        if not (index.parent / f"{entry['module']}.py").is_file():
             return None
-        return FastSystem(tuple(entry["state_labels"]), tuple(entry["output_labels"]),
-                          tuple(entry["param_names"]), tuple(entry["watched"]),
-                          entry["choking"], path, import_module(path))
+        for name in ("state_labels", "output_labels", "param_names", "watched"):
+            if not isinstance(entry[name], list):
+                return None
+        return entry if isinstance(entry["choking"], str) else None
     except (OSError, ValueError, KeyError, TypeError):
         return None  # an unreadable entry: generate again
 
 
+def _from_entry(entry, path, module):
+    return FastSystem(tuple(entry["state_labels"]), tuple(entry["output_labels"]),
+                      tuple(entry["param_names"]), tuple(entry["watched"]),
+                      entry["choking"], path, module)
+
+
 def _write_index(index, fast):
+    from ahv_analysis.simulation.fast.cache import atomic_write
+
     entry = {"module": Path(fast.source).stem, "state_labels": list(fast.state_labels),
              "output_labels": list(fast.output_labels),
              "param_names": list(fast.param_names), "watched": list(fast.watched),
              "choking": fast.choking}
-    tmp = index.with_name(f"{index.name}.{os.getpid()}.tmp")
-    tmp.write_text(json.dumps(entry))
-    os.replace(tmp, index)
+    atomic_write(index, json.dumps(entry))
 
 
 def fast_inputs(closed_loop: ClosedLoop, *,
