@@ -35,6 +35,7 @@ COMMANDS = {
     "compare": "Compare the paper's controller with baselines",
     "sensitivity": "What drives each headline number: one factor at a time (fast path)",
     "robustness-map": "Monte Carlo map over uncertainty, surface limits and actuators",
+    "warm": "Compile the fast path's closed loops into the cache ahead of use",
 }
 
 
@@ -76,9 +77,13 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     from ahv_analysis.simulation.errors import SchedulerError
 
+    from ahv_analysis.progress import silenced
+
     previous = status.sigterm_as_interrupt()
     try:
-        return int(args._module.run(args) or 0)
+        # --no-progress silences every bar and line, the fast path's compile included
+        with silenced(bool(getattr(args, "no_progress", False))):
+            return int(args._module.run(args) or 0)
     except SchedulerError as exc:
         print(f"ahv-analysis {args.command}: error: {exc}", file=sys.stderr)
         return status.UNFINISHED

@@ -1,4 +1,6 @@
-"""Shared test set-up: figures render headless; notebooks run through one helper."""
+"""Shared test set-up: figures render headless; notebooks run through one helper; the
+fast path's shipped closed loops are compiled once per session, in parallel, before the
+first test that flies them."""
 
 import os
 import re
@@ -10,6 +12,35 @@ import pytest
 os.environ.setdefault("MPLBACKEND", "Agg")
 
 NOTEBOOKS = Path(__file__).resolve().parents[1] / "notebooks"
+
+# Test modules that fly the compiled fast path (every module that builds a FastSystem,
+# runs engine="fast" or a command with --fast).
+FAST_PATH_MODULES = {
+    "test_actuators", "test_evidence", "test_fast_path", "test_faults", "test_metrics",
+    "test_montecarlo", "test_montecarlo_notebook", "test_one_wiring", "test_readme",
+    "test_robustness_map", "test_scale", "test_compare", "test_sensitivity",
+}
+
+
+@pytest.fixture(scope="session", autouse=True)
+def compiled_structures(request):
+    """The shipped closed-loop structures, compiled (or loaded) once for the session.
+
+    Only when the session collected a module of :data:`FAST_PATH_MODULES`: then every
+    structure of :data:`ahv_analysis.simulation.fast.warm.STRUCTURES` is compiled into
+    the cache in parallel processes (:func:`ahv_analysis.simulation.fast.warm.warm`),
+    with its progress on the terminal, and each test process afterwards loads it.
+    Structures the tests build themselves (a replaced block) compile at their first
+    use, once per process (``compile_closed_loop`` keeps them).
+    """
+    stems = {Path(str(item.fspath)).stem for item in request.session.items}
+    if not stems & FAST_PATH_MODULES:
+        return None
+    from ahv_analysis.simulation.fast.warm import warm
+
+    capture = request.config.pluginmanager.getplugin("capturemanager")
+    with capture.global_and_fixture_disabled():
+        return warm()
 
 
 @pytest.fixture

@@ -282,7 +282,15 @@ def _function(name, out_args, eqs, grads, targets, prelude=()):
         if symbol in need:
             pairs.append((symbol.name, definition[symbol]))
         pairs += [(g.name, e) for g, e in grads.get(symbol, ((), {}))[0] if g in need]
-    pairs += list(targets)
+    # Each target right after the last definition it reads: it then lands in the part
+    # that computes its arguments, which need not cross to a later part (the work
+    # array's loads and stores are compiled too).
+    position = {sp.Symbol(name, real=True): k for k, (name, _) in enumerate(pairs)}
+    placed_at = [(max((position.get(a, -1) for a in sp.sympify(e).free_symbols),
+                      default=-1), k) for k, (_, e) in enumerate(targets)]
+    order = sorted(range(len(pairs) + len(targets)),
+                   key=lambda i: (i, -1) if i < len(pairs) else placed_at[i - len(pairs)])
+    pairs = [pairs[i] if i < len(pairs) else targets[i - len(pairs)] for i in order]
     # One sympy.cse over the whole function: a subexpression is computed once however
     # many signals, gradients and targets share it.  Each replacement is placed just
     # before the first line that uses it (its own symbols are defined by then: it is a

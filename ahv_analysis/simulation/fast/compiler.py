@@ -10,14 +10,18 @@ at once instead, so that the time is spent, and said, where the closed loop is b
    :func:`~ahv_analysis.simulation.fast.codegen.generated_module`) are compiled by
    child processes, as many as this process may use cores, each writing its machine
    code to numba's cache;
-2. this process then compiles the entry points (``rhs``, ``jac``, ``outputs``,
-   ``watch``, ``outputs_many``, ``integrate``, ``dense_many``) for the argument types
-   :class:`~ahv_analysis.simulation.fast.system.FastSystem` passes: the parts load
-   from the cache, what is left is the solver and the linking.
+2. the children then compile the entry points for the argument types
+   :class:`~ahv_analysis.simulation.fast.system.FastSystem` passes, in two groups
+   (``rhs``, ``jac``, ``watch`` and the solver ``integrate``; ``outputs``,
+   ``outputs_many``, ``dense_many``): the parts load from the cache, what is left is
+   the solver and the linking;
+3. this process loads the machine code of the entry points (a fraction of a second).
 
 Interruption: the children ignore SIGINT (a Ctrl-C at a terminal reaches the whole
-process group); the parent, interrupted (SIGINT, or SIGTERM turned into an exception
-by the command line), terminates them and re-raises.  numba writes each cache file
+process group); the parent, interrupted while it waits for them (SIGINT, or SIGTERM
+turned into an exception by the command line), terminates them and re-raises, so the
+command stops with its usual message and status.  While this process loads the
+machine code, the two signals are held and delivered when it is done.  numba writes each cache file
 under a temporary name and renames it, so an interrupted compile leaves no entry that
 a later process would read half-written; the next process compiles what is missing.
 """
@@ -101,15 +105,21 @@ def machine_code_cached(module, path):
                                    for name in ENTRY_POINTS)
 
 
-def _compile_parts(path, names):
-    """Child process: compile the part functions ``names`` of the module at ``path``."""
+def _compile_functions(path, names):
+    """Child process: compile the functions ``[(name, signature key)]`` of a module."""
     module = import_module(Path(path))
+    signatures = entry_signatures()
     times = {}
     for name, entry in names:
         start = time.perf_counter()
-        getattr(module, name).compile(_part_signature(entry))
+        sig = signatures[name] if name == entry else _part_signature(entry)
+        getattr(module, name).compile(sig)
         times[name] = time.perf_counter() - start
     return times
+
+
+def _compile_star(args):
+    return _compile_functions(*args)
 
 
 def _ignore_sigint():
@@ -127,22 +137,34 @@ def _groups(parts, n):
     return [g for g in groups if g]
 
 
+# The entry points compiled in the second round, in two independent groups: the
+# solver with what it calls, and the outputs with the dense output.
+_SECOND_ROUND = (("rhs", "jac", "watch", "integrate"),
+                 ("outputs", "outputs_many", "dense_many"))
+
+
 def compile_module(path, *, processes=None, steps=None, timings=None):
     """Compile every function of the generated module at ``path`` and import it.
+
+    With child processes (the default on more than one core) the parts are compiled
+    first, then the entry points in two groups (the solver and what it calls; the
+    outputs); this process then loads their machine code from the cache.  With
+    ``processes=1`` this process compiles everything itself.
 
     Parameters
     ----------
     path : pathlib.Path
         The generated module (``closed_loop_<hash>.py``).
     processes : int, optional
-        Child processes compiling the parts (default: the usable cores, at most the
-        number of parts; ``1`` compiles everything in this process).
+        Child processes (default: the usable cores, at most the number of parts;
+        ``1``: none).
     steps : ahv_analysis.progress.Steps, optional
         Told the step running (the progress line).
     timings : dict, optional
-        Receives ``numba_parts_s`` (the children's wall time), ``numba_parts_cpu_s``
-        (the sum of their compile times), ``numba_<entry point>_s`` [s] and
-        ``processes``.
+        Receives ``processes`` (0: none), ``numba_parts_s`` (the children's wall time
+        on the parts), ``numba_parts_cpu_s`` (the sum of their compile times),
+        ``numba_entry_points_s`` (the children's wall time on the entry points) and
+        ``numba_<entry point>_s`` (its compile time in a child, or here) [s].
 
     Returns
     -------
@@ -158,35 +180,106 @@ def compile_module(path, *, processes=None, steps=None, timings=None):
         if steps is not None:
             steps.step(f"machine code of {len(parts)} parts in {n} processes")
         start = time.perf_counter()
-        per_part = _run_children(path, _groups(parts, n))
-        timings["numba_parts_s"] = time.perf_counter() - start
-        timings["numba_parts_cpu_s"] = sum(per_part.values())
+        with _children(n) as pool:
+            per_part = _map(pool, path, _groups(parts, n))
+            timings["numba_parts_s"] = time.perf_counter() - start
+            timings["numba_parts_cpu_s"] = sum(per_part.values())
+            if steps is not None:
+                steps.step("machine code of the solver and the outputs")
+            start = time.perf_counter()
+            rounds = [[(name, name) for name in group] for group in _SECOND_ROUND]
+            per_entry = _map(pool, path, rounds)
+            timings["numba_entry_points_s"] = time.perf_counter() - start
+        timings.update({f"numba_{k}_s": v for k, v in per_entry.items()})
+        if steps is not None:
+            steps.step("loading the machine code")
+        # Loaded from the cache the children wrote: a second; a signal arriving then
+        # is delivered once the loading is done (numba's compiler does not survive
+        # an exception raised inside it).
+        with _signals_deferred():
+            module = import_module(Path(path))
+            start = time.perf_counter()
+            for name, signature in entry_signatures().items():
+                getattr(module, name).compile(signature)
+            timings["load_s"] = time.perf_counter() - start
+        return module
     module = import_module(Path(path))
     for name, signature in entry_signatures().items():
         if steps is not None:
             steps.step(f"machine code of {name}")
         start = time.perf_counter()
-        getattr(module, name).compile(signature)
+        try:
+            getattr(module, name).compile(signature)
+        except Exception as exc:
+            # an interruption inside numba's compiler can surface as another error
+            # raised by its clean-up ("no compiled object yet for <Library ...>")
+            interrupt = _interrupt_in(exc)
+            if interrupt is not None:
+                raise interrupt from None
+            raise
         timings[f"numba_{name}_s"] = time.perf_counter() - start
     return module
 
 
-def _run_children(path, groups):
+def _interrupt_in(exc):
+    """The ``KeyboardInterrupt`` an exception was raised while handling, if any."""
+    seen = set()
+    while exc is not None and id(exc) not in seen:
+        seen.add(id(exc))
+        if isinstance(exc, KeyboardInterrupt):
+            return exc
+        exc = exc.__context__ or exc.__cause__
+    return None
+
+
+class _children:
+    """A pool of spawned child processes that ignore SIGINT, terminated on any error."""
+
+    def __init__(self, n):
+        import multiprocessing
+
+        self.pool = multiprocessing.get_context("spawn").Pool(n, initializer=_ignore_sigint)
+
+    def __enter__(self):
+        return self.pool
+
+    def __exit__(self, kind, exc, tb):
+        if kind is None:
+            self.pool.close()
+        else:
+            self.pool.terminate()
+        self.pool.join()
+
+
+def _map(pool, path, groups):
     import multiprocessing
 
-    context = multiprocessing.get_context("spawn")
-    pool = context.Pool(len(groups), initializer=_ignore_sigint)
+    pending = pool.map_async(_compile_star, [(str(path), g) for g in groups])
     try:
-        pending = pool.map_async(_compile_parts_star, [(str(path), g) for g in groups])
         results = pending.get(timeout=COMPILE_DEADLINE_S)
-    except BaseException:
-        pool.terminate()
-        pool.join()
-        raise
-    pool.close()
-    pool.join()
+    except multiprocessing.TimeoutError:
+        from ahv_analysis.simulation.errors import FastPathError
+
+        raise FastPathError(f"compiling {Path(path).name} took more than "
+                            f"{COMPILE_DEADLINE_S:g} s; stopped (is the machine "
+                            "overloaded?)") from None
     return {k: v for r in results for k, v in r.items()}
 
 
-def _compile_parts_star(args):
-    return _compile_parts(*args)
+class _signals_deferred:
+    """SIGINT and SIGTERM held inside the block, then delivered (main thread only)."""
+
+    def __enter__(self):
+        import threading
+
+        self.got, self.old = [], {}
+        if threading.current_thread() is threading.main_thread():
+            for sig in (signal.SIGINT, signal.SIGTERM):
+                self.old[sig] = signal.signal(sig, lambda s, f: self.got.append(s))
+        return self
+
+    def __exit__(self, *exc):
+        for sig, handler in self.old.items():
+            signal.signal(sig, handler)
+        if self.got:
+            signal.raise_signal(self.got[0])

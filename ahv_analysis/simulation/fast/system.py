@@ -374,17 +374,17 @@ def _compile(system, key, monitor, *, progress=True, processes=None, timings=Non
             return _from_entry(entry, path, module)
         label, steps = entry["module"], ["machine code"]
     else:
-        digest = hashlib.sha256(repr(key).encode()).hexdigest()[:10]
-        label = f"{system.name} (structure {digest})"
+        label = (f"{system.name} ({len(system.syslist)} blocks, {system.nstates} "
+                 "states)")
         steps = ["equations", "derivatives and code", "machine code"]
     desc = "compiling the closed loop {} once; cached in {}"
-    start = time.perf_counter()
     with progress_steps(desc.format(label, folder), steps, enabled=progress) as line:
         if entry is None:
             from ahv_analysis.simulation.fast.codegen import generated_module
             from ahv_analysis.simulation.fast.wiring import closed_loop_equations
 
             line.step("equations")
+            start = time.perf_counter()
             eqs = closed_loop_equations(system, monitor=monitor)
             timings["equations_s"] = time.perf_counter() - start
             line.step("derivatives and code")
@@ -400,7 +400,7 @@ def _compile(system, key, monitor, *, progress=True, processes=None, timings=Non
                      "choking": choking.kind if isinstance(choking, ChokingModel) else "none"}
         module = compile_module(path, processes=processes, steps=line, timings=timings)
         timings["compiled"] = True
-        line.summary = f"compiled in {time.perf_counter() - start:.1f} s"
+        line.summary = "compiled"
     fast = _from_entry(entry, path, module)
     if index is not None:
         _write_index(index, fast)
