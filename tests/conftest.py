@@ -26,7 +26,8 @@ FAST_PATH_MODULES = {
 def compiled_structures(request):
     """The shipped closed-loop structures, compiled (or loaded) once for the session.
 
-    Only when the session collected a module of :data:`FAST_PATH_MODULES`: then every
+    Only when the session runs two modules of :data:`FAST_PATH_MODULES` or more (the
+    suite, not one file): then every
     structure of :data:`ahv_analysis.simulation.fast.warm.STRUCTURES` is compiled into
     the cache in parallel processes (:func:`ahv_analysis.simulation.fast.warm.warm`),
     with its progress on the terminal, and each test process afterwards loads it.
@@ -34,8 +35,8 @@ def compiled_structures(request):
     use, once per process (``compile_closed_loop`` keeps them).
     """
     stems = {Path(str(item.fspath)).stem for item in request.session.items}
-    if not stems & FAST_PATH_MODULES:
-        return None
+    if len(stems & FAST_PATH_MODULES) < 2:
+        return None     # one module (an edit-and-test loop): each compiles at first use
     from ahv_analysis.simulation.fast.warm import warm
 
     capture = request.config.pluginmanager.getplugin("capturemanager")

@@ -1,6 +1,7 @@
 """Progress bars: a bar on a terminal, one final line when redirected, none in Jupyter."""
 
 import io
+import re
 
 import pytest
 
@@ -94,3 +95,15 @@ def test_a_bar_closed_before_any_update_is_silent():
     stream = _Stream(False)
     progress_bar(total=250.0, desc="simulating", file=stream).close()
     assert stream.getvalue() == ""
+
+
+def test_every_bar_goes_through_the_progress_module():
+    # One place creates bars (ahv_analysis/progress.py): a module importing tqdm
+    # itself would redraw carriage returns into a redirected stderr.
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1] / "ahv_analysis"
+    direct = [str(p.relative_to(root)) for p in root.rglob("*.py")
+              if p.name != "progress.py"
+              and re.search(r"^\s*(from tqdm|import tqdm)", p.read_text(), re.MULTILINE)]
+    assert direct == []

@@ -82,7 +82,9 @@ def test_a_subcommand_still_gets_its_own_flags(capsys):
 def test_license_matches_pyproject():
     import tomllib
 
-    license_ = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["license"]
-    assert license_ == {"text": "BSD-3-Clause"}
+    meta = tomllib.loads((ROOT / "pyproject.toml").read_text())
+    # an SPDX expression (PEP 639), which setuptools reads from version 77 on
+    assert meta["project"]["license"] == "BSD-3-Clause"
+    assert "setuptools>=77" in meta["build-system"]["requires"]
     assert (ROOT / "LICENSE").read_text().startswith("BSD 3-Clause License")
     assert (ROOT / "ahv_analysis" / "py.typed").is_file()

@@ -104,3 +104,23 @@ def test_a_wrong_flag_is_caught():
     with pytest.raises(SystemExit) as exc:
         build_parser().parse_args(["trim", "--velocity", "6000", "--no-such-flag"])
     assert exc.value.code == 2
+
+
+def test_files_the_readme_commands_read_exist_or_are_written_before():
+    # An --envelope FILE is a file of the repository (the shipped envelope); a
+    # --recheck FILE is written by an earlier README line's --out FILE.
+    written = set()
+    envelopes = []
+    for line in SHELL:
+        if not line.startswith("ahv-analysis "):
+            continue
+        argv = shlex.split(line)
+        pairs = dict(zip(argv, argv[1:]))
+        if "--envelope" in pairs:
+            envelopes.append(pairs["--envelope"])
+            assert (ROOT / pairs["--envelope"]).is_file(), line
+        if "--recheck" in pairs:
+            assert pairs["--recheck"] in written, f"nothing writes it before: {line}"
+        if "--out" in pairs:
+            written.add(pairs["--out"])
+    assert envelopes, "the README shows certify --envelope"

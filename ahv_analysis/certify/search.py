@@ -78,9 +78,8 @@ def closure_search(envelope: Envelope, *, grid: Mapping[str, Sequence[float]] | 
         ``flown`` (the best setting at the largest uncertainty level: the one a Monte
         Carlo can fly).
     """
-    from tqdm.auto import tqdm
-
     from ahv_analysis.certify.closure import close
+    from ahv_analysis.progress import progress_bar
 
     grid = dict(DEFAULT_GRID if grid is None else grid)
     for key in ("k_alpha", "beta_scale", "uncertainty"):
@@ -91,7 +90,8 @@ def closure_search(envelope: Envelope, *, grid: Mapping[str, Sequence[float]] | 
                              "finite numbers")
     combos = list(itertools.product(grid["k_alpha"], grid["beta_scale"], grid["uncertainty"]))
     rows, certificates = [], []
-    for k_alpha, scale, level in tqdm(combos, desc="closure search", disable=not progress):
+    for k_alpha, scale, level in progress_bar(combos, desc="closure search",
+                                              enabled=progress):
         env = _setting_envelope(envelope, k_alpha, scale, level)
         cert = close(env, surface_limit_deg=surface_limit_deg,
                      max_iterations=max_iterations, tolerance=tolerance, max_boxes=max_boxes)

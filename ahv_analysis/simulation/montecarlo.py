@@ -97,7 +97,7 @@ from ahv_analysis.model.parameters import PERTURBABLE_GROUPS, load_parameters
 from ahv_analysis.metrics import metric_columns, run_metrics
 from ahv_analysis.controllers.scenario import Scenario, parameter_sets
 from ahv_analysis.simulation.errors import SchedulerError
-from ahv_analysis.progress import progress_bar
+from ahv_analysis.progress import progress_bar, progress_steps
 
 from ahv_analysis._types import PathLike
 
@@ -805,8 +805,17 @@ def _execute(missing, seeds, payload, flown, out, study, session, *, workers,
         with client:
             if plugin is not None:
                 # Every worker installs the shipped module and runs it once, all at the
-                # same time; workers that join later do it when they join.
-                client.register_plugin(plugin)
+                # same time; workers that join later do it when they join.  The client
+                # says what they are doing meanwhile.
+                shipped = plugin.shipped
+                doing = ("loading its shipped machine code" if shipped.machine_code else
+                         "compiling it (no machine code shipped)")
+                with progress_steps(f"workers: installing the compiled closed loop "
+                                    f"{shipped.key}, {doing}", 1,
+                                    enabled=progress) as line:
+                    line.step("installing")
+                    client.register_plugin(plugin)
+                    line.summary = "ready"
             session["startup_s"] = time.perf_counter() - started
             folder = out / CHUNK_DIR
             folder.mkdir(parents=True, exist_ok=True)

@@ -17,8 +17,11 @@ How the code is generated
     arguments; on inlined expressions the generation took minutes).  The Jacobian and
     the time derivative ``df/dt`` are exact: the chain rule applied assignment by
     assignment (forward mode), each partial derivative by ``sympy.diff``, with
-    ``Min``/``Max`` rewritten as ``Piecewise`` first.  Each assignment's expressions
-    are reduced by ``sympy.cse`` and printed by sympy's ``PythonCodePrinter``
+    ``Min``/``Max`` rewritten as ``Piecewise`` first.  A signal whose expression
+    another signal already has is that signal; the assignments each generated function
+    needs are reduced together by one ``sympy.cse`` (a subexpression shared by signals,
+    gradients and outputs is computed once), structural zeros of the Jacobian are one
+    fill, and the code is printed by sympy's ``PythonCodePrinter``
     (``math`` functions; ``Piecewise`` becomes a conditional expression, ``Min``/``Max``
     the built-ins ``min``/``max``), compiled by numba ``njit`` with
     ``error_model="numpy"`` (a division by zero gives ``inf``/``nan``, which the

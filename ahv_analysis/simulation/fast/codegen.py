@@ -257,11 +257,13 @@ def _function(name, out_args, eqs, grads, targets, prelude=()):
     ``prelude``: lines run first (zeroing the outputs that ``targets`` leave out).
 
     Only the assignments (and gradient assignments) that ``targets`` need are
-    emitted, in dependency order, each group reduced by ``sympy.cse``.  Long bodies
-    are split into parts of about :data:`_PART_LINES` lines that pass their results
-    through a work array: the compile time grows faster than linearly with the size
-    of a function (the Jacobian in one 3500-line function took 45 s to compile, in
-    parts of 250 lines 21 s; parts of 100 lines gave no further gain).
+    emitted, in dependency order, all reduced by one ``sympy.cse``; each target comes
+    right after the last definition it reads.  Long bodies are split into parts of
+    about :data:`_PART_LINES` lines that pass their results through a work array: the
+    compile time grows faster than linearly with the size of a function (the Jacobian
+    in one 3500-line function took 45 s to compile, in parts of 250 lines 21 s; parts
+    of 100 lines gave no further gain), and the parts compile in parallel processes
+    (:mod:`ahv_analysis.simulation.fast.compiler`).
     """
     printer = PythonCodePrinter({"fully_qualified_modules": True, "standard": "python3"})
     definition = {}

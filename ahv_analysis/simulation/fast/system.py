@@ -398,9 +398,17 @@ def _compile(system, key, monitor, *, progress=True, processes=None, timings=Non
                      "output_labels": list(labels), "param_names": list(eqs.param_names),
                      "watched": list(watched),
                      "choking": choking.kind if isinstance(choking, ChokingModel) else "none"}
-        module = compile_module(path, processes=processes, steps=line, timings=timings)
-        timings["compiled"] = True
-        line.summary = "compiled"
+        if machine_code_cached(import_module(path), path):
+            # the module was generated before (the index is keyed by this package's
+            # source): its machine code is there to load
+            module = compile_module(path, processes=1, timings=timings)
+            timings["compiled"] = False
+            line.summary = "found compiled, loaded"
+        else:
+            module = compile_module(path, processes=processes, steps=line,
+                                    timings=timings)
+            timings["compiled"] = True
+            line.summary = "compiled"
     fast = _from_entry(entry, path, module)
     if index is not None:
         _write_index(index, fast)

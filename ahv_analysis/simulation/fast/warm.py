@@ -128,6 +128,11 @@ def warm(names: Sequence[str] | None = None, *, processes: int | None = None,
         return [_warm_one(name, None, progress) for name in names]
     import multiprocessing
 
+    from ahv_analysis.simulation.fast.cache import cache_dir
+
+    if progress:
+        progress_write(f"warm: compiling or loading {len(names)} closed-loop structures "
+                       f"({', '.join(names)}), {n} at a time; cached in {cache_dir()}")
     records = {}
     pool = multiprocessing.get_context("spawn").Pool(n, initializer=_ignore_sigint)
     try:
