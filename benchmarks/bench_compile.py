@@ -29,6 +29,8 @@ key                      meaning
 ``  numba_<fn>_s``       compiling (or, for the parts compiled by the children, loading and
                          linking) each entry point: ``rhs``, ``jac``, ``outputs``, ``watch``,
                          ``outputs_many``, ``integrate`` (the solver), ``dense_many`` [s]
+``  cpu_s``              CPU time of the cold compile, this process and its child processes
+                         [s]: what the compile costs whatever else the machine runs
 ``  processes``          child processes used (0: none)
 ``  warm_s``             a second process finding the structure in the cache and loading its
                          machine code [s]
@@ -127,14 +129,21 @@ def _child(name, processes):
     from ahv_analysis.simulation.fast.warm import closed_loop_of
     from ahv_analysis.simulation.fast.wiring import structure_key
 
+    import resource
+
     start = time.perf_counter()
     cl, monitor = closed_loop_of(name)
     built = time.perf_counter()
     timings = {"build_s": built - start}
+    cpu = time.process_time()
+    children = resource.getrusage(resource.RUSAGE_CHILDREN)
     key = structure_key(cl.system, monitor=monitor)
     fast = fast_system._compile(cl.system, key, monitor, progress=False,
                                 processes=processes, timings=timings)
     timings["cold_s"] = time.perf_counter() - built
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    timings["cpu_s"] = (time.process_time() - cpu + after.ru_utime + after.ru_stime
+                        - children.ru_utime - children.ru_stime)
     timings.pop("compiled", None)
     timings["source_lines"] = Path(fast.source).read_text().count("\n")
     return timings

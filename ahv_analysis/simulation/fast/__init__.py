@@ -40,10 +40,13 @@ Cache
     The generated source is written to ``<cache>/fast/closed_loop_<hash>.py``, where
     the hash covers every assignment (``sympy.srepr``), the labels, the parameter
     names, the solver's source and the versions of sympy and numba; numba's
-    ``cache=True`` keeps the machine code beside it.  A clean cache costs about 50 s
-    on two cores (9 s of sympy, the rest numba: 21 s of it the Jacobian); a second
-    process loads both in about 2 s.  ``<cache>`` is ``$AHV_ANALYSIS_CACHE``, else
-    ``$XDG_CACHE_HOME/ahv_analysis``, else ``~/.cache/ahv_analysis``.
+    ``cache=True`` keeps the machine code beside it.  Every function is compiled
+    where the closed loop is built, the long functions' parts in parallel child
+    processes (:mod:`ahv_analysis.simulation.fast.compiler`), with a progress line;
+    ``docs/compile-cache.md`` gives the measured times (the default closed loop about
+    20 s cold on two cores; a second process loads it in under a second).  ``<cache>``
+    is ``$AHV_ANALYSIS_CACHE``, else ``$XDG_CACHE_HOME/ahv_analysis``, else
+    ``~/.cache/ahv_analysis``.
 
 Solver
     Rodas5P (Steinebach 2023, *Construction of Rosenbrock-Wanner method Rodas5P and

@@ -17,10 +17,10 @@ at once instead, so that the time is spent, and said, where the closed loop is b
    the solver and the linking;
 3. this process loads the machine code of the entry points (a fraction of a second).
 
-Interruption: the children ignore SIGINT (a Ctrl-C at a terminal reaches the whole
-process group); the parent, interrupted while it waits for them (SIGINT, or SIGTERM
-turned into an exception by the command line), terminates them and re-raises, so the
-command stops with its usual message and status.  While this process loads the
+Interruption: the children run in a session of their own (a Ctrl-C at a terminal
+reaches this process only); this process, interrupted while it waits for them (SIGINT,
+or SIGTERM turned into an exception by the command line), terminates them and
+re-raises, so the command stops with its usual message and status.  While this process loads the
 machine code, the two signals are held and delivered when it is done.  numba writes each cache file
 under a temporary name and renames it, so an interrupted compile leaves no entry that
 a later process would read half-written; the next process compiles what is missing.
@@ -31,6 +31,7 @@ from __future__ import annotations
 import os
 import re
 import signal
+import sys
 import time
 from pathlib import Path
 
@@ -118,14 +119,6 @@ def _compile_functions(path, names):
     return times
 
 
-def _compile_star(args):
-    return _compile_functions(*args)
-
-
-def _ignore_sigint():
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-
-
 def _groups(parts, n):
     """``parts`` in ``n`` groups of about equal lines (longest first, to the lightest)."""
     groups = [[] for _ in range(n)]
@@ -180,16 +173,15 @@ def compile_module(path, *, processes=None, steps=None, timings=None):
         if steps is not None:
             steps.step(f"machine code of {len(parts)} parts in {n} processes")
         start = time.perf_counter()
-        with _children(n) as pool:
-            per_part = _map(pool, path, _groups(parts, n))
-            timings["numba_parts_s"] = time.perf_counter() - start
-            timings["numba_parts_cpu_s"] = sum(per_part.values())
-            if steps is not None:
-                steps.step("machine code of the solver and the outputs")
-            start = time.perf_counter()
-            rounds = [[(name, name) for name in group] for group in _SECOND_ROUND]
-            per_entry = _map(pool, path, rounds)
-            timings["numba_entry_points_s"] = time.perf_counter() - start
+        per_part = _compile_in_children(path, _groups(parts, n))
+        timings["numba_parts_s"] = time.perf_counter() - start
+        timings["numba_parts_cpu_s"] = sum(per_part.values())
+        if steps is not None:
+            steps.step("machine code of the solver and the outputs")
+        start = time.perf_counter()
+        rounds = [[(name, name) for name in group] for group in _SECOND_ROUND]
+        per_entry = _compile_in_children(path, rounds)
+        timings["numba_entry_points_s"] = time.perf_counter() - start
         timings.update({f"numba_{k}_s": v for k, v in per_entry.items()})
         if steps is not None:
             steps.step("loading the machine code")
@@ -232,38 +224,75 @@ def _interrupt_in(exc):
     return None
 
 
-class _children:
-    """A pool of spawned child processes that ignore SIGINT, terminated on any error."""
+def _compile_in_children(path, groups):
+    """Compile each group of functions in a child process of its own, all at once."""
+    import json
 
-    def __init__(self, n):
-        import multiprocessing
-
-        self.pool = multiprocessing.get_context("spawn").Pool(n, initializer=_ignore_sigint)
-
-    def __enter__(self):
-        return self.pool
-
-    def __exit__(self, kind, exc, tb):
-        if kind is None:
-            self.pool.close()
-        else:
-            self.pool.terminate()
-        self.pool.join()
+    commands = [[sys.executable, "-m", "ahv_analysis.simulation.fast.compiler", str(path),
+                 json.dumps(group)] for group in groups]
+    times = {}
+    for out in run_children(commands, len(commands), what=f"compiling {Path(path).name}"):
+        times.update(json.loads(out.strip().splitlines()[-1]))
+    return times
 
 
-def _map(pool, path, groups):
-    import multiprocessing
+def run_children(commands, parallel, *, what, deadline_s=COMPILE_DEADLINE_S):
+    """Run the Python ``commands`` (argument lists), at most ``parallel`` at a time.
 
-    pending = pool.map_async(_compile_star, [(str(path), g) for g in groups])
+    Plain child processes (not ``multiprocessing``, which would import the caller's
+    main script again in each child), in a session of their own so that a Ctrl-C at a
+    terminal reaches only this process; this process terminates them when it is
+    interrupted or fails, and waits for them at most ``deadline_s`` seconds in all.
+
+    Yields
+    ------
+    str
+        The standard output of each command, in the order they end.
+
+    Raises
+    ------
+    FastPathError
+        A command failed (its standard error is quoted) or the deadline passed.
+    """
+    import subprocess
+
+    from ahv_analysis.simulation.errors import FastPathError
+
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join(
+        [str(Path(__file__).resolve().parents[3])]
+        + [p for p in os.environ.get("PYTHONPATH", "").split(os.pathsep) if p]))
+    waiting, running = list(commands), []
+    end = time.monotonic() + deadline_s
     try:
-        results = pending.get(timeout=COMPILE_DEADLINE_S)
-    except multiprocessing.TimeoutError:
-        from ahv_analysis.simulation.errors import FastPathError
-
-        raise FastPathError(f"compiling {Path(path).name} took more than "
-                            f"{COMPILE_DEADLINE_S:g} s; stopped (is the machine "
-                            "overloaded?)") from None
-    return {k: v for r in results for k, v in r.items()}
+        while waiting or running:
+            while waiting and len(running) < parallel:
+                running.append(subprocess.Popen(
+                    waiting.pop(0), stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                    stdin=subprocess.DEVNULL, env=env, start_new_session=True))
+            proc = running[0]
+            try:
+                out, err = proc.communicate(timeout=0.2)
+            except subprocess.TimeoutExpired:
+                if time.monotonic() > end:
+                    raise FastPathError(f"{what} took more than {deadline_s:g} s; "
+                                        "stopped (is the machine overloaded?)") from None
+                running.append(running.pop(0))   # look at the next one
+                continue
+            running.pop(0)
+            if proc.returncode != 0:
+                raise FastPathError(f"{what} failed in a child process (status "
+                                    f"{proc.returncode}):\n{err.decode()[-3000:]}")
+            yield out.decode()
+    finally:
+        for proc in running:
+            if proc.poll() is None:
+                proc.terminate()
+        for proc in running:
+            try:
+                proc.wait(timeout=30)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.wait()
 
 
 class _signals_deferred:
@@ -283,3 +312,10 @@ class _signals_deferred:
             signal.signal(sig, handler)
         if self.got:
             signal.raise_signal(self.got[0])
+
+
+if __name__ == "__main__":   # a child of _compile_in_children: path, JSON of the group
+    import json
+
+    print(json.dumps(_compile_functions(sys.argv[1], [tuple(g) for g in
+                                                      json.loads(sys.argv[2])])))

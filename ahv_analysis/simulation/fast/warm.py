@@ -23,7 +23,6 @@ a structure already compiled is only loaded.
 
 from __future__ import annotations
 
-import signal
 import time
 from collections.abc import Sequence
 
@@ -73,14 +72,6 @@ def _warm_one(name, processes, progress=False):
             "compiled": bool(timings.get("compiled", False))}
 
 
-def _ignore_sigint():
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-
-
-def _warm_star(args):
-    return _warm_one(*args)
-
-
 def warm(names: Sequence[str] | None = None, *, processes: int | None = None,
          progress: bool = True) -> list[dict]:
     """Compile the shipped structures into the cache.
@@ -126,31 +117,34 @@ def warm(names: Sequence[str] | None = None, *, processes: int | None = None,
     n = min(usable_cores() if processes is None else processes, len(names))
     if n <= 1:
         return [_warm_one(name, None, progress) for name in names]
-    import multiprocessing
+    import json
+    import sys
 
     from ahv_analysis.simulation.fast.cache import cache_dir
+    from ahv_analysis.simulation.fast.compiler import run_children
 
     if progress:
         progress_write(f"warm: compiling or loading {len(names)} closed-loop structures "
                        f"({', '.join(names)}), {n} at a time; cached in {cache_dir()}")
     records = {}
-    pool = multiprocessing.get_context("spawn").Pool(n, initializer=_ignore_sigint)
-    try:
-        with progress_bar(total=len(names), desc="warm: structures compiled",
-                          unit="structure", enabled=progress) as bar:
-            results = pool.imap_unordered(_warm_star, [(name, 1) for name in names])
-            for _ in names:
-                rec = results.next(timeout=WARM_DEADLINE_S)
-                records[rec["name"]] = rec
-                bar.update(1)
-                if progress:
-                    progress_write(f"{rec['name']}: {rec['module']} "
-                                   f"{'compiled' if rec['compiled'] else 'loaded'} in "
-                                   f"{rec['compile_s']:.1f} s")
-    except BaseException:
-        pool.terminate()
-        pool.join()
-        raise
-    pool.close()
-    pool.join()
+    commands = [[sys.executable, "-m", "ahv_analysis.simulation.fast.warm", name]
+                for name in names]
+    with progress_bar(total=len(names), desc="warm: structures compiled",
+                      unit="structure", enabled=progress) as bar:
+        for out in run_children(commands, n, what="warm",
+                                deadline_s=WARM_DEADLINE_S * len(names)):
+            rec = json.loads(out.strip().splitlines()[-1])
+            records[rec["name"]] = rec
+            bar.update(1)
+            if progress:
+                progress_write(f"{rec['name']}: {rec['module']} "
+                               f"{'compiled' if rec['compiled'] else 'loaded'} in "
+                               f"{rec['compile_s']:.1f} s")
     return [records[name] for name in names]
+
+
+if __name__ == "__main__":   # a child of warm(): one structure, its record as JSON
+    import json
+    import sys
+
+    print(json.dumps(_warm_one(sys.argv[1], 1)))
