@@ -108,3 +108,19 @@ def test_interrupted_compile_stops_cleanly(tmp_path, signum, status, said):
     assert not list(folder.glob("index_*.json")), names
     _, alive = psutil.wait_procs(children, timeout=30)
     assert not alive, alive
+
+
+def test_warm_compiles_the_module_the_default_closed_loop_flies(capsys):
+    # `warm --structure tangent` compiles (or loads) the very module fast_system()
+    # flies: the shipped structure is the paper's closed loop, in the same cache.
+    import json
+
+    from ahv_analysis.cli import main
+    from ahv_analysis.simulation.fast import fast_system
+
+    assert main(["warm", "--structure", "tangent", "--json", "--no-progress"]) == 0
+    printed = json.loads(capsys.readouterr().out)
+    (record,) = printed["structures"]
+    assert record["name"] == "tangent"
+    assert record["module"] == fast_system().source.stem
+    assert Path(printed["cache"]) == fast_system().source.parent

@@ -44,7 +44,7 @@ Cache
     where the closed loop is built, the long functions' parts in parallel child
     processes (:mod:`ahv_analysis.simulation.fast.compiler`), with a progress line;
     ``docs/compile-cache.md`` gives the measured times (the default closed loop about
-    20 s cold on two cores; a second process loads it in under a second).  ``<cache>``
+    13 s cold on two cores; a second process loads it in under a second).  ``<cache>``
     is ``$AHV_ANALYSIS_CACHE``, else ``$XDG_CACHE_HOME/ahv_analysis``, else
     ``~/.cache/ahv_analysis``.
 

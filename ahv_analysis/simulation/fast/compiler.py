@@ -35,7 +35,9 @@ import sys
 import time
 from pathlib import Path
 
-from ahv_analysis.simulation.fast.cache import import_module
+# Only the standard library at the top: a child process runs this file as a script
+# (``python compiler.py``), importing numba and the generated module but nothing of
+# the package (which would cost it a second of imports).
 
 __all__ = ["ENTRY_POINTS", "compile_module", "entry_signatures", "machine_code_cached",
            "machine_code_folder", "part_functions", "usable_cores"]
@@ -106,27 +108,47 @@ def machine_code_cached(module, path):
                                    for name in ENTRY_POINTS)
 
 
-def _compile_functions(path, names):
-    """Child process: compile the functions ``[(name, signature key)]`` of a module."""
-    module = import_module(Path(path))
+def _helper_signatures():
+    """numba signatures of the solver's helpers that call no generated function."""
+    from numba import types as nt
+
+    f8, i8 = nt.float64, nt.int64
+    v, m, iv = nt.float64[::1], nt.float64[:, ::1], nt.int64[::1]
+    return {"_lu_factor": (m, iv), "_lu_solve": (m, iv, v), "_dense": (f8, v, v, m, v),
+            "_grow": (m, i8)}
+
+
+def _compile_functions(module, names):
+    """Compile the functions ``[(name, kind)]`` of a generated module.
+
+    ``kind`` is the entry point a part belongs to (``"jac"`` for ``_jac_3``), the
+    name itself for an entry point, ``"helper"`` for a solver helper.
+    """
     signatures = entry_signatures()
     times = {}
-    for name, entry in names:
+    for name, kind in names:
         start = time.perf_counter()
-        sig = signatures[name] if name == entry else _part_signature(entry)
+        if kind == "helper":
+            sig = _helper_signatures()[name]
+        else:
+            sig = signatures[name] if name == kind else _part_signature(kind)
         getattr(module, name).compile(sig)
         times[name] = time.perf_counter() - start
     return times
 
 
 def _groups(parts, n):
-    """``parts`` in ``n`` groups of about equal lines (longest first, to the lightest)."""
+    """``parts`` in ``n`` groups of about equal lines (longest first, to the lightest).
+
+    The solver's helpers that call no generated function go to the lightest group.
+    """
     groups = [[] for _ in range(n)]
     load = [0] * n
     for name, entry, lines in sorted(parts, key=lambda p: -p[2]):
         k = load.index(min(load))
         groups[k].append((name, entry))
         load[k] += lines
+    groups[load.index(min(load))] += [(name, "helper") for name in _helper_signatures()]
     return [g for g in groups if g]
 
 
@@ -189,13 +211,13 @@ def compile_module(path, *, processes=None, steps=None, timings=None):
         # is delivered once the loading is done (numba's compiler does not survive
         # an exception raised inside it).
         with _signals_deferred():
-            module = import_module(Path(path))
+            module = _import(path)
             start = time.perf_counter()
             for name, signature in entry_signatures().items():
                 getattr(module, name).compile(signature)
             timings["load_s"] = time.perf_counter() - start
         return module
-    module = import_module(Path(path))
+    module = _import(path)
     for name, signature in entry_signatures().items():
         if steps is not None:
             steps.step(f"machine code of {name}")
@@ -213,6 +235,12 @@ def compile_module(path, *, processes=None, steps=None, timings=None):
     return module
 
 
+def _import(path):
+    from ahv_analysis.simulation.fast.cache import import_module
+
+    return import_module(Path(path))
+
+
 def _interrupt_in(exc):
     """The ``KeyboardInterrupt`` an exception was raised while handling, if any."""
     seen = set()
@@ -228,7 +256,7 @@ def _compile_in_children(path, groups):
     """Compile each group of functions in a child process of its own, all at once."""
     import json
 
-    commands = [[sys.executable, "-m", "ahv_analysis.simulation.fast.compiler", str(path),
+    commands = [[sys.executable, str(Path(__file__).resolve()), str(path),
                  json.dumps(group)] for group in groups]
     times = {}
     for out in run_children(commands, len(commands), what=f"compiling {Path(path).name}"):
@@ -314,8 +342,19 @@ class _signals_deferred:
             signal.raise_signal(self.got[0])
 
 
+def _load_as_child(path):
+    """The generated module at ``path``, imported as the cache does (no package import)."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location(f"ahv_fast_{Path(path).stem}", path)
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module
+    spec.loader.exec_module(module)
+    return module
+
+
 if __name__ == "__main__":   # a child of _compile_in_children: path, JSON of the group
     import json
 
-    print(json.dumps(_compile_functions(sys.argv[1], [tuple(g) for g in
-                                                      json.loads(sys.argv[2])])))
+    print(json.dumps(_compile_functions(_load_as_child(sys.argv[1]),
+                                        [tuple(g) for g in json.loads(sys.argv[2])])))

@@ -368,7 +368,7 @@ def _compile(system, key, monitor, *, progress=True, processes=None, timings=Non
     if entry is not None:
         path = folder / f"{entry['module']}.py"
         if machine_code_cached(import_module(path), path):
-            # machine code there: loading it takes a second or two, said by nothing
+            # machine code there: loading it takes a fraction of a second, said by nothing
             module = compile_module(path, processes=1, timings=timings)
             timings["compiled"] = False
             return _from_entry(entry, path, module)
