@@ -129,7 +129,7 @@ def warm(names: Sequence[str] | None = None, *, processes: int | None = None,
     records = {}
     commands = [[sys.executable, "-m", "ahv_analysis.simulation.fast.warm", name]
                 for name in names]
-    with progress_bar(total=len(names), desc="warm: structures compiled",
+    with progress_bar(total=len(names), desc="warm: structures ready",
                       unit="structure", enabled=progress) as bar:
         for out in run_children(commands, n, what="warm",
                                 deadline_s=WARM_DEADLINE_S * len(names)):
