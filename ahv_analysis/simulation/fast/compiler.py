@@ -194,16 +194,20 @@ def compile_module(path, *, processes=None, steps=None, timings=None):
     if n > 1:
         if steps is not None:
             steps.step(f"machine code of {len(parts)} parts in {n} processes")
-        start = time.perf_counter()
-        per_part = _compile_in_children(path, _groups(parts, n))
-        timings["numba_parts_s"] = time.perf_counter() - start
+        rounds = [_groups(parts, n), [[(name, name) for name in group]
+                                      for group in _SECOND_ROUND]]
+        ended = []
+
+        def next_round():
+            ended.append(time.perf_counter())
+            if steps is not None and len(ended) == 2:
+                steps.step("machine code of the solver and the outputs")
+
+        next_round()
+        per_part, per_entry = _compile_in_children(path, rounds, next_round)
+        timings["numba_parts_s"] = ended[1] - ended[0]
         timings["numba_parts_cpu_s"] = sum(per_part.values())
-        if steps is not None:
-            steps.step("machine code of the solver and the outputs")
-        start = time.perf_counter()
-        rounds = [[(name, name) for name in group] for group in _SECOND_ROUND]
-        per_entry = _compile_in_children(path, rounds)
-        timings["numba_entry_points_s"] = time.perf_counter() - start
+        timings["numba_entry_points_s"] = ended[2] - ended[1]
         timings.update({f"numba_{k}_s": v for k, v in per_entry.items()})
         if steps is not None:
             steps.step("loading the machine code")
@@ -252,16 +256,93 @@ def _interrupt_in(exc):
     return None
 
 
-def _compile_in_children(path, groups):
-    """Compile each group of functions in a child process of its own, all at once."""
-    import json
+def _compile_in_children(path, rounds, round_ended):
+    """Compile ``rounds`` of groups of functions in child processes; their times.
 
-    commands = [[sys.executable, str(Path(__file__).resolve()), str(path),
-                 json.dumps(group)] for group in groups]
-    times = {}
-    for out in run_children(commands, len(commands), what=f"compiling {Path(path).name}"):
-        times.update(json.loads(out.strip().splitlines()[-1]))
-    return times
+    One child process per group of the largest round, kept for every round (numba's
+    first compile in a process costs it a second of set-up): round ``k``'s groups go
+    to the first children, and a round starts when the previous one has ended (its
+    machine code is in the cache for the next).  ``round_ended()`` is called after
+    each round.  The children run in a session of their own; interrupted or failing,
+    this process terminates them.
+
+    Returns
+    -------
+    list of dict
+        Per round, the compile time of each function [s].
+    """
+    import json
+    import selectors
+    import subprocess
+    import tempfile
+
+    from ahv_analysis.simulation.errors import FastPathError
+
+    what = f"compiling {Path(path).name}"
+    end = time.monotonic() + COMPILE_DEADLINE_S
+    count = max(len(r) for r in rounds)
+    errors = [tempfile.TemporaryFile() for _ in range(count)]
+    procs = []
+    try:
+        for err in errors:
+            procs.append(subprocess.Popen(
+                [sys.executable, str(Path(__file__).resolve()), str(path)],
+                stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=err,
+                env=_child_env(), start_new_session=True))
+        results = []
+        for groups in rounds:
+            for proc, group in zip(procs, groups):
+                proc.stdin.write((json.dumps(group) + "\n").encode())
+                proc.stdin.flush()
+            times = {}
+            for proc, err in zip(procs[:len(groups)], errors):
+                line = _read_line(proc, err, end, what, selectors, FastPathError)
+                times.update(json.loads(line))
+            results.append(times)
+            round_ended()
+        for proc in procs:
+            proc.stdin.close()
+        for proc in procs:
+            proc.wait(timeout=max(1.0, end - time.monotonic()))
+        return results
+    finally:
+        for proc in procs:
+            if proc.poll() is None:
+                proc.terminate()
+        for proc in procs:
+            try:
+                proc.wait(timeout=30)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.wait()
+        for err in errors:
+            err.close()
+
+
+def _read_line(proc, err, end, what, selectors, error):
+    """The next line a child writes, waiting at most until ``end`` (monotonic)."""
+    with selectors.DefaultSelector() as sel:
+        sel.register(proc.stdout, selectors.EVENT_READ)
+        while not sel.select(timeout=0.2):
+            if proc.poll() is not None:
+                break
+            if time.monotonic() > end:
+                raise error(f"{what} took more than {COMPILE_DEADLINE_S:g} s; stopped "
+                            "(is the machine overloaded?)")
+    line = proc.stdout.readline()
+    if not line:
+        proc.wait()
+        err.seek(0)
+        raise error(f"{what} failed in a child process (status {proc.returncode}):\n"
+                    f"{err.read().decode(errors='replace')[-3000:]}")
+    return line.decode()
+
+
+def _child_env():
+    """The environment of a child: this package first on its path."""
+    return dict(os.environ, PYTHONPATH=os.pathsep.join(
+        [str(Path(__file__).resolve().parents[3])]
+        + [p for p in os.environ.get("PYTHONPATH", "").split(os.pathsep) if p]))
 
 
 def run_children(commands, parallel, *, what, deadline_s=COMPILE_DEADLINE_S):
@@ -286,9 +367,7 @@ def run_children(commands, parallel, *, what, deadline_s=COMPILE_DEADLINE_S):
 
     from ahv_analysis.simulation.errors import FastPathError
 
-    env = dict(os.environ, PYTHONPATH=os.pathsep.join(
-        [str(Path(__file__).resolve().parents[3])]
-        + [p for p in os.environ.get("PYTHONPATH", "").split(os.pathsep) if p]))
+    env = _child_env()
     waiting, running = list(commands), []
     end = time.monotonic() + deadline_s
     try:
@@ -353,8 +432,12 @@ def _load_as_child(path):
     return module
 
 
-if __name__ == "__main__":   # a child of _compile_in_children: path, JSON of the group
+if __name__ == "__main__":
+    # A child of _compile_in_children: the module's path as argument, then one JSON
+    # group of functions a line on stdin, each answered by a JSON line of times.
     import json
 
-    print(json.dumps(_compile_functions(_load_as_child(sys.argv[1]),
-                                        [tuple(g) for g in json.loads(sys.argv[2])])))
+    child_module = _load_as_child(sys.argv[1])
+    for request in sys.stdin:
+        done = _compile_functions(child_module, [tuple(g) for g in json.loads(request)])
+        print(json.dumps(done), flush=True)
