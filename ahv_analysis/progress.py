@@ -225,9 +225,10 @@ class Steps:
         self._stop = threading.Event()
         self._ticker: threading.Thread | None = None
         if mode in ("bar", "widget"):
+            # the step's name and the time so far (the number of steps a task takes
+            # is not always known when it starts)
             self._bar = progress_bar(total=total, desc=desc, mode=mode, file=file,
-                                     leave=True, bar_format="{desc}: {n}/{total} steps "
-                                     "[{elapsed}] {postfix}")
+                                     leave=True, bar_format="{desc}: [{elapsed}]{postfix}")
             self._ticker = threading.Thread(target=self._tick, daemon=True,
                                             name="ahv-progress-steps")
             self._ticker.start()
@@ -258,7 +259,7 @@ class Steps:
         """Change the task's description (a name known once the task has begun)."""
         self.desc = desc
         if self._bar is not None:
-            self._bar.set_description(desc)
+            self._bar.set_description_str(desc)
 
     def close(self, summary: str = "", *, failed: bool = False) -> None:
         """End the line: ``summary`` (what was done, how long) closes it."""
