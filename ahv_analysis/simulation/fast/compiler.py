@@ -7,10 +7,10 @@ at once instead, so that the time is spent, and said, where the closed loop is b
 
 1. the *parts* of the long generated functions (``_jac_0``, ``_jac_1``, ...,
    ``_rhs_0``, ...: about 250 lines each, see
-   :func:`~ahv_analysis.simulation.fast.codegen.generated_module`) are compiled by
-   child processes, as many as this process may use cores, each writing its machine
-   code to numba's cache;
-2. the children then compile the entry points for the argument types
+   :func:`~ahv_analysis.simulation.fast.codegen.generated_module`) and the solver's
+   helpers are compiled by child processes, as many as this process may use cores,
+   each writing its machine code to numba's cache;
+2. the same children then compile the entry points for the argument types
    :class:`~ahv_analysis.simulation.fast.system.FastSystem` passes, in two groups
    (``rhs``, ``jac``, ``watch`` and the solver ``integrate``; ``outputs``,
    ``outputs_many``, ``dense_many``): the parts load from the cache, what is left is
@@ -18,12 +18,13 @@ at once instead, so that the time is spent, and said, where the closed loop is b
 3. this process loads the machine code of the entry points (a fraction of a second).
 
 Interruption: the children run in a session of their own (a Ctrl-C at a terminal
-reaches this process only); this process, interrupted while it waits for them (SIGINT,
-or SIGTERM turned into an exception by the command line), terminates them and
-re-raises, so the command stops with its usual message and status.  While this process loads the
-machine code, the two signals are held and delivered when it is done.  numba writes each cache file
-under a temporary name and renames it, so an interrupted compile leaves no entry that
-a later process would read half-written; the next process compiles what is missing.
+reaches this process only); this process, interrupted while it waits for them
+(SIGINT, or SIGTERM turned into an exception by the command line), terminates them
+and re-raises, so the command stops with its usual message and status.  While this
+process loads the machine code, the two signals are held and delivered when it is
+done.  numba writes each cache file under a temporary name and renames it, so an
+interrupted compile leaves no entry that a later process would read half-written; the
+next process compiles what is missing.
 """
 
 from __future__ import annotations
