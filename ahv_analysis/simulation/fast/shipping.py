@@ -11,7 +11,7 @@ the machine code there, so the process
 
 * loads the machine code when it was compiled for the same CPU and numba version (the
   usual case: workers of one machine or of one cluster image), or
-* compiles once from the shipped source (about a minute on two cores) otherwise,
+* compiles once from the shipped source otherwise (in that worker, at its warm-up),
 
 and never generates the equations from sympy nor builds a python-control system.  A
 cache that holds the key already is used as it is.
