@@ -12,7 +12,7 @@ import os
 import sys
 from pathlib import Path
 
-__all__ = ["cache_dir", "import_module", "seal", "intact", "DamagedModule"]
+__all__ = ["atomic_write", "cache_dir", "import_module", "seal", "intact", "DamagedModule"]
 
 #: The first line of a generated module: the SHA-256 of every line below it (first, so
 #: that a truncated module keeps it).
@@ -52,6 +52,26 @@ def intact(path):
     if not first.startswith(_SEAL):
         return bool(text.strip())
     return hashlib.sha256(body.encode()).hexdigest() == first[len(_SEAL):].strip()
+def atomic_write(path, data, *, mtime_ns=None):
+    """Write ``data`` (bytes or str) to ``path`` under a temporary name, then rename it.
+
+    A reader sees the old file or the whole new one, never part of it; an interruption
+    (SIGINT, SIGTERM, an error) removes the temporary file.  ``mtime_ns`` sets the
+    file's modification time [ns] before the rename.
+    """
+    path = Path(path)
+    tmp = path.with_name(f"{path.name}.{os.getpid()}.tmp")
+    try:
+        if isinstance(data, str):
+            tmp.write_text(data)
+        else:
+            tmp.write_bytes(data)
+        if mtime_ns is not None:
+            os.utime(tmp, ns=(mtime_ns, mtime_ns))
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
 
 
 def import_module(path):
