@@ -1,4 +1,7 @@
-"""Every code block of README.md does what it shows.
+"""Every code block of README.md and of the guide pages it links does what it shows.
+
+The README is the front door; its longer sections live on the site's guide pages
+(``docs/guide-*.md``), tested here as the README is (:data:`PAGES`).
 
 * Each ```python block runs as printed, alone, in a fresh interpreter (nothing from an
   earlier block is available), in a scratch folder: a block that fails is a failing
@@ -22,11 +25,19 @@ from ahv_analysis.cli import build_parser
 
 ROOT = Path(__file__).resolve().parents[1]
 README = (ROOT / "README.md").read_text()
+#: The pages whose code blocks are tested: the README and every guide page.
+PAGES = [ROOT / "README.md", *sorted((ROOT / "docs").glob("guide-*.md"))]
 _BLOCK = re.compile(r"^```(\w+)\n(.*?)^```", re.S | re.M)
 
 
+def _page_blocks(language):
+    """``(page name, block)`` of every block in ``language``, page by page."""
+    return [(page.stem, body) for page in PAGES
+            for lang, body in _BLOCK.findall(page.read_text()) if lang == language]
+
+
 def _blocks(language):
-    return [body for lang, body in _BLOCK.findall(README) if lang == language]
+    return [body for _, body in _page_blocks(language)]
 
 
 def _block_id(body):
@@ -40,9 +51,9 @@ _SLOW = ("run_montecarlo",)
 
 
 def _python_params():
-    for k, body in enumerate(PYTHON):
+    for k, (page, body) in enumerate(_page_blocks("python")):
         marks = [pytest.mark.slow] if any(s in body for s in _SLOW) else []
-        yield pytest.param(body, id=f"{k}-{_block_id(body)}", marks=marks)
+        yield pytest.param(body, id=f"{page}-{k}-{_block_id(body)}", marks=marks)
 
 
 def _shell_commands():
@@ -57,14 +68,38 @@ def _shell_commands():
     return lines
 
 
+def _shell_commands_of(text):
+    lines = []
+    for lang, body in _BLOCK.findall(text):
+        if lang != "bash":
+            continue
+        for raw in body.splitlines():
+            line = re.sub(r"\s+#.*$", "", raw).strip()
+            lines.extend(part.strip() for part in line.split("&&") if part.strip())
+    return lines
+
+
 SHELL = _shell_commands()
 
 
 def test_readme_has_the_blocks_it_is_tested_on():
-    # Regression guard: the README shows at least the quick start, the model, the
-    # closed loop, the block replacement, the fast path and the Monte Carlo examples.
+    # Regression guard: the README and its guides show at least the quick start, the
+    # model, the closed loop, the block replacement, the fast path and the Monte Carlo
+    # examples; the README itself a tour with one line per command.
     assert len(PYTHON) >= 6
     assert sum(line.startswith("ahv-analysis ") for line in SHELL) >= 15
+    from ahv_analysis.cli import COMMANDS
+
+    tour = [ln for ln in _shell_commands_of(README) if ln.startswith("ahv-analysis ")]
+    for command in COMMANDS:
+        assert any(ln.split()[1] == command for ln in tour), command
+
+
+def test_readme_is_a_front_door():
+    # Issue 26: at most about 300 lines; every guide page it names exists.
+    assert len(README.splitlines()) <= 300
+    for name in set(re.findall(r"docs/([\w-]+\.md)", README)):
+        assert (ROOT / "docs" / name).is_file(), name
 
 
 @pytest.mark.parametrize("code", list(_python_params()))

@@ -73,7 +73,7 @@ __all__ = ["START_MODES", "START_TOLERANCE", "Start", "plant_trim", "initial_val
 #: Values of ``Scenario.start``.
 START_MODES = ("consistent", "zero-error")
 
-#: Largest residual of a consistent start: |command - trim input| [rad, FER].
+#: Largest residual of a consistent start: ``abs(command - trim input)`` [rad, FER].
 START_TOLERANCE = 1e-11
 
 # (move name, unit of the reported offset, states it moves with their signs, command

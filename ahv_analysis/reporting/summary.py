@@ -23,9 +23,11 @@ where the run started (:mod:`ahv_analysis.controllers.start`):
 ``initial_commands``
     Each matched command at ``t = 0`` beside the trim's input: ``{name: {"run":
     value, "trim": value}}`` [rad, FER]; ``{}`` for ``zero-error``.
-``left_validated_envelope_at_s``: the first time [s] the run's ``V`` or ``h`` is beyond
-:data:`~ahv_analysis.analysis.trim.VALIDATED_ENVELOPE` (the trim checks it at the start
-only), located on the trajectory between its steps; ``null`` when the run stays inside.
+``left_validated_envelope_at_s``
+    The first time [s] the run's ``V`` or ``h`` is beyond
+    :data:`~ahv_analysis.analysis.trim.VALIDATED_ENVELOPE` (the trim checks it at the
+    start only), located on the trajectory between its steps; ``null`` when the run
+    stays inside.
 """
 
 from ahv_analysis.controllers.scenario import PAPER_REPORTED

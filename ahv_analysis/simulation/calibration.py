@@ -57,7 +57,8 @@ OBJECTIVE_TEXT = (
     "+ ((t_sat_end - 113)/113)^2 + 100 if a bound is not held, the run stopped, the "
     "mission was not completed or a peak surface deflection exceeds 30 deg; "
     "variables choke_scale, e_V0, log10(kappa_V1) with rho_V1 = kappa_V1 / (2 k_V)")
-#: The surface limit the fit keeps (deg): the peak located |delta_c|, |delta_e|.
+#: The surface limit the fit keeps (deg): the located peaks of ``abs(delta_c)`` and
+#: ``abs(delta_e)``.
 SURFACE_LIMIT_DEG = 30.0
 PRESETS = ("paper-calibrated", "paper-slow-adaptation")
 #: The paper-slow-adaptation preset: off Remark 5 (rho_V1 = 1000 kappa_V1), found by the
