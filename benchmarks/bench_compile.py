@@ -49,7 +49,6 @@ grow with the load average, which is recorded with them.
 import argparse
 import json
 import os
-import platform
 import shutil
 import subprocess
 import sys
@@ -96,11 +95,9 @@ def main(argv=None):
             print(f"{name:18s} cold {cold['cold_s']:6.1f} s  warm {cold['warm_s']:5.1f} s  "
                   f"(target {cold['target_s']:g} s)", file=sys.stderr)
     record["load_average"]["after"] = os.getloadavg()[0]
-    import numba
+    from machine import machine_record      # benchmarks/machine.py, beside this script
 
-    record["machine"] = {"platform": platform.platform(), "processor": platform.processor(),
-                         "cpu_count": os.cpu_count(), "python": platform.python_version(),
-                         "numba": numba.__version__}
+    record["machine"] = machine_record()
     if args.json:
         print(json.dumps(record, indent=2))
     else:

@@ -25,7 +25,6 @@ nothing was shipped); ``duration_s`` of the run; ``machine``.
 import argparse
 import json
 import os
-import platform
 import socket
 import subprocess
 import sys
@@ -58,11 +57,9 @@ def main(argv=None):
     record = {"duration_s": args.duration}
     for way in ways:
         record[way] = cold_worker(way, scenario, plan, fast, bundle)
-    import numba
+    from machine import machine_record      # benchmarks/machine.py, beside this script
 
-    record["machine"] = {"platform": platform.platform(), "processor": platform.processor(),
-                         "cpu_count": os.cpu_count(), "python": platform.python_version(),
-                         "numba": numba.__version__}
+    record["machine"] = machine_record()
     if args.json:
         print(json.dumps(record, indent=2))
     else:
