@@ -105,8 +105,7 @@ from ahv_analysis.controllers.scenario import Scenario, parameter_sets
 from ahv_analysis.simulation import engines as _engines
 from ahv_analysis.simulation import run as _run
 from ahv_analysis.simulation.errors import SchedulerError
-
-from ahv_analysis.progress import progress_bar
+from ahv_analysis.progress import progress_bar, progress_steps
 
 from ahv_analysis._types import PathLike
 
@@ -835,13 +834,23 @@ def _execute(missing, seeds, payload, flown, out, study, session, *, workers,
         with client:
             if plugin is not None:
                 # Every worker installs the shipped module and runs it once, all at the
-                # same time; workers that join later do it when they join.  Waited on
-                # with the watchdog running and under a ceiling, as every other wait.
-                _bounded_call(lambda: client.register_plugin(plugin),
-                              _Watchdog(client, connect_timeout, out, lambda left: (
-                                  "the compiled module still to install on the workers")),
-                              ceiling=_INSTALL_CEILING_S,
-                              what="installing the compiled module on the workers")
+                # same time; workers that join later do it when they join.  The client
+                # says what they are doing meanwhile; waited on with the watchdog
+                # running and under a ceiling, as every other wait.
+                shipped = plugin.shipped
+                doing = ("loading its shipped machine code" if shipped.machine_code else
+                         "compiling it (no machine code shipped)")
+                with progress_steps(f"workers: installing the compiled closed loop "
+                                    f"{shipped.key}, {doing}", 1,
+                                    enabled=progress) as line:
+                    line.step("installing")
+                    _bounded_call(lambda: client.register_plugin(plugin),
+                                  _Watchdog(client, connect_timeout, out, lambda left: (
+                                      "the compiled module still to install on the "
+                                      "workers")),
+                                  ceiling=_INSTALL_CEILING_S,
+                                  what="installing the compiled module on the workers")
+                    line.summary = "ready"
             session["startup_s"] = time.perf_counter() - started
             folder = out / CHUNK_DIR
             folder.mkdir(parents=True, exist_ok=True)

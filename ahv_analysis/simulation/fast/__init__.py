@@ -17,8 +17,11 @@ How the code is generated
     arguments; on inlined expressions the generation took minutes).  The Jacobian and
     the time derivative ``df/dt`` are exact: the chain rule applied assignment by
     assignment (forward mode), each partial derivative by ``sympy.diff``, with
-    ``Min``/``Max`` rewritten as ``Piecewise`` first.  Each assignment's expressions
-    are reduced by ``sympy.cse`` and printed by sympy's ``PythonCodePrinter``
+    ``Min``/``Max`` rewritten as ``Piecewise`` first.  A signal whose expression
+    another signal already has is that signal; the assignments each generated function
+    needs are reduced together by one ``sympy.cse`` (a subexpression shared by signals,
+    gradients and outputs is computed once), structural zeros of the Jacobian are one
+    fill, and the code is printed by sympy's ``PythonCodePrinter``
     (``math`` functions; ``Piecewise`` becomes a conditional expression, ``Min``/``Max``
     the built-ins ``min``/``max``), compiled by numba ``njit`` with
     ``error_model="numpy"`` (a division by zero gives ``inf``/``nan``, which the
@@ -37,10 +40,13 @@ Cache
     The generated source is written to ``<cache>/fast/closed_loop_<hash>.py``, where
     the hash covers every assignment (``sympy.srepr``), the labels, the parameter
     names, the solver's source and the versions of sympy and numba; numba's
-    ``cache=True`` keeps the machine code beside it.  A clean cache costs about 50 s
-    on two cores (9 s of sympy, the rest numba: 21 s of it the Jacobian); a second
-    process loads both in about 2 s.  ``<cache>`` is ``$AHV_ANALYSIS_CACHE``, else
-    ``$XDG_CACHE_HOME/ahv_analysis``, else ``~/.cache/ahv_analysis``.
+    ``cache=True`` keeps the machine code beside it.  Every function is compiled
+    where the closed loop is built, the long functions' parts in parallel child
+    processes (:mod:`ahv_analysis.simulation.fast.compiler`), with a progress line;
+    ``docs/compile-cache.md`` gives the measured times (the default closed loop about
+    13 s cold on two cores; a second process loads it in under a second).  ``<cache>``
+    is ``$AHV_ANALYSIS_CACHE``, else ``$XDG_CACHE_HOME/ahv_analysis``, else
+    ``~/.cache/ahv_analysis``.
 
 Solver
     Rodas5P (Steinebach 2023, *Construction of Rosenbrock-Wanner method Rodas5P and
