@@ -64,8 +64,8 @@ that differ most between the paths are the three on an edge: ``d_CD_de`` by 2.2 
 its largest value (the fast path ended at 1.417e-4, 2.3 % beyond the edge, Radau at
 1.387e-4), ``d_CD_dc`` 0.6 %, ``d_CT_0`` 0.4 %; every other state agrees within 5e-4.
 At ``rtol = atol = 1e-9`` the ``d_CD_de`` difference falls to 0.045 %, so it is
-tolerance, not a difference in the formulation (the 250-s run, which comes back to
-the edges, showed about 0.11 in ``d_CD_de``).  Both results are within the tolerance
+tolerance, not a difference in the formulation; a longer run comes back to the edges
+and the difference grows with it.  Both results are within the tolerance
 of the switched dynamics; compare this law's estimates across the paths at tight
 tolerances.  Measured on 2026-12-24: ``simulate`` and ``simulate_fast`` with
 ``monitor=False`` on ``build_closed_loop(paper_scenario(duration=20.0, n_points=201,
