@@ -210,12 +210,18 @@ def test_preset_regression(name):
     summary = headline_numbers(scenario)
     # The record cannot go stale: every headline number the preset file records
     # (studies/calibrate_paper.py --write, located metrics on the consistent start)
-    # is what a fresh run of the preset gives, to the integrator's repeatability.
+    # is what a fresh run of the preset gives.  Tolerance: 1e-3 relative, the
+    # integrator's repeatability across changes of the generated code's rounding (a
+    # new common-subexpression order moves the step sequence: 3.5e-5 relative seen on
+    # the final |e_V|, a difference of two ~7,000 ft/s states at rtol 1e-6), and one
+    # 1-ms step of the grid the time to precision is read on.
     for key, recorded in fit["headline"].items():
         if isinstance(recorded, bool) or recorded is None:
             assert summary[key] == recorded, key
+        elif key == "t_precision_V_s":
+            assert summary[key] == pytest.approx(recorded, abs=1.5e-3), key
         else:
-            assert summary[key] == pytest.approx(recorded, rel=1e-6, abs=1e-9), key
+            assert summary[key] == pytest.approx(recorded, rel=1e-3, abs=1e-9), key
     assert summary["all_bounds_held"] and summary["completed"]
     assert summary["mission_completed"] is True
     # the fit keeps the 30-deg surface limit, and its residuals are its objective's
