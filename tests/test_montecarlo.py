@@ -463,3 +463,16 @@ def test_time_varying_draws_are_recorded_per_coefficient():
         assert 0.0 <= row[f"tv_phase_{key}"] <= 2 * np.pi
     assert row["tv_amp_CT_0"] == 0.0  # thrust coefficients stay constant
     assert row["status"] == "completed"
+
+
+def test_a_study_from_before_the_start_field_resumes_only_with_its_own_start():
+    # A study written before Scenario.start flew the zero-error start: resuming it with
+    # the consistent start would mix two starts in one study.
+    from ahv_analysis.simulation.montecarlo import _as_now
+
+    old = {k: v for k, v in SCENARIO.to_dict().items()
+           if k not in ("start", "max_evaluations", "max_wall_s")}
+    old["k_V_governor"] = old["k_V"]              # the former default: 5.0, not None
+    now = _as_now(old)
+    assert now["start"] == "zero-error" and now["k_V_governor"] is None
+    assert now == SCENARIO.replace(start="zero-error").to_dict()

@@ -1190,6 +1190,23 @@ def write_chunk(folder, table):
     os.replace(tmp, final)
 
 
+# Scenario fields added after studies were written, with the value a study written
+# before them flew: such a study's runs started from the zero-error start and had no
+# python-control budget (which the fast path never reads).
+_FIELDS_BEFORE = {"start": "zero-error", "max_evaluations": 1_000_000, "max_wall_s": 1800.0}
+
+
+def _as_now(fields):
+    """A stored study's scenario fields in today's terms (for the resume check)."""
+    old = dict(fields)
+    for key, value in _FIELDS_BEFORE.items():
+        old.setdefault(key, value)
+    # k_V_governor followed k_V by value before it followed it by None
+    if old.get("k_V_governor") is not None and old.get("k_V_governor") == old.get("k_V"):
+        old["k_V_governor"] = None
+    return old
+
+
 def _check_study(out, scenario, *, runs, seed, resume, engine, controller="tangent"):
     """The study dictionary to run: the one in ``out`` (checked) or a new one."""
     fields = scenario.to_dict()
@@ -1207,10 +1224,10 @@ def _check_study(out, scenario, *, runs, seed, resume, engine, controller="tange
         if study["seed"] != seed:
             raise MonteCarloError(f"seed = {seed!r} differs from the study's seed "
                                   f"{study['seed']!r} in {str(out)!r}")
-        changed = sorted(k for k in set(fields) | set(study["scenario"])
-                         if fields.get(k) != study["scenario"].get(k))
+        old = _as_now(study["scenario"])
+        changed = sorted(k for k in set(fields) | set(old) if fields.get(k) != old.get(k))
         if changed:
-            detail = ", ".join(f"{k}: {study['scenario'].get(k)!r} -> {fields.get(k)!r}"
+            detail = ", ".join(f"{k}: {old.get(k)!r} -> {fields.get(k)!r}"
                                for k in changed)
             raise MonteCarloError(f"scenario differs from the study's in {str(out)!r} "
                                   f"({detail}); resume needs the same scenario")
