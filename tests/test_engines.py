@@ -62,7 +62,7 @@ def test_the_three_engines_agree_on_a_short_run(runs):
 
 def test_compiled_iosys_stops_at_the_bound_as_the_reference():
     ref = simulate(build_closed_loop(STOPPING))
-    new = simulate(build_closed_loop(STOPPING), compiled=True)
+    new = simulate_with(build_closed_loop(STOPPING), "compiled-iosys")
     assert not ref.completed and not new.completed
     assert new.diagnostic["loop"] == ref.diagnostic["loop"] == "pitch rate"
     assert new.diagnostic["signal"] == "e_Q_nor"

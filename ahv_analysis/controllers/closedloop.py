@@ -179,7 +179,7 @@ def build_closed_loop(scenario: Scenario, *,
 
 def simulate(closed_loop: ClosedLoop, *, duration: float | None = None,
              n_points: int | None = None, monitor: bool = True,
-             compiled: bool = False) -> RunResult:
+             system: ct.InputOutputSystem | None = None) -> RunResult:
     """Integrate a closed loop with ``control.input_output_response``.
 
     The run stops early, keeping what it computed, when a normalized error reaches
@@ -202,34 +202,35 @@ def simulate(closed_loop: ClosedLoop, *, duration: float | None = None,
         Simulated time [s] and number of samples (default the scenario's).
     monitor : bool, optional
         Watch the normalized errors (see above).
-    compiled : bool, optional
-        Integrate the compiled closed loop
-        (:func:`~ahv_analysis.simulation.fast.compiled_iosys`: the same equations,
-        states, outputs and monitor, generated and compiled by numba) with its exact
-        Jacobian, instead of the interconnection of Python blocks: the engine
-        ``compiled-iosys`` (``docs/commands.md``).  The solver, tolerances, samples
-        and stop rule are the same.
+    system : control.NonlinearIOSystem, optional
+        A system with the closed loop's states and outputs to integrate instead of the
+        interconnection of Python blocks, with its ``jacobian`` if it has one: the
+        compiled closed loop (:func:`~ahv_analysis.simulation.fast.compiled_iosys`,
+        the engine ``compiled-iosys`` of :mod:`ahv_analysis.simulation.engines`,
+        ``docs/commands.md``).  The solver, tolerances, samples and stop rule are the
+        same.
 
     Raises
     ------
     ScenarioError
         Before integrating, when an initial error is outside its bound
         (``|e(0)| >= beta(0)``) in any loop.
-    FastPathError
-        ``compiled=True`` and a block that cannot be compiled.
+    ValueError
+        ``system`` does not have the closed loop's states.
     """
     cl = closed_loop
     s = cl.scenario
     duration = s.duration if duration is None else float(duration)
     n_points = s.n_points if n_points is None else int(n_points)
     kwargs = {"rtol": s.rtol, "atol": s.atol}
-    if compiled:
-        from ahv_analysis.simulation.fast.system import compiled_iosys
-
-        system = compiled_iosys(cl, monitor=monitor)
-        kwargs["jac"] = system.jacobian
-    else:
+    if system is None:
         system = cl.system
+    else:
+        if list(system.state_labels) != list(cl.system.state_labels):
+            raise ValueError(f"system = {system.name!r}: its states are not the closed "
+                             "loop's (give a system built from this closed loop)")
+        if getattr(system, "jacobian", None) is not None:
+            kwargs["jac"] = system.jacobian
     labels = list(system.output_labels)
     watched = watched_errors(labels) if monitor else []
     check_initial_errors(labels, system.output(0.0, cl.x0, np.zeros(0)), watched)

@@ -12,8 +12,8 @@ Every command that flies runs takes ``--engine NAME`` with these names:
     whose update and output are the generated, numba-compiled functions), with the
     scenario's solver (Radau) and tolerances, the exact Jacobian and the bound monitor
     as a terminal event (:func:`~ahv_analysis.controllers.closedloop.simulate` with
-    ``compiled=True``).  The design card's way of running a closed loop, at compiled
-    speed: ``reproduce``'s default.
+    ``system=compiled_iosys(closed_loop)``).  The design card's way of running a closed
+    loop, at compiled speed: ``reproduce``'s default.
 ``reference``
     python-control over the interconnection of the Python blocks
     (:func:`~ahv_analysis.controllers.closedloop.simulate`): the slowest, the one
@@ -90,4 +90,9 @@ def simulate_with(closed_loop, engine, *, monitor=True):
         return simulate_fast(closed_loop, monitor=monitor)
     from ahv_analysis.controllers.closedloop import simulate
 
-    return simulate(closed_loop, monitor=monitor, compiled=engine == "compiled-iosys")
+    if engine == "compiled-iosys":
+        from ahv_analysis.simulation.fast.system import compiled_iosys
+
+        return simulate(closed_loop, monitor=monitor,
+                        system=compiled_iosys(closed_loop, monitor=monitor))
+    return simulate(closed_loop, monitor=monitor)
