@@ -90,7 +90,9 @@ def test_interrupted_compile_stops_cleanly(tmp_path, signum, status, said):
     deadline = time.monotonic() + GUARD_S
     while not list(folder.glob("closed_loop_*.py")):
         assert proc.poll() is None, proc.communicate()
-        assert time.monotonic() < deadline, "no generated module within the guard"
+        if time.monotonic() > deadline:          # a guard against a hang, not a speed test
+            proc.kill()
+            raise RuntimeError(f"no generated module within the {GUARD_S} s guard")
         time.sleep(0.2)
     children = []
     while not children and time.monotonic() < deadline and proc.poll() is None:
