@@ -713,7 +713,7 @@ def test_a_domain_error_in_the_trim_is_reported_with_the_flight_condition(monkey
 @pytest.mark.parametrize("V, h, alpha_deg, expected", [
     # 300,000 ft is above the 1976 standard atmosphere's 86 km (282,152 ft).
     (6000.0, 300000.0, 3.0, "altitude h = 300000 ft is outside the standard atmosphere"),
-    # 500 ft/s at 80,000 ft (a = 977.6 ft/s, AHV-MODEL.md) is Mach 0.511.
+    # 500 ft/s at 80,000 ft (a = 977.6 ft/s, the standard atmosphere) is Mach 0.511.
     (500.0, 80000.0, 3.0, "free-stream Mach = 0.5114 is not supersonic"),
     # ramp 6.2 deg + alpha -10 deg: an expansion, no shock.
     (6000.0, 80000.0, -10.0, "theta = ramp_angle + alpha = -3.8 deg is not > 0"),

@@ -73,7 +73,7 @@ def test_normalized_error_and_rate():
 
 
 def test_paper_velocity_bound_satisfies_remark_3():
-    # READING-NOTES: beta_V = 46 e^{-0.8 t} + 4 needs tau > ln(46)/5 = 0.766 (eq. (17)).
+    # Sect. 4 with eq. (17): beta_V = 46 e^{-0.8 t} + 4 needs tau > ln(46)/5 = 0.766.
     tau_min = design_decay_rate(50.0, 4.0, 5.0, 5.0)
     assert tau_min == pytest.approx(math.log(46.0) / 5.0, rel=1e-12)
     assert 0.8 > tau_min
@@ -83,7 +83,7 @@ def test_paper_velocity_bound_satisfies_remark_3():
 
 
 def test_paper_fpa_bound_convergence_time():
-    # READING-NOTES: beta_gamma = 0.2 e^{-0.1 t} + 0.2 deg reaches 0.25 deg at
+    # Sect. 4 with eq. (16): beta_gamma = 0.2 e^{-0.1 t} + 0.2 deg reaches 0.25 deg at
     # ln(0.2/0.05)/0.1 = 13.9 s < 15 s.
     beta = PerformanceFunction(0.4, 0.2, 0.1)
     assert beta.convergence_time(0.25) == pytest.approx(math.log(4.0) / 0.1, rel=1e-12)
