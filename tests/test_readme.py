@@ -25,8 +25,10 @@ from ahv_analysis.cli import build_parser
 
 ROOT = Path(__file__).resolve().parents[1]
 README = (ROOT / "README.md").read_text()
-#: The pages whose code blocks are tested: the README and every guide page.
-PAGES = [ROOT / "README.md", *sorted((ROOT / "docs").glob("guide-*.md"))]
+#: The pages whose code blocks are tested: the README, every guide page and the pages
+#: of the site that show Python a user runs.
+PAGES = [ROOT / "README.md", *sorted((ROOT / "docs").glob("guide-*.md")),
+         ROOT / "docs" / "flying-a-run.md", ROOT / "docs" / "getting-started.md"]
 _BLOCK = re.compile(r"^```(\w+)\n(.*?)^```", re.S | re.M)
 
 
