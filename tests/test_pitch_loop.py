@@ -76,3 +76,17 @@ def test_bad_input_is_refused():
         servo(-1.0, 0.7)
     with pytest.raises(ValueError, match="t = -1.0 must be a finite time >= 0"):
         pitch_loop(t=-1.0)
+
+
+def test_the_aoa_bound_sets_the_servo_the_loop_needs():
+    # studies/pitch_loop_servo.py: the smallest stable servo bandwidth barely moves with
+    # k_Q (or beta_Q(0)), and falls with the AoA bound beta_alpha(0), whose gain
+    # K_alpha = k_alpha pi / (2 beta_alpha) multiplies the attitude feedback.
+    from ahv_analysis.controllers.scenario import paper_scenario
+
+    base = paper_scenario()
+    servo_1000 = (1000.0, 0.7)
+    assert not pitch_loop(base.replace(k_Q=base.k_Q / 4), actuator=servo_1000).stable
+    wide = base.replace(beta_alpha_w0_deg=4 * base.beta_alpha_w0_deg)
+    assert pitch_loop(wide, actuator=servo_1000).stable
+    assert pitch_loop(wide).K_alpha == pytest.approx(pitch_loop(base).K_alpha / 4, rel=1e-12)
