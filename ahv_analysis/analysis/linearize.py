@@ -310,6 +310,11 @@ class Linearization:
 
         Keys: ``states inputs outputs A B C D poles modes zeros rhp_zeros
         nonminimum_phase``; poles and zeros are lists of ``[re, im]``.
+
+        Returns
+        -------
+        dict
+            The summary described above.
         """
         return {
             "states": list(self.sys.state_labels),

@@ -129,7 +129,16 @@ class TrimResult:
         raise AttributeError(name)
 
     def to_dict(self):
-        """JSON-ready summary with stable keys (degrees only in ``*_deg`` names)."""
+        """JSON-ready summary with stable keys (degrees only in ``*_deg`` names).
+
+        Returns
+        -------
+        dict
+            ``V`` [ft/s], ``h`` [ft], ``gamma_deg``, ``alpha_deg``, ``Phi``,
+            ``delta_c_deg``, ``delta_e_deg``, ``eta1``, ``eta2``, ``Mach``, ``qbar``
+            [lbf/ft^2], ``Phi_choke``, ``residual_norm``, ``solved_for`` and
+            ``outside_envelope``.
+        """
         return {
             "V": self.V, "h": self.h, "gamma_deg": math.degrees(self.gamma),
             "alpha_deg": math.degrees(self.alpha), "Phi": self.Phi,

@@ -105,10 +105,30 @@ class Certificate:
     closure: dict | None = None
 
     def to_dict(self):
+        """Every field of the certificate as a dictionary.
+
+        Returns
+        -------
+        dict
+            Field name to value (see ``docs/guide-certify.md``).
+        """
         return dataclasses.asdict(self)
 
     def to_json(self, path=None, *, indent=1):
-        """The certificate as JSON text; written to ``path`` when given."""
+        """The certificate as JSON text; written to ``path`` when given.
+
+        Parameters
+        ----------
+        path : str or os.PathLike, optional
+            File to write the text to.
+        indent : int, optional
+            JSON indentation.
+
+        Returns
+        -------
+        str
+            The JSON text.
+        """
         text = json.dumps(_jsonable(self.to_dict()), indent=indent)
         if path is not None:
             Path(path).write_text(text)
@@ -116,6 +136,23 @@ class Certificate:
 
     @classmethod
     def from_dict(cls, data):
+        """Build a certificate from :meth:`to_dict` or its JSON.
+
+        Parameters
+        ----------
+        data : mapping
+            Field name to value; ``closure`` may be missing.
+
+        Returns
+        -------
+        Certificate
+            The certificate.
+
+        Raises
+        ------
+        ValueError
+            A field is missing.
+        """
         fields = {f.name for f in dataclasses.fields(cls)}
         missing = sorted(fields - set(data) - {"closure"})
         if missing:
@@ -124,7 +161,18 @@ class Certificate:
 
     @classmethod
     def load(cls, path):
-        """Read a certificate written by :meth:`to_json` (errors name the file)."""
+        """Read a certificate written by :meth:`to_json` (errors name the file).
+
+        Parameters
+        ----------
+        path : str or os.PathLike
+            The JSON file.
+
+        Returns
+        -------
+        Certificate
+            The certificate of the file.
+        """
         path = Path(path)
         if not path.is_file():
             raise FileNotFoundError(f"certificate file {str(path)!r} does not exist")
@@ -148,6 +196,11 @@ class Certificate:
         ``f_max`` and ``g_min`` per loop as ``{"found", "certified"}``; ``bound_e_nor``
         per loop and ``V``; ``assumptions``; ``wall_time_s``.  The command adds
         ``observed_e_nor`` and ``dominates_observed`` when it is given a run.
+
+        Returns
+        -------
+        dict
+            The summary described above, JSON-ready.
         """
         ch = self.chain
         out = {f"lambda_{x}": ch["lambda"][x]["certified"] for x in LOOPS + ("V",)}

@@ -261,20 +261,48 @@ class Envelope:
         _validate(self)
 
     def to_scenario(self):
-        """The :class:`Scenario` (gains, bounds) this envelope certifies."""
+        """The :class:`Scenario` (gains, bounds) this envelope certifies.
+
+        Returns
+        -------
+        Scenario
+            The paper's scenario with the envelope's ``scenario`` fields applied.
+        """
         try:
             return paper_scenario(**dict(self.scenario))
         except ValueError as exc:
             raise EnvelopeError(f"envelope {self.name!r}: scenario: {exc}") from exc
 
     def box(self, name):
-        """``(lower, upper)`` of variable ``name`` [native units]."""
+        """``(lower, upper)`` of variable ``name`` [native units].
+
+        Parameters
+        ----------
+        name : str
+            A variable the envelope bounds (``EnvelopeError`` otherwise).
+
+        Returns
+        -------
+        tuple of float
+            ``(lower, upper)``.
+        """
         if name not in self.boxes:
             raise EnvelopeError(f"envelope {self.name!r} has no box for {name!r}")
         return self.boxes[name]
 
     def decay_box(self, tau):
-        """Range of ``exp(-tau t)`` over the time interval, rounded outward: ``(lower, upper)``."""
+        """Range of ``exp(-tau t)`` over the time interval, rounded outward.
+
+        Parameters
+        ----------
+        tau : float
+            Decay rate [1/s].
+
+        Returns
+        -------
+        tuple of float
+            ``(lower, upper)``, within ``[0, 1]``.
+        """
         from flint import arb
 
         from ahv_analysis.certify.interval import lower_float, upper_float
@@ -286,7 +314,13 @@ class Envelope:
         return lower, min(upper, 1.0)
 
     def replace(self, **changes):
-        """A validated copy with some fields changed; ``boxes`` are merged by name."""
+        """A validated copy with some fields changed; ``boxes`` are merged by name.
+
+        Returns
+        -------
+        Envelope
+            The new envelope; ``uncertainty`` is merged by group as ``boxes``.
+        """
         if "boxes" in changes:
             changes["boxes"] = {**self.boxes, **changes["boxes"]}
         if "uncertainty" in changes:
@@ -294,7 +328,14 @@ class Envelope:
         return dataclasses.replace(self, **changes)
 
     def to_dict(self):
-        """JSON-ready dictionary in the file's units (inverse of :meth:`from_dict`)."""
+        """JSON-ready dictionary in the file's units (inverse of :meth:`from_dict`).
+
+        Returns
+        -------
+        dict
+            ``name``, ``description``, ``time_s``, ``scenario``, ``uncertainty``,
+            ``boxes``, ``initial`` and ``v_Q_dot_max``.
+        """
         boxes = {}
         for name, (lo, hi) in self.boxes.items():
             key, factor = VARIABLES[name][0], VARIABLES[name][1]
@@ -307,7 +348,20 @@ class Envelope:
 
     @classmethod
     def from_dict(cls, data, *, origin="envelope"):
-        """Build from the dictionary of a file's ``[envelope]`` table or :meth:`to_dict`."""
+        """Build from the dictionary of a file's ``[envelope]`` table or :meth:`to_dict`.
+
+        Parameters
+        ----------
+        data : mapping
+            The table (box values in the file's units).
+        origin : str, optional
+            Where it came from, named in error messages.
+
+        Returns
+        -------
+        Envelope
+            The envelope, boxes in native units.
+        """
         data = dict(data)
         known = {"name", "description", "time_s", "scenario", "uncertainty", "boxes",
                  "initial", "v_Q_dot_max"}
@@ -335,13 +389,29 @@ class Envelope:
 
 
 def default_envelope() -> Envelope:
-    """The envelope of the paper's scenario (``ahv_analysis/certify/data/paper-default.toml``)."""
+    """The envelope of the paper's scenario (``ahv_analysis/certify/data/paper-default.toml``).
+
+    Returns
+    -------
+    Envelope
+        The shipped default envelope (see ``docs/guide-certify.md``).
+    """
     text = (resources.files("ahv_analysis.certify") / "data" / _DEFAULT_FILE).read_text()
     return _from_text(text, origin=_DEFAULT_FILE)
 
 
 def load_envelope(path: PathLike) -> Envelope:
     """Read an envelope from a TOML file (``[envelope]`` table) or a JSON file.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        A ``.json`` file, or a TOML file (any other suffix).
+
+    Returns
+    -------
+    Envelope
+        The envelope of the file.
 
     Raises
     ------

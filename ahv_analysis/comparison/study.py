@@ -154,7 +154,14 @@ class ComparisonResult:
     engine: str = "reference"
 
     def to_dict(self):
-        """``compare.json`` (see the module docstring)."""
+        """``compare.json`` (see the module docstring).
+
+        Returns
+        -------
+        dict
+            ``schema``, ``scenario``, ``runs``, ``seeds``, ``engine`` and
+            ``controllers``.
+        """
         return {"schema": SCHEMA, "scenario": self.scenario.to_dict(),
                 "runs": len(self.seeds), "seeds": list(self.seeds), "engine": self.engine,
                 "controllers": [c.to_dict() for c in self.controllers]}

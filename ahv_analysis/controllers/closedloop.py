@@ -217,6 +217,11 @@ def simulate(closed_loop: ClosedLoop, *, duration: float | None = None,
         (``|e(0)| >= beta(0)``) in any loop.
     ValueError
         ``system`` does not have the closed loop's states.
+
+    Returns
+    -------
+    RunResult
+        The sampled run, with its diagnostic when it stopped early.
     """
     cl = closed_loop
     s = cl.scenario
@@ -316,7 +321,25 @@ def _domain_detail(exc, system, cl, steps):
 def run_scenario(scenario: Scenario, *,
                  replace: Mapping[str, ct.InputOutputSystem] | None = None,
                  progress: bool = False, duration: float | None = None) -> RunResult:
-    """Build and simulate ``scenario`` (see :func:`build_closed_loop`, :func:`simulate`)."""
+    """Build and simulate ``scenario`` (see :func:`build_closed_loop`, :func:`simulate`).
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The scenario to fly.
+    replace : mapping of str to control.InputOutputSystem, optional
+        Blocks to use instead of the default ones, by block name (as
+        :func:`build_closed_loop`).
+    progress : bool, optional
+        Show a progress bar over simulated time while it runs.
+    duration : float, optional
+        Simulated time [s] (default the scenario's).
+
+    Returns
+    -------
+    RunResult
+        The run, as :func:`simulate` returns it.
+    """
     cl = build_closed_loop(scenario, replace=replace, progress=progress)
     return simulate(cl, duration=duration)
 

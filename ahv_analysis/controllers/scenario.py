@@ -221,7 +221,18 @@ class Scenario:
         _validate(self)
 
     def replace(self, **changes):
-        """A copy with some fields changed (validated); unknown names are refused."""
+        """A copy with some fields changed (validated); unknown names are refused.
+
+        Returns
+        -------
+        Scenario
+            The new scenario; this one is unchanged.
+
+        Raises
+        ------
+        ScenarioError
+            A name that is not a scenario field, or an invalid value.
+        """
         unknown = sorted(set(changes) - {f.name for f in dataclasses.fields(self)})
         if unknown:
             raise ScenarioError(f"unknown scenario field(s) {', '.join(unknown)}; known: "
@@ -229,7 +240,13 @@ class Scenario:
         return dataclasses.replace(self, **changes)
 
     def to_dict(self):
-        """All fields as a JSON-ready dictionary."""
+        """All fields as a JSON-ready dictionary.
+
+        Returns
+        -------
+        dict
+            Field name to value, in the fields' units (see ``docs/controllers.md``).
+        """
         return dataclasses.asdict(self)
 
     @property
@@ -248,6 +265,11 @@ class Scenario:
         ``moment`` unless ``uncertainty_<group>`` is given; ``thrust`` and
         ``generalized_force`` have their own fields (0 in the paper's scenario).
         Groups at 0 are left out; ``nominal = True`` gives an empty mapping.
+
+        Returns
+        -------
+        dict of str to float
+            Group name to its largest relative deviation.
         """
         if self.nominal:
             return {}
@@ -285,17 +307,47 @@ class Scenario:
         """Nominal AoA [rad] at time ``t`` [s], by :func:`~.laws.alpha_nominal`.
 
         ``ops=numpy`` evaluates it on an array of times.
+
+        Parameters
+        ----------
+        t : float or ndarray
+            Time [s].
+        ops : module, optional
+            The math namespace the law is evaluated with (default scalar math).
+
+        Returns
+        -------
+        float or ndarray
+            The nominal angle of attack [rad], of the shape of ``t``.
         """
         return alpha_nominal(t, _alpha_nominal_params(self), ops)[0]
 
 
 def paper_scenario(**overrides: Any) -> Scenario:
-    """The simulation study of Sect. 4, with ``overrides`` applied."""
+    """The simulation study of Sect. 4, with ``overrides`` applied.
+
+    Returns
+    -------
+    Scenario
+        The paper's scenario, with the fields named in ``overrides`` replaced
+        (validated, see :meth:`Scenario.replace`).
+    """
     return Scenario().replace(**overrides) if overrides else Scenario()
 
 
 def load_scenario(path: PathLike, **overrides: Any) -> Scenario:
     """Read a scenario from a TOML or JSON file of field values (others default).
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        A ``.json`` file, or a TOML file (any other suffix) of scenario fields, at
+        the top level or in one ``[scenario]`` table.
+
+    Returns
+    -------
+    Scenario
+        The scenario of the file, with ``overrides`` applied after it.
 
     Raises
     ------

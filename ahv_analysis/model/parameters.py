@@ -137,6 +137,13 @@ class ParameterSet:
         return key in self.coefficients
 
     def keys(self):
+        """Names of the coefficients of the table.
+
+        Returns
+        -------
+        KeysView of str
+            The coefficient names, in table order.
+        """
         return self.coefficients.keys()
 
     @property
@@ -145,7 +152,18 @@ class ParameterSet:
         return {k: c.value for k, c in self.coefficients.items()}
 
     def provenance(self, key):
-        """Provenance tag of coefficient ``key``."""
+        """Provenance tag of coefficient ``key``.
+
+        Parameters
+        ----------
+        key : str
+            Name of a coefficient of the table (``KeyError`` otherwise).
+
+        Returns
+        -------
+        str
+            Its provenance tag (``assumed`` for a user override).
+        """
         return self.coefficients[key].provenance
 
     def with_overrides(self, overrides, *, source="user override", name=None):
@@ -159,6 +177,16 @@ class ParameterSet:
             Source recorded for the new values; their provenance becomes ``assumed``.
         name : str, optional
             Name of the new set (default: this name with ``+overrides``).
+
+        Returns
+        -------
+        ParameterSet
+            The new, validated set; this one is unchanged.
+
+        Raises
+        ------
+        ParameterError
+            An unknown name or a value that fails validation.
         """
         table = dict(self.coefficients)
         for key, value in overrides.items():
@@ -180,6 +208,11 @@ class ParameterSet:
 
         Each aerodynamic coefficient ``k`` brings ``k`` and its time variation
         ``k_tv_amp``, ``k_tv_freq``, ``k_tv_phase`` (zero for a constant set).
+
+        Returns
+        -------
+        dict of str to float
+            Coefficient name to value [native units], with the variation keys.
         """
         params = self.values
         for key, coef in self.coefficients.items():
@@ -191,7 +224,14 @@ class ParameterSet:
         return params
 
     def to_table(self):
-        """The table as a list of dictionaries (for reports and ``pandas``)."""
+        """The table as a list of dictionaries (for reports and ``pandas``).
+
+        Returns
+        -------
+        list of dict
+            One row per coefficient: ``name``, ``value``, ``unit``, ``provenance``,
+            ``source``, ``group`` and, for a perturbed set, ``nominal``.
+        """
         rows = []
         for key, coef in self.coefficients.items():
             row = {"name": key, **dataclasses.asdict(coef)}
@@ -202,7 +242,14 @@ class ParameterSet:
 
 
 def available_parameter_sets() -> list[str]:
-    """Names of the parameter sets shipped with the package."""
+    """Names of the parameter sets shipped with the package.
+
+    Returns
+    -------
+    list of str
+        The names :func:`load_parameters` accepts besides a file path
+        (see ``docs/model.md``).
+    """
     return list(_shipped_names())
 
 

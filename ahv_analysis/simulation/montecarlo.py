@@ -400,7 +400,18 @@ def run_montecarlo(scenario: Scenario, *, runs: int, seed: int, out_dir: PathLik
 
 
 def read_study(out_dir: PathLike) -> dict[str, Any]:
-    """The ``study.json`` of a study folder (``MonteCarloError`` if there is none)."""
+    """The ``study.json`` of a study folder (``MonteCarloError`` if there is none).
+
+    Parameters
+    ----------
+    out_dir : str or os.PathLike
+        The folder of a Monte Carlo study.
+
+    Returns
+    -------
+    dict
+        The content of its ``study.json`` (see ``docs/guide-monte-carlo.md``).
+    """
     path = Path(out_dir) / STUDY_FILE
     if not path.is_file():
         raise MonteCarloError(f"out_dir = {str(out_dir)!r} holds no {STUDY_FILE}: "

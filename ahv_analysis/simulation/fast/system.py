@@ -148,26 +148,88 @@ class FastSystem:
         return out
 
     def rhs(self, t, x, params):
-        """State derivative ``dx/dt`` at time ``t`` [s], state ``x``, parameters ``params``."""
+        """State derivative ``dx/dt`` at time ``t`` [s], state ``x``, parameters ``params``.
+
+        Parameters
+        ----------
+        t : float
+            Time [s].
+        x : array_like
+            State, in the order of :attr:`state_labels`.
+        params : ndarray
+            The parameter vector of the run.
+
+        Returns
+        -------
+        ndarray
+            ``dx/dt``, of the shape of ``x``.
+        """
         dx = np.empty(len(self.state_labels))
         self.module.rhs(float(t), np.asarray(x, dtype=float), params, dx)
         return dx
 
     def jacobian(self, t, x, params):
-        """Exact ``(df/dx, df/dt)``: an ``(n, n)`` and an ``(n,)`` array."""
+        """Exact ``(df/dx, df/dt)``: an ``(n, n)`` and an ``(n,)`` array.
+
+        Parameters
+        ----------
+        t : float
+            Time [s].
+        x : array_like
+            State, in the order of :attr:`state_labels`.
+        params : ndarray
+            The parameter vector of the run.
+
+        Returns
+        -------
+        jac : ndarray
+            ``df/dx``, shape ``(n, n)``.
+        dt : ndarray
+            ``df/dt``, shape ``(n,)``.
+        """
         n = len(self.state_labels)
         dx, jac, dt = np.empty(n), np.empty((n, n)), np.empty(n)
         self.module.jac(float(t), np.asarray(x, dtype=float), params, dx, jac, dt)
         return jac, dt
 
     def outputs(self, t, x, params):
-        """Every output of :attr:`output_labels` at one time and state."""
+        """Every output of :attr:`output_labels` at one time and state.
+
+        Parameters
+        ----------
+        t : float
+            Time [s].
+        x : array_like
+            State, in the order of :attr:`state_labels`.
+        params : ndarray
+            The parameter vector of the run.
+
+        Returns
+        -------
+        ndarray
+            The outputs, in the order of :attr:`output_labels`.
+        """
         y = np.empty(len(self.output_labels))
         self.module.outputs(float(t), np.asarray(x, dtype=float), params, y)
         return y
 
     def outputs_many(self, times, states, params):
-        """Outputs at many times: ``states`` of shape ``(n_states, m)`` -> ``(n_outputs, m)``."""
+        """Outputs at many times: ``states`` of shape ``(n_states, m)`` -> ``(n_outputs, m)``.
+
+        Parameters
+        ----------
+        times : array_like
+            The ``m`` times [s].
+        states : array_like
+            The states at those times, shape ``(n_states, m)``.
+        params : ndarray
+            The parameter vector of the run.
+
+        Returns
+        -------
+        ndarray
+            The outputs, shape ``(n_outputs, m)``.
+        """
         times = np.ascontiguousarray(times, dtype=float)
         states = np.ascontiguousarray(np.asarray(states, dtype=float).T)
         y = np.empty((times.size, len(self.output_labels)))
@@ -252,6 +314,11 @@ class FastSystem:
             The parameter vector of the run.
         x0 : ndarray
             Its initial state (the trajectory of a run without an accepted step).
+
+        Returns
+        -------
+        Trajectory
+            States and outputs at any time of the run.
         """
         n = len(self.state_labels)
         rec = np.ascontiguousarray(sol.steps)
