@@ -372,6 +372,15 @@ def linearize_at_trim(trim: TrimResult, *, method: str = "central",
     ValueError
         Unknown method, output, channel signal or step; ``"symbolic"`` with a
         choking table; a non-square MIMO choice without slycot.
+
+    Examples
+    --------
+    >>> from ahv_analysis import find_trim, linearize_at_trim
+    >>> lin = linearize_at_trim(find_trim(6000.0, 80000.0))
+    >>> lin.A.shape
+    (9, 9)
+    >>> lin.nonminimum_phase
+    ['delta_e->h', 'delta_e->gamma', 'delta_c->gamma', 'Phi->V']
     """
     if not isinstance(trim, TrimResult):
         raise TypeError(f"trim must be a TrimResult (from find_trim), got "

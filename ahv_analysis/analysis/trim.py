@@ -203,6 +203,16 @@ def find_trim(V: float, h: float, gamma: float = 0.0, *, alpha: float | None = N
         Bad flight condition, a condition outside the validated envelope (unless
         ``outside_envelope``), a domain error of the model (named), no convergence,
         residual above tolerance, or an FER outside ``[Phi_cool, Phi_choke]``.
+
+    Examples
+    --------
+    >>> import math
+    >>> from ahv_analysis import find_trim
+    >>> trim = find_trim(6000.0, 80000.0)
+    >>> round(math.degrees(trim.alpha), 3), round(trim.Phi, 3)
+    (2.383, 0.333)
+    >>> trim.residual_norm < 1e-8
+    True
     """
     V, h, gamma = _check_condition(V, h, gamma)
     beyond = envelope_violations(V, h)

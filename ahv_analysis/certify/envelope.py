@@ -395,6 +395,15 @@ def default_envelope() -> Envelope:
     -------
     Envelope
         The shipped default envelope (see ``docs/guide-certify.md``).
+
+    Examples
+    --------
+    >>> from ahv_analysis import default_envelope
+    >>> env = default_envelope()
+    >>> env.name
+    'paper-default'
+    >>> list(env.boxes)[:5]
+    ['V', 'h', 'gamma', 'alpha', 'Q']
     """
     text = (resources.files("ahv_analysis.certify") / "data" / _DEFAULT_FILE).read_text()
     return _from_text(text, origin=_DEFAULT_FILE)
@@ -417,6 +426,17 @@ def load_envelope(path: PathLike) -> Envelope:
     ------
     EnvelopeError
         Missing or unreadable file, unknown key, or an invalid envelope.
+
+    Examples
+    --------
+    >>> import json, pathlib, tempfile
+    >>> from ahv_analysis import default_envelope, load_envelope
+    >>> path = pathlib.Path(tempfile.mkdtemp()) / "envelope.json"
+    >>> _ = path.write_text(json.dumps(default_envelope().to_dict()))
+    >>> env = load_envelope(path)
+    >>> env.name, env.boxes == default_envelope().boxes
+    ('paper-default', True)
+    >>> import shutil; shutil.rmtree(path.parent)
     """
     path = Path(path)
     if not path.is_file():

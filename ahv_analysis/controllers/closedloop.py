@@ -109,6 +109,13 @@ def build_closed_loop(scenario: Scenario, *,
     Returns
     -------
     ClosedLoop
+
+    Examples
+    --------
+    >>> from ahv_analysis import build_closed_loop, paper_scenario
+    >>> cl = build_closed_loop(paper_scenario(duration=1.0))
+    >>> cl.system.nstates
+    19
     """
     s = scenario
     nominal, drawn = parameter_sets(s)
@@ -339,6 +346,13 @@ def run_scenario(scenario: Scenario, *,
     -------
     RunResult
         The run, as :func:`simulate` returns it.
+
+    Examples
+    --------
+    >>> from ahv_analysis import paper_scenario, run_scenario
+    >>> run = run_scenario(paper_scenario(duration=1.0, n_points=11))
+    >>> bool(run.completed), run.diagnostic
+    (True, None)
     """
     cl = build_closed_loop(scenario, replace=replace, progress=progress)
     return simulate(cl, duration=duration)

@@ -331,6 +331,13 @@ def paper_scenario(**overrides: Any) -> Scenario:
     Scenario
         The paper's scenario, with the fields named in ``overrides`` replaced
         (validated, see :meth:`Scenario.replace`).
+
+    Examples
+    --------
+    >>> from ahv_analysis import paper_scenario
+    >>> s = paper_scenario(duration=1.0)
+    >>> s.V0, s.h0, s.V_cmd, s.h_cmd, s.duration
+    (6000.0, 80000.0, 8000.0, 90000.0, 1.0)
     """
     return Scenario().replace(**overrides) if overrides else Scenario()
 
@@ -356,6 +363,17 @@ def load_scenario(path: PathLike, **overrides: Any) -> Scenario:
         ``[scenario]``, an unknown field, a value of the wrong type or range (the
         message names the file, the field, the value and the rule), or an inconsistent
         scenario.
+
+    Examples
+    --------
+    >>> import pathlib, tempfile
+    >>> from ahv_analysis import load_scenario
+    >>> folder = pathlib.Path(tempfile.mkdtemp())
+    >>> _ = (folder / "short.toml").write_text("[scenario]\\nduration = 2.0\\n")
+    >>> s = load_scenario(folder / "short.toml", k_V=4.0)
+    >>> s.duration, s.k_V, s.V0
+    (2.0, 4.0, 6000.0)
+    >>> import shutil; shutil.rmtree(folder)
     """
     path = Path(path)
     if path.is_dir():

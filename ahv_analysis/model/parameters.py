@@ -249,6 +249,12 @@ def available_parameter_sets() -> list[str]:
     list of str
         The names :func:`load_parameters` accepts besides a file path
         (see ``docs/model.md``).
+
+    Examples
+    --------
+    >>> from ahv_analysis import available_parameter_sets
+    >>> available_parameter_sets()
+    ['an2020-substitute', 'parker2007-rigid']
     """
     return list(_shipped_names())
 
@@ -280,6 +286,15 @@ def load_parameters(name_or_path: PathLike = DEFAULT_SET, *,
     ParameterError
         Unknown set, unreadable file, missing or unknown key, non-numeric or
         non-finite value, unknown provenance or group, or a sign that physics fixes.
+
+    Examples
+    --------
+    >>> from ahv_analysis import load_parameters
+    >>> pset = load_parameters("an2020-substitute")
+    >>> pset.name, pset["mass"], pset.provenance("mass")
+    ('an2020-substitute', 300.0, 'published')
+    >>> load_parameters(overrides={"mass": 310.0})["mass"]
+    310.0
     """
     text = str(name_or_path)
     if Path(text).suffix != ".toml" and text in available_parameter_sets() \
@@ -318,6 +333,16 @@ def perturb_parameters(pset: ParameterSet, *,
     Returns
     -------
     ParameterSet
+
+    Examples
+    --------
+    >>> from ahv_analysis import load_parameters, perturb_parameters
+    >>> nominal = load_parameters()
+    >>> perturbed = perturb_parameters(nominal, uncertainty=0.2, seed=1)
+    >>> perturbed.name, perturbed.nominal is nominal
+    ('an2020-substitute~seed1', True)
+    >>> all(abs(d) <= 0.2 for d in perturbed.perturbation.values())
+    True
     """
     if isinstance(uncertainty, (int, float)) and not isinstance(uncertainty, bool):
         fractions = {g: float(uncertainty) for g in AERO_GROUPS}

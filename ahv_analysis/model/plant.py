@@ -168,6 +168,15 @@ def ahv_plant(params: ParamsLike = None, *, choking: ChokingLike = "rayleigh",
     -------
     control.NonlinearIOSystem
         Inputs :data:`INPUTS`, states :data:`STATES`, outputs :data:`OUTPUTS`.
+
+    Examples
+    --------
+    >>> from ahv_analysis import ahv_plant
+    >>> plant = ahv_plant()
+    >>> plant.nstates, plant.ninputs, plant.noutputs
+    (9, 4, 17)
+    >>> plant.input_labels
+    ['Phi_com', 'delta_c', 'delta_e', 'thrust_dist']
     """
     import control as ct
 

@@ -361,6 +361,13 @@ def fast_system(*, choking: ChokingLike = "rayleigh") -> FastSystem:
     ------
     ValueError
         Unknown ``choking``.
+
+    Examples
+    --------
+    >>> from ahv_analysis import fast_system
+    >>> fs = fast_system()
+    >>> len(fs.state_labels)
+    19
     """
     from ahv_analysis.controllers.closedloop import build_closed_loop
 
@@ -594,6 +601,13 @@ def fast_inputs(closed_loop: ClosedLoop, *, monitor: bool = True,
     FastPathError
         A block that cannot be compiled (a user ``ChokingTable``, a NumPy function that
         does not run on symbols): the message names the block.
+
+    Examples
+    --------
+    >>> from ahv_analysis import build_closed_loop, fast_inputs, paper_scenario
+    >>> fs, params, x0 = fast_inputs(build_closed_loop(paper_scenario(duration=1.0)))
+    >>> x0.shape == (len(fs.state_labels),)
+    True
     """
     return _compiled_inputs(closed_loop, monitor=monitor, plant_set=plant_set)[:3]
 
@@ -775,6 +789,13 @@ def simulate_fast(scenario: Scenario | ClosedLoop, *,
         When an initial error is outside its bound (as the reference path).
     FastPathError
         A block that cannot be compiled (see :func:`fast_inputs`).
+
+    Examples
+    --------
+    >>> from ahv_analysis import paper_scenario, simulate_fast
+    >>> run = simulate_fast(paper_scenario(duration=1.0, n_points=11))
+    >>> bool(run.completed), run.diagnostic
+    (True, None)
     """
     import control as ct
 
