@@ -148,3 +148,29 @@ def test_the_check_reports_an_undocumented_parameter_and_missing_returns():
         """
 
     assert docstring_problems(quiet, "quiet") == []
+
+
+def test_the_check_reads_the_source_when_there_is_no_annotation():
+    def generator(n):
+        """Count.
+
+        Parameters
+        ----------
+        n : int
+            How far.
+        """
+        yield from range(n)
+
+    def procedure(items):
+        """Clear a list.
+
+        Parameters
+        ----------
+        items : list
+            Cleared in place.
+        """
+        items.clear()
+        return
+
+    assert docstring_problems(generator, "generator") == ["generator: no Returns section"]
+    assert docstring_problems(procedure, "procedure") == []

@@ -27,23 +27,41 @@ def _function(name):
     return getattr(obj, "__wrapped__", obj)  # functools caches keep the docstring
 
 
+def run_examples(func, name):
+    """Run the doctest examples of ``func``'s docstring; their ``TestResults``."""
+    finder = doctest.DocTestFinder(recurse=False)
+    tests = [t for t in finder.find(func, name, globs={}) if t.examples]
+    runner = doctest.DocTestRunner(
+        optionflags=doctest.ELLIPSIS | doctest.NORMALIZE_WHITESPACE)
+    for test in tests:
+        runner.run(test, out=lambda text: print(text, end=""))
+    return runner.summarize(verbose=False)
+
+
 @pytest.mark.parametrize("name", WITH_EXAMPLES)
 def test_examples_run(name):
     func = _function(name)
     doc = inspect.getdoc(func) or ""
     assert "Examples\n--------" in doc, f"{name} has no Examples section"
-    finder = doctest.DocTestFinder(recurse=False)
-    tests = [t for t in finder.find(func, name, globs={}) if t.examples]
-    assert tests, f"{name}: no doctest examples found"
-    runner = doctest.DocTestRunner(
-        optionflags=doctest.ELLIPSIS | doctest.NORMALIZE_WHITESPACE)
-    for test in tests:
-        runner.run(test)
-    result = runner.summarize(verbose=False)
-    assert result.attempted > 0
+    result = run_examples(func, name)
+    assert result.attempted > 0, f"{name}: no doctest examples found"
     assert result.failed == 0, f"{name}: {result.failed} example(s) failed (see above)"
 
 
 def test_fifteen_functions_carry_examples():
     assert len(WITH_EXAMPLES) == 15
     assert set(WITH_EXAMPLES) <= set(ahv_analysis.__all__)
+
+
+def test_a_wrong_example_output_is_counted_as_a_failure():
+    def synthetic():
+        """Two plus two.
+
+        Examples
+        --------
+        >>> 2 + 2
+        5
+        """
+
+    result = run_examples(synthetic, "synthetic")
+    assert (result.failed, result.attempted) == (1, 1)
