@@ -312,8 +312,10 @@ class Scenario:
         ----------
         t : float or ndarray
             Time [s].
-        ops : module, optional
-            The math namespace the law is evaluated with (default scalar math).
+        ops : optional
+            The operations the law is evaluated with: ``ahv_analysis.ops.NUMERIC``
+            (default, floats), ``numpy`` (arrays), or another set of
+            :mod:`ahv_analysis.ops` (symbols, balls).
 
         Returns
         -------
