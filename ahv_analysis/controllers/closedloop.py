@@ -109,6 +109,13 @@ def build_closed_loop(scenario: Scenario, *,
     Returns
     -------
     ClosedLoop
+
+    Examples
+    --------
+    >>> from ahv_analysis import build_closed_loop, paper_scenario
+    >>> cl = build_closed_loop(paper_scenario(duration=1.0))
+    >>> cl.system.nstates
+    19
     """
     s = scenario
     nominal, drawn = parameter_sets(s)
@@ -217,6 +224,11 @@ def simulate(closed_loop: ClosedLoop, *, duration: float | None = None,
         (``|e(0)| >= beta(0)``) in any loop.
     ValueError
         ``system`` does not have the closed loop's states.
+
+    Returns
+    -------
+    RunResult
+        The sampled run, with its diagnostic when it stopped early.
     """
     cl = closed_loop
     s = cl.scenario
@@ -316,7 +328,32 @@ def _domain_detail(exc, system, cl, steps):
 def run_scenario(scenario: Scenario, *,
                  replace: Mapping[str, ct.InputOutputSystem] | None = None,
                  progress: bool = False, duration: float | None = None) -> RunResult:
-    """Build and simulate ``scenario`` (see :func:`build_closed_loop`, :func:`simulate`)."""
+    """Build and simulate ``scenario`` (see :func:`build_closed_loop`, :func:`simulate`).
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The scenario to fly.
+    replace : mapping of str to control.InputOutputSystem, optional
+        Blocks to use instead of the default ones, by block name (as
+        :func:`build_closed_loop`).
+    progress : bool, optional
+        Show a progress bar over simulated time while it runs.
+    duration : float, optional
+        Simulated time [s] (default the scenario's).
+
+    Returns
+    -------
+    RunResult
+        The run, as :func:`simulate` returns it.
+
+    Examples
+    --------
+    >>> from ahv_analysis import paper_scenario, run_scenario
+    >>> run = run_scenario(paper_scenario(duration=1.0, n_points=11))
+    >>> bool(run.completed), run.diagnostic
+    (True, None)
+    """
     cl = build_closed_loop(scenario, replace=replace, progress=progress)
     return simulate(cl, duration=duration)
 
