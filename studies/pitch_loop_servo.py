@@ -9,7 +9,7 @@ actuators", item 1):
    path through the one entry point (:func:`ahv_analysis.simulation.run.fly`); written
    as ``servo_grid.json`` and the heat map ``servo_grid.png``.
 2. **Linear.** The smallest servo bandwidth (ζ = 0.7) at which the linear pitch loop
-   (:func:`ahv_analysis.analysis.pitch_loop.pitch_loop`) is stable, as ``k_Q`` and the
+   (:func:`ahv_analysis.controllers.pitch_loop.pitch_loop`) is stable, as ``k_Q`` and the
    bounds ``beta_Q(0)`` and ``beta_alpha(0)`` are scaled: which of them sets it.
 
 ::
@@ -23,7 +23,7 @@ import sys
 
 import numpy as np
 
-from ahv_analysis.analysis.pitch_loop import pitch_loop
+from ahv_analysis.controllers.pitch_loop import pitch_loop
 from ahv_analysis.controllers.scenario import paper_scenario
 from ahv_analysis.metrics import run_metrics
 from ahv_analysis.outputs import OutputError, add_force_argument, owned_output

@@ -1,4 +1,4 @@
-"""The linear pitch loop (analysis/pitch_loop.py).
+"""The linear pitch loop (controllers/pitch_loop.py).
 
 Sources: hand-solved loops (an integrator; the rigid short-period double integrator
 with the attitude feedback, whose crossover, phase margin and closed-loop poles have
@@ -13,7 +13,7 @@ import control as ct
 import numpy as np
 import pytest
 
-from ahv_analysis.analysis.pitch_loop import loop_margins, pitch_loop, servo
+from ahv_analysis.controllers.pitch_loop import loop_margins, pitch_loop, servo
 
 
 def test_integrator_loop():
