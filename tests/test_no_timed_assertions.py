@@ -92,7 +92,7 @@ def test_the_scanner_finds_a_timed_assertion():
               "    assert elapsed < 5.0\n"
               # (split so that a plain text search of the suite for timed asserts
               # does not take this sample for one)
-              "    assert time." "perf_counter() - start <= 60\n"
+              "    assert time.perf_" "counter() - start <= 60\n"
               "    assert summary['wall_time_s'] < 10\n"
               "    assert result.wall_time_s > 0 and n < 3\n"
               "    assert 1.0 < m['first_breach_V_s'] < 2.0\n"
