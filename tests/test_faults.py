@@ -568,7 +568,7 @@ def test_cli_values_refused_with_status_2(tmp_path, capsys, monkeypatch, argv, m
 ])
 def test_montecarlo_flags_refused_before_any_cluster(tmp_path, capsys, monkeypatch, argv,
                                                     message):
-    import ahv_analysis.simulation.montecarlo as mc
+    import ahv_analysis.simulation.montecarlo.cluster as mc
 
     def no_cluster(*args, **kwargs):
         raise AssertionError("a cluster was started or connected")
@@ -1155,7 +1155,7 @@ def _kill_at(point, worker, address):
     ``after``: as the first chunk is written, once the worker holds the *next* chunk's
     finished rows that the client has not fetched yet (their only copy dies with it).
     """
-    import ahv_analysis.simulation.montecarlo as mc
+    import ahv_analysis.simulation.montecarlo.cluster as mc
 
     fired = []
 
@@ -1193,7 +1193,7 @@ def test_only_worker_killed_at_each_point_gives_status_4_then_resume(
     that died with the worker; now every fetch is bounded and the watchdog ends the
     study (status 4, its reason), which a resume on a new worker then completes.
     """
-    import ahv_analysis.simulation.montecarlo as mc
+    import ahv_analysis.simulation.montecarlo.cluster as mc
 
     out = tmp_path / "mc"
     _wait_for(lambda: _worker_count(scheduler) == 0, 60, "no worker left", 0.5)
@@ -1223,7 +1223,7 @@ def test_only_worker_killed_at_each_point_gives_status_4_then_resume(
 def test_installing_the_compiled_module_is_a_bounded_wait(monkeypatch):
     """The workers' install of the shipped module (fast path) is waited on with the
     watchdog running and under a ceiling, like every other wait of the client."""
-    import ahv_analysis.simulation.montecarlo as mc
+    import ahv_analysis.simulation.montecarlo.cluster as mc
     from ahv_analysis.simulation.errors import SchedulerError
 
     never = threading.Event()
@@ -1246,7 +1246,7 @@ def test_installing_the_compiled_module_is_a_bounded_wait(monkeypatch):
 def test_local_cluster_listens_on_loopback_only_without_dashboard(tmp_path, monkeypatch):
     import psutil
 
-    import ahv_analysis.simulation.montecarlo as mc
+    import ahv_analysis.simulation.montecarlo.cluster as mc
 
     seen = {}
 

@@ -61,7 +61,8 @@ def test_layering_of_the_metrics_module():
     for module in _imports(PACKAGE / "metrics.py") | _imports(
             PACKAGE / "controllers" / "trajectory.py"):
         assert not any(module.startswith(f"ahv_analysis.{a}") for a in above), module
-    for path in (PACKAGE / "simulation" / "montecarlo.py", PACKAGE / "simulation" / "sweeps.py"):
+    for path in (*sorted((PACKAGE / "simulation" / "montecarlo").glob("*.py")),
+                 PACKAGE / "simulation" / "sweeps.py"):
         assert not any(m.startswith("ahv_analysis.reporting") for m in _imports(path)), path
 
 

@@ -468,7 +468,7 @@ def test_time_varying_draws_are_recorded_per_coefficient():
 def test_a_study_from_before_the_start_field_resumes_only_with_its_own_start():
     # A study written before Scenario.start flew the zero-error start: resuming it with
     # the consistent start would mix two starts in one study.
-    from ahv_analysis.simulation.montecarlo import _as_now
+    from ahv_analysis.simulation.montecarlo.study import _as_now
 
     old = {k: v for k, v in SCENARIO.to_dict().items()
            if k not in ("start", "max_evaluations", "max_wall_s")}

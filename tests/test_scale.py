@@ -36,9 +36,10 @@ from ahv_analysis.controllers.scenario import paper_scenario
 from ahv_analysis.simulation.fast import fast_inputs, simulate_fast
 from ahv_analysis.simulation.fast.shipping import ShipModule, bundle, warm
 from ahv_analysis.simulation.fast.system import compiled_iosys
-from ahv_analysis.simulation.montecarlo import (TIMING_COLUMNS, _perturbed_keys,
-                                                _run_one, plan_study, result_columns,
+from ahv_analysis.simulation.montecarlo import (TIMING_COLUMNS, plan_study, result_columns,
                                                 run_chunk, run_montecarlo, run_seeds)
+from ahv_analysis.simulation.montecarlo.store import _perturbed_keys
+from ahv_analysis.simulation.montecarlo.worker import _run_one
 
 SCENARIO = paper_scenario(duration=2.0, n_points=21, uncertainty=0.2)
 SEED = 14
@@ -222,7 +223,7 @@ def test_compiled_iosys_is_the_block_by_block_interconnection():
 
 
 def test_default_chunks_shrink_and_cover_every_run_once():
-    from ahv_analysis.simulation.montecarlo import _MAX_CHUNK, _MIN_CHUNK, _chunks
+    from ahv_analysis.simulation.montecarlo.cluster import _MAX_CHUNK, _MIN_CHUNK, _chunks
 
     missing = [i for i in range(1000) if i % 7]  # a resume: some runs already there
     chunks = _chunks(missing, None, 2)
@@ -268,7 +269,7 @@ def test_local_cluster_runs_with_its_monitoring_slowed_and_leaves_the_config():
     import dask
     from distributed import Client
 
-    from ahv_analysis.simulation.montecarlo import LOCAL_CLUSTER_CONFIG, _local_cluster
+    from ahv_analysis.simulation.montecarlo.cluster import LOCAL_CLUSTER_CONFIG, _local_cluster
 
     before = {k: dask.config.get(k) for k in LOCAL_CLUSTER_CONFIG}
     assert before != LOCAL_CLUSTER_CONFIG  # Dask's defaults differ (10 ms profiler ...)
@@ -340,7 +341,7 @@ def test_finished_waits_on_each_chunk_once(monkeypatch):
     # client's memory grew with the study's length (measured: +160 MB over 400 tasks).
     import threading
 
-    import ahv_analysis.simulation.montecarlo as mc
+    import ahv_analysis.simulation.montecarlo.cluster as mc
 
     class Future:
         def __init__(self, i):

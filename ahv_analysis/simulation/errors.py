@@ -7,7 +7,7 @@ A caller names them without importing what raises them: the command line maps
 raises it).
 """
 
-__all__ = ["SchedulerError", "FastPathError"]
+__all__ = ["SchedulerError", "FastPathError", "MonteCarloError"]
 
 
 class SchedulerError(RuntimeError):
@@ -20,3 +20,7 @@ class SchedulerError(RuntimeError):
 
 class FastPathError(ValueError):
     """A closed loop (or one of its blocks) that the fast path cannot compile."""
+
+
+class MonteCarloError(ValueError):
+    """A study that cannot be run as asked (bad size, folder, or resume mismatch)."""
