@@ -122,7 +122,7 @@ def _run_child(name, folder, processes):
 
 
 def _child(name, processes):
-    from ahv_analysis.simulation.fast import system as fast_system
+    from ahv_analysis.simulation.fast import index as fast_system
     from ahv_analysis.simulation.fast.warm import closed_loop_of
     from ahv_analysis.simulation.fast.wiring import structure_key
 

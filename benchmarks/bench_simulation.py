@@ -159,7 +159,7 @@ def compiled_iosys_benchmark(cl):
 
     import control as ct
 
-    from ahv_analysis.simulation.fast.system import compiled_iosys
+    from ahv_analysis.simulation.fast import compiled_iosys
 
     s = cl.scenario
     system = compiled_iosys(cl)

@@ -235,7 +235,7 @@ def test_failed_run_names_the_quantity_that_left_the_model_domain():
     # names the quantity at the last state.  Source: at 800 ft/s and 80,000 ft the free
     # stream is subsonic (Mach 0.818, speed of sound 977.6 ft/s), outside the choking
     # model's oblique-shock domain (model/domain.py).
-    from ahv_analysis.simulation.fast.system import _domain_note
+    from ahv_analysis.simulation.fast.engine import _domain_note
 
     cl = build_closed_loop(paper_scenario(duration=1.0, n_points=11))
     system, params, x0 = fast_inputs(cl)

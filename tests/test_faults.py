@@ -956,7 +956,7 @@ def test_a_damaged_fast_path_cache_module_is_generated_again(tmp_path, monkeypat
     (as a module from before seals could become) fails to import.  In a cache folder
     of this test's own (AHV_ANALYSIS_CACHE): the shared one is not touched."""
     import ahv_analysis.simulation.fast.cache as cache
-    import ahv_analysis.simulation.fast.system as fast_system
+    import ahv_analysis.simulation.fast.index as fast_system
     from ahv_analysis.controllers.closedloop import build_closed_loop
 
     monkeypatch.setenv("AHV_ANALYSIS_CACHE", str(tmp_path))

@@ -35,7 +35,7 @@ from ahv_analysis.controllers.closedloop import build_closed_loop
 from ahv_analysis.controllers.scenario import paper_scenario
 from ahv_analysis.simulation.fast import fast_inputs, simulate_fast
 from ahv_analysis.simulation.fast.shipping import ShipModule, bundle, warm
-from ahv_analysis.simulation.fast.system import compiled_iosys
+from ahv_analysis.simulation.fast import compiled_iosys
 from ahv_analysis.simulation.montecarlo import (TIMING_COLUMNS, plan_study, result_columns,
                                                 run_chunk, run_montecarlo, run_seeds)
 from ahv_analysis.simulation.montecarlo.store import _perturbed_keys
@@ -121,7 +121,8 @@ def _free_port():
 
 def _worker_report(key):
     """Run on the worker: what it installed, and numba's cache statistics."""
-    from ahv_analysis.simulation.fast import cache_dir, system
+    from ahv_analysis.simulation.fast import cache_dir
+    from ahv_analysis.simulation.fast import index as system
     from ahv_analysis.simulation.fast.shipping import installed
 
     fast = installed(key)
@@ -236,7 +237,8 @@ def test_default_chunks_shrink_and_cover_every_run_once():
 
 
 def test_cache_index_finds_the_module_without_generating_equations(plan, monkeypatch):
-    from ahv_analysis.simulation.fast import system, wiring
+    from ahv_analysis.simulation.fast import index as system
+    from ahv_analysis.simulation.fast import wiring
 
     _, fast = plan
     cl = build_closed_loop(SCENARIO)

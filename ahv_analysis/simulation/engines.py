@@ -91,7 +91,7 @@ def simulate_with(closed_loop, engine, *, monitor=True):
     from ahv_analysis.controllers.closedloop import simulate
 
     if engine == "compiled-iosys":
-        from ahv_analysis.simulation.fast.system import compiled_iosys
+        from ahv_analysis.simulation.fast import compiled_iosys
 
         return simulate(closed_loop, monitor=monitor,
                         system=compiled_iosys(closed_loop, monitor=monitor))

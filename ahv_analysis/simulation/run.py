@@ -156,7 +156,7 @@ def fly_compiled(fast: FastSystem, scenario: Scenario, plant_set: ParameterSet, 
         Sample times [s].
     monitor : bool
     sample_outputs : bool, optional
-        See :func:`ahv_analysis.simulation.fast.fly`.
+        See :func:`ahv_analysis.simulation.fast.fast_run`.
 
     Returns
     -------
@@ -167,7 +167,7 @@ def fly_compiled(fast: FastSystem, scenario: Scenario, plant_set: ParameterSet, 
     """
     from ahv_analysis.controllers.start import compiled_start
     from ahv_analysis.model.plant import plant_params
-    from ahv_analysis.simulation.fast.system import fly as fly_arrays
+    from ahv_analysis.simulation.fast import fast_run
 
     values = dict(base_params)
     values.update(plant_params(plant_set, choking=scenario.choking_model))
@@ -175,8 +175,8 @@ def fly_compiled(fast: FastSystem, scenario: Scenario, plant_set: ParameterSet, 
     start = compiled_start(scenario, fast, params, plant_set, template=template,
                            choking=scenario.choking_model)
     x0 = start.x0
-    run = fly_arrays(fast, params, x0, times, rtol=scenario.rtol, atol=scenario.atol,
-                     monitor=monitor, sample_outputs=sample_outputs)
+    run = fast_run(fast, params, x0, times, rtol=scenario.rtol, atol=scenario.atol,
+                   monitor=monitor, sample_outputs=sample_outputs)
     record = ClosedLoop(system=None, blocks={}, x0=x0, scenario=scenario, trim=None,
                         nominal_set=None, plant_set=plant_set, counter=None, start=start)
     return RunResult(None, run.completed, run.diagnostic, run.wall_time_s, run.nfev,

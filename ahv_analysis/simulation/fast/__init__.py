@@ -74,25 +74,34 @@ Other processes
     :mod:`ahv_analysis.simulation.fast.shipping` carries a module to other processes
     (its source, cache key and numba's machine code) and installs it there; its
     ``ShipModule`` worker plugin does so on every Dask worker of a study.  A process
-    that flies installed modules only (:func:`fly`) imports neither python-control nor
-    sympy: the functions that build systems or generate code import them.
+    that flies installed modules only (:func:`fast_run`) imports neither python-control
+    nor sympy: the functions that build systems or generate code import them.
+
+Modules, one idea each: :mod:`~ahv_analysis.simulation.fast.system` (the compiled
+system, :class:`FastSystem`), :mod:`~ahv_analysis.simulation.fast.index` (compile once
+per structure, the cache index), :mod:`~ahv_analysis.simulation.fast.adapter` (a
+python-control closed loop in, its compiled inputs and ``NonlinearIOSystem`` out),
+:mod:`~ahv_analysis.simulation.fast.engine` (the engine's run), beside the code
+generator, the compiler, the solver and the cache.
 
 Public interface: :func:`simulate_fast` (a scenario in, a
 :class:`~ahv_analysis.controllers.closedloop.RunResult` out, as
 :func:`~ahv_analysis.controllers.closedloop.simulate` gives), :func:`fast_system`,
-:class:`FastSystem` and :func:`fly` (plain arrays in and out, for workers doing
-thousands of runs), :func:`compiled_iosys` (the compiled closed loop as one
-``control.NonlinearIOSystem``, for ``control.input_output_response``).
+:class:`FastSystem` and :func:`fast_run` (plain arrays in and out, the fast engine's
+integration of one run that :func:`ahv_analysis.simulation.run.fly_compiled` makes for
+workers doing thousands of runs), :func:`compiled_iosys` (the compiled closed loop as
+one ``control.NonlinearIOSystem``, for ``control.input_output_response``).
 """
 
 
 from ahv_analysis.simulation.errors import FastPathError
+from ahv_analysis.simulation.fast.adapter import compiled_iosys, fast_inputs
 from ahv_analysis.simulation.fast.cache import cache_dir
-from ahv_analysis.simulation.fast.system import (
-    STATUS_COMPLETED, STATUS_FAILED, STATUS_STOPPED, FastRun, FastSolution, FastSystem,
-    compile_closed_loop, compiled_iosys, fast_inputs, fast_system, fly, simulate_fast)
+from ahv_analysis.simulation.fast.engine import FastRun, fast_run, simulate_fast
+from ahv_analysis.simulation.fast.index import compile_closed_loop, fast_system
+from ahv_analysis.simulation.fast.system import (STATUS_COMPLETED, STATUS_FAILED,
+                                                 STATUS_STOPPED, FastSolution, FastSystem)
 
 __all__ = ["FastSystem", "FastSolution", "FastRun", "FastPathError", "fast_system",
-           "fast_inputs", "compile_closed_loop", "compiled_iosys", "simulate_fast", "fly",
-           "cache_dir", "STATUS_COMPLETED",
-           "STATUS_STOPPED", "STATUS_FAILED"]
+           "fast_inputs", "compile_closed_loop", "compiled_iosys", "simulate_fast",
+           "fast_run", "cache_dir", "STATUS_COMPLETED", "STATUS_STOPPED", "STATUS_FAILED"]

@@ -54,7 +54,7 @@ def closed_loop_of(name):
 
 def _warm_one(name, processes, progress=False):
     """Compile (or load) one structure; its record for :func:`warm`."""
-    from ahv_analysis.simulation.fast import system
+    from ahv_analysis.simulation.fast import index as system
     from ahv_analysis.simulation.fast.wiring import structure_key
 
     start = time.perf_counter()
