@@ -55,10 +55,10 @@ _EXPORTS: dict[str, tuple[str, str]] = {
     "paper_scenario": ("ahv_analysis.controllers.scenario", "paper_scenario"),
     "load_scenario": ("ahv_analysis.controllers.scenario", "load_scenario"),
     "build_closed_loop": ("ahv_analysis.controllers.closedloop", "build_closed_loop"),
-    "simulate": ("ahv_analysis.controllers.closedloop", "simulate"),
-    "run_scenario": ("ahv_analysis.controllers.closedloop", "run_scenario"),
-    "ClosedLoop": ("ahv_analysis.controllers.closedloop", "ClosedLoop"),
-    "RunResult": ("ahv_analysis.controllers.closedloop", "RunResult"),
+    "simulate": ("ahv_analysis.simulation.reference", "simulate"),
+    "run_scenario": ("ahv_analysis.simulation.run", "run_scenario"),
+    "ClosedLoop": ("ahv_analysis.controllers.result", "ClosedLoop"),
+    "RunResult": ("ahv_analysis.controllers.result", "RunResult"),
     # fast path
     "simulate_fast": ("ahv_analysis.simulation.fast", "simulate_fast"),
     "fast_system": ("ahv_analysis.simulation.fast", "fast_system"),
@@ -107,9 +107,8 @@ if TYPE_CHECKING:  # static checkers and IDEs see the real objects
                                                load_envelope)
     from ahv_analysis.comparison.study import (ComparisonResult, run_comparison,
                                                write_comparison)
-    from ahv_analysis.controllers.closedloop import (ClosedLoop, RunResult,
-                                                     build_closed_loop, run_scenario,
-                                                     simulate)
+    from ahv_analysis.controllers.closedloop import build_closed_loop
+    from ahv_analysis.controllers.result import ClosedLoop, RunResult
     from ahv_analysis.controllers.scenario import Scenario, load_scenario, paper_scenario
     from ahv_analysis.model.parameters import (ParameterSet, available_parameter_sets,
                                                load_parameters, perturb_parameters)
@@ -118,6 +117,8 @@ if TYPE_CHECKING:  # static checkers and IDEs see the real objects
     from ahv_analysis.simulation.fast import (FastSystem, fast_inputs, fast_system,
                                               simulate_fast)
     from ahv_analysis.simulation.montecarlo import StudyResult, read_study, run_montecarlo
+    from ahv_analysis.simulation.reference import simulate
+    from ahv_analysis.simulation.run import run_scenario
 
 
 def __getattr__(name: str) -> Any:

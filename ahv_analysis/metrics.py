@@ -533,7 +533,7 @@ def run_metrics(result, keys=None, *, surface_limit_deg=None):
     Parameters
     ----------
     result : RunResult
-        From :func:`~ahv_analysis.controllers.closedloop.simulate`,
+        From :func:`~ahv_analysis.simulation.reference.simulate`,
         :func:`~ahv_analysis.simulation.fast.simulate_fast` or any object with
         ``response``, ``closed_loop`` (``scenario``, ``plant_set``), ``completed``,
         ``diagnostic``, ``nfev``, ``wall_time_s`` and optionally ``trajectory``.

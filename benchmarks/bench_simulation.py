@@ -128,7 +128,8 @@ def _agreement(reference, fast):
 def controller_benchmark(name, scenario, *, repeat):
     """One baseline's compiled 250-s run against its python-control run."""
     from ahv_analysis.comparison.controllers import get_controller
-    from ahv_analysis.controllers.closedloop import build_closed_loop, simulate
+    from ahv_analysis.controllers.closedloop import build_closed_loop
+    from ahv_analysis.simulation.reference import simulate
     from ahv_analysis.simulation.fast import simulate_fast
 
     spec = get_controller(name)
@@ -180,7 +181,8 @@ def run_benchmark(duration, *, repeat, cache, controllers=True):
     """Both paths on the paper's scenario; returns the record of the module docstring."""
     import numba
 
-    from ahv_analysis.controllers.closedloop import build_closed_loop, simulate
+    from ahv_analysis.controllers.closedloop import build_closed_loop
+    from ahv_analysis.simulation.reference import simulate
     from ahv_analysis.simulation.fast import simulate_fast
     from ahv_analysis.controllers.scenario import paper_scenario
 

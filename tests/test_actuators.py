@@ -168,7 +168,7 @@ def test_second_order_wiring_and_names():
 
 
 def test_second_order_run_keeps_the_limits_on_both_paths():
-    from ahv_analysis.controllers.closedloop import simulate
+    from ahv_analysis.simulation.reference import simulate
     from ahv_analysis.simulation.fast import simulate_fast
 
     s = paper_scenario(actuators="second-order", nominal=True, duration=0.05, n_points=51)

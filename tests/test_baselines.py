@@ -12,7 +12,8 @@ from ahv_analysis.baselines.log_ppc import (DOMAIN_LIMIT, log_error, log_error_g
 from ahv_analysis.baselines.lqr import (LQRWeights, design_lqr, linear_closed_loop,
                                         lqr_blocks, lqr_forms)
 from ahv_analysis.comparison.controllers import CONTROLLERS, get_controller, paper_forms
-from ahv_analysis.controllers.closedloop import build_closed_loop, run_scenario
+from ahv_analysis.controllers.closedloop import build_closed_loop
+from ahv_analysis.simulation.run import run_scenario
 from ahv_analysis.ops import NUMERIC
 from ahv_analysis.controllers.scenario import paper_scenario
 

@@ -354,7 +354,7 @@ def test_cli_refuses_a_folder_without_a_run(tmp_path, capsys):
 @pytest.mark.slow
 def test_against_a_simulation(certificate, tmp_path):
     """A 30 s run of the paper's scenario: inside the envelope, every bound dominates."""
-    from ahv_analysis.controllers.closedloop import run_scenario
+    from ahv_analysis.simulation.run import run_scenario
     from ahv_analysis.controllers.scenario import paper_scenario
 
     # The default envelope states zero initial errors: the zero-error start.

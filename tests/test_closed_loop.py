@@ -8,8 +8,9 @@ import numpy as np
 import pytest
 
 from ahv_analysis.controllers import blocks, laws
-from ahv_analysis.controllers.closedloop import (
-    BOUND_THRESHOLD, build_closed_loop, run_scenario, simulate)
+from ahv_analysis.controllers.closedloop import BOUND_THRESHOLD, build_closed_loop
+from ahv_analysis.simulation.reference import simulate
+from ahv_analysis.simulation.run import run_scenario
 from ahv_analysis.reporting.summary import signal, summarize_run
 from ahv_analysis.controllers.scenario import (
     ScenarioError, controller_params, load_scenario, paper_scenario)

@@ -17,7 +17,8 @@ import numpy as np
 import pytest
 
 from ahv_analysis.cli import build_parser, main
-from ahv_analysis.controllers.closedloop import build_closed_loop, simulate
+from ahv_analysis.controllers.closedloop import build_closed_loop
+from ahv_analysis.simulation.reference import simulate
 from ahv_analysis.controllers.scenario import paper_scenario
 from ahv_analysis.simulation.engines import (AGREEMENT_REL, ENGINES, RESOLVED,
                                              resolve_engine, simulate_with)

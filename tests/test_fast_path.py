@@ -14,7 +14,8 @@ import math
 import numpy as np
 import pytest
 
-from ahv_analysis.controllers.closedloop import build_closed_loop, simulate
+from ahv_analysis.controllers.closedloop import build_closed_loop
+from ahv_analysis.simulation.reference import simulate
 from ahv_analysis.model.plant import ahv_plant
 from ahv_analysis.model.propulsion import ChokingTable
 from ahv_analysis.reporting.summary import summarize_run

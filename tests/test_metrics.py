@@ -12,7 +12,8 @@ import pytest
 
 import ahv_analysis.metrics as metrics_module
 from ahv_analysis.controllers.closedloop import (
-    BOUND_THRESHOLD, build_closed_loop, check_initial_errors, simulate, stop_diagnostic)
+    BOUND_THRESHOLD, build_closed_loop, check_initial_errors, stop_diagnostic)
+from ahv_analysis.simulation.reference import simulate
 from ahv_analysis.controllers.scenario import ScenarioError, paper_scenario
 from ahv_analysis.controllers.trajectory import Trajectory
 from ahv_analysis.metrics import METRIC_KEYS, METRICS, run_metrics, signal, signal_peak

@@ -15,7 +15,8 @@ import numpy as np
 import pytest
 
 from ahv_analysis.controllers import blocks, laws
-from ahv_analysis.controllers.closedloop import build_closed_loop, simulate
+from ahv_analysis.controllers.closedloop import build_closed_loop
+from ahv_analysis.simulation.reference import simulate
 from ahv_analysis.controllers.scenario import controller_params, paper_scenario
 from ahv_analysis.controllers.scenario import ScenarioError
 from ahv_analysis.forms import ControllerForm, block_from_form, relabel

@@ -9,7 +9,8 @@ tight tolerances (``test_one_wiring.py``); equal inputs give equal numbers exact
 import numpy as np
 import pytest
 
-from ahv_analysis.controllers.closedloop import RunResult, build_closed_loop, simulate
+from ahv_analysis.controllers.closedloop import RunResult, build_closed_loop
+from ahv_analysis.simulation.reference import simulate
 from ahv_analysis.controllers.scenario import paper_scenario, parameter_sets
 from ahv_analysis.metrics import run_metrics
 from ahv_analysis.simulation.fast import compile_closed_loop, simulate_fast

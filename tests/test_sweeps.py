@@ -3,7 +3,7 @@
 import pandas as pd
 import pytest
 
-from ahv_analysis.controllers.closedloop import run_scenario
+from ahv_analysis.simulation.run import run_scenario
 from ahv_analysis.controllers.scenario import paper_scenario
 from ahv_analysis.simulation.sweeps import gain_sweep, plot_gain_tradeoff
 

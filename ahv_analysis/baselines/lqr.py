@@ -36,7 +36,7 @@ The LQR blocks output the errors, their prescribed bounds and normalized errors
 ``alpha_nom``, ``alpha_lo``, ``alpha_hi``) under the paper's names; the diagnostics of
 the paper's back-stepping (``e_alpha``, ``e_Q``, ``v_alpha``, ``v_Q``, their bounds) and
 the estimate ``theta_hat`` have no counterpart here and are absent.  Run through
-:func:`~ahv_analysis.controllers.closedloop.simulate`, whose bound monitor stops a run
+:func:`~ahv_analysis.simulation.reference.simulate`, whose bound monitor stops a run
 when a normalized error reaches 0.999, a run of these blocks ends at its first breach
 of a prescribed bound; the comparison (:mod:`ahv_analysis.comparison.runs`) integrates
 them without the monitor, since a linear law stays defined beyond the bounds.

@@ -4,7 +4,7 @@ A run is :func:`ahv_analysis.simulation.run.fly` with the controller's blocks sw
 in by ``replace=`` (the scenario is not touched), with one of two integrations:
 
 * ``monitored`` (prescribed-performance laws): the toolkit's
-  :func:`~ahv_analysis.controllers.closedloop.simulate`, whose bound monitor stops a
+  :func:`~ahv_analysis.simulation.reference.simulate`, whose bound monitor stops a
   run when a normalized error reaches 0.999, where the laws stop being defined;
 * not monitored (laws defined everywhere, e.g. LQR): the same ``simulate`` with
   ``monitor=False``, without the terminal event, so a breach of a prescribed bound is

@@ -1,4 +1,4 @@
-"""The closed loop of Fig. 1: blocks joined by signal names, and its simulation.
+"""The closed loop of Fig. 1: blocks joined by signal names, flown by ahv_analysis.simulation.
 
 Block diagram (signals by name; ``control.interconnect`` joins every input to the
 output of the same name)::
@@ -55,13 +55,11 @@ import numpy as np
 
 from ahv_analysis.controllers import actuators, blocks
 from ahv_analysis.controllers.start import plant_trim, run_start
-from ahv_analysis.controllers.trajectory import hermite_trajectory
 from ahv_analysis.forms import relabel
-from ahv_analysis.model.domain import explain_domain_error
 from ahv_analysis.model.plant import ahv_plant
 from ahv_analysis.controllers.monitor import (
-    BOUND_THRESHOLD, NORMALIZED_ERRORS, bound_event, check_initial_errors,
-    failure_diagnostic, stop_diagnostic, watched_errors)
+    BOUND_THRESHOLD, NORMALIZED_ERRORS, check_initial_errors, failure_diagnostic,
+    stop_diagnostic, watched_errors)
 from ahv_analysis.controllers.scenario import (
     controller_params, initial_references, parameter_sets)
 from ahv_analysis.controllers.result import ClosedLoop, RunResult
@@ -71,8 +69,7 @@ if TYPE_CHECKING:
     from ahv_analysis.controllers.scenario import Scenario
     from ahv_analysis.model.parameters import ParameterSet
 
-__all__ = ["ClosedLoop", "RunResult", "build_closed_loop", "simulate", "run_scenario",
-           "BudgetExceeded",
+__all__ = ["ClosedLoop", "RunResult", "build_closed_loop", "BudgetExceeded",
            "check_initial_errors", "stop_diagnostic", "failure_diagnostic",
            "watched_errors", "NORMALIZED_ERRORS", "BOUND_THRESHOLD"]
 
@@ -184,179 +181,6 @@ def build_closed_loop(scenario: Scenario, *,
                       start)
 
 
-def simulate(closed_loop: ClosedLoop, *, duration: float | None = None,
-             n_points: int | None = None, monitor: bool = True,
-             system: ct.InputOutputSystem | None = None) -> RunResult:
-    """Integrate a closed loop with ``control.input_output_response``.
-
-    The run stops early, keeping what it computed, when a normalized error reaches
-    ``BOUND_THRESHOLD`` (the laws are undefined at ``|e_nor| = 1``) or when the
-    integration fails; :attr:`RunResult.diagnostic` then says when, in which loop and
-    with which values.  Only the normalized errors the blocks output are watched: a
-    closed loop whose blocks output none, or ``monitor=False`` (for laws defined
-    everywhere, such as a linear baseline), runs unmonitored: no initial-error refusal
-    and no stop at a bound.
-
-    The run also stops, with a failure diagnostic and the accepted steps kept, after
-    the scenario's ``max_evaluations`` right-hand-side evaluations (counted by the
-    default plant) or ``max_wall_s`` seconds: the budget that ends a loop too stiff
-    for the solver, as the fast path's step-size floor does.
-
-    Parameters
-    ----------
-    closed_loop : ClosedLoop
-    duration, n_points : optional
-        Simulated time [s] and number of samples (default the scenario's).
-    monitor : bool, optional
-        Watch the normalized errors (see above).
-    system : control.NonlinearIOSystem, optional
-        A system with the closed loop's states and outputs to integrate instead of the
-        interconnection of Python blocks, with its ``jacobian`` if it has one: the
-        compiled closed loop (:func:`~ahv_analysis.simulation.fast.compiled_iosys`,
-        the engine ``compiled-iosys`` of :mod:`ahv_analysis.simulation.engines`,
-        ``docs/commands.md``).  The solver, tolerances, samples and stop rule are the
-        same.
-
-    Raises
-    ------
-    ScenarioError
-        Before integrating, when an initial error is outside its bound
-        (``|e(0)| >= beta(0)``) in any loop.
-    ValueError
-        ``system`` does not have the closed loop's states.
-
-    Returns
-    -------
-    RunResult
-        The sampled run, with its diagnostic when it stopped early.
-    """
-    cl = closed_loop
-    s = cl.scenario
-    duration = s.duration if duration is None else float(duration)
-    n_points = s.n_points if n_points is None else int(n_points)
-    kwargs = {"rtol": s.rtol, "atol": s.atol}
-    if system is None:
-        system = cl.system
-    else:
-        if list(system.state_labels) != list(cl.system.state_labels):
-            raise ValueError(f"system = {system.name!r}: its states are not the closed "
-                             "loop's (give a system built from this closed loop)")
-        if getattr(system, "jacobian", None) is not None:
-            kwargs["jac"] = system.jacobian
-    labels = list(system.output_labels)
-    watched = watched_errors(labels) if monitor else []
-    check_initial_errors(labels, system.output(0.0, cl.x0, np.zeros(0)), watched)
-    u0 = np.zeros(0)
-    bound = bound_event(lambda t, x: system.output(t, x, u0), labels, watched) \
-        if watched else None
-    crossing = bound.crossing if bound is not None else {}
-
-    steps = {"t": [], "x": []}
-
-    def record_step(t, x):
-        # solve_ivp evaluates events once per accepted step (and at the start), in
-        # increasing time; root finding revisits earlier times, which are skipped.
-        # The record lets a failed run keep the states it reached.  The wall-clock
-        # budget is checked here too (a replaced plant may not count evaluations).
-        cl.counter.check_wall()
-        if not steps["t"] or t > steps["t"][-1]:
-            steps["t"].append(float(t))
-            steps["x"].append(np.array(x))
-        return 1.0
-
-    events = [record_step] + ([bound] if bound is not None else [])
-    timepts = np.linspace(0.0, duration, n_points)
-    cl.counter.reset(duration, max_evaluations=s.max_evaluations, max_wall_s=s.max_wall_s)
-    start = time.perf_counter()
-    diagnostic = None
-    try:
-        resp = ct.input_output_response(
-            system, timepts, 0.0, cl.x0, solve_ivp_method=s.method, ignore_errors=True,
-            solve_ivp_kwargs={**kwargs, "events": events})
-        if not resp.success:
-            # A solver failure keeps the samples computed before it.
-            diagnostic = failure_diagnostic(
-                cl.counter.last_t, f"integration failed at t = {cl.counter.last_t:.4f} s "
-                f"(last sample kept: t = {resp.time[-1]:.4f} s): {resp.message}")
-    except BudgetExceeded as exc:
-        # The budget ends the run as the fast path's step-size floor does: a failure
-        # diagnostic, the accepted steps kept.
-        resp = None
-        if not steps["t"]:
-            steps["t"].append(0.0)
-            steps["x"].append(np.array(cl.x0, dtype=float))
-        t_last = steps["t"][-1]
-        diagnostic = failure_diagnostic(
-            t_last, f"integration failed at t = {t_last:.4f} s: {exc}")
-    except (ValueError, RuntimeError, ArithmeticError) as exc:
-        resp = None
-        diagnostic = failure_diagnostic(
-            cl.counter.last_t, f"integration failed at t = {cl.counter.last_t:.4f} s: "
-            f"{_domain_detail(exc, system, cl, steps)}")
-    wall = time.perf_counter() - start
-    cl.counter.close()
-    if diagnostic is not None:
-        resp = _with_recorded_steps(system, resp, steps)
-    completed = diagnostic is None and resp.time[-1] >= duration - 1e-9
-    if diagnostic is None and not completed and not watched:
-        diagnostic = failure_diagnostic(
-            float(resp.time[-1]), f"integration ended at t = {resp.time[-1]:.4f} s before "
-            f"the duration {duration} s")
-    if diagnostic is None and not completed:
-        if crossing and crossing["t"] > resp.time[-1]:
-            resp = _append_sample(resp, crossing["t"], np.array(crossing["x"]),
-                                  crossing["y"])
-        diagnostic = stop_diagnostic(labels, float(resp.time[-1]), resp.outputs[:, -1],
-                                     watched)
-    trajectory = _recorded_trajectory(system, resp, steps)
-    return RunResult(resp, completed, diagnostic, wall, cl.counter.nfev, cl, trajectory)
-
-
-def _domain_detail(exc, system, cl, steps):
-    """``exc``, or the model quantity that left its domain near the last accepted step."""
-    plant = cl.blocks.get("plant")
-    labels = list(system.state_labels)
-    if not steps["x"] or plant is None or not all(
-            f"plant_{k}" in labels for k in ("V", "h", "gamma", "alpha")):
-        return str(exc)
-    x = steps["x"][-1]
-    state = [x[labels.index(f"plant_{k}")] for k in ("V", "h", "gamma", "alpha")]
-    return explain_domain_error(exc, state, plant.params,
-                                where=f"last accepted step, t = {steps['t'][-1]:.4f} s")
-
-
-def run_scenario(scenario: Scenario, *,
-                 replace: Mapping[str, ct.InputOutputSystem] | None = None,
-                 progress: bool = False, duration: float | None = None) -> RunResult:
-    """Build and simulate ``scenario`` (see :func:`build_closed_loop`, :func:`simulate`).
-
-    Parameters
-    ----------
-    scenario : Scenario
-        The scenario to fly.
-    replace : mapping of str to control.InputOutputSystem, optional
-        Blocks to use instead of the default ones, by block name (as
-        :func:`build_closed_loop`).
-    progress : bool, optional
-        Show a progress bar over simulated time while it runs.
-    duration : float, optional
-        Simulated time [s] (default the scenario's).
-
-    Returns
-    -------
-    RunResult
-        The run, as :func:`simulate` returns it.
-
-    Examples
-    --------
-    >>> from ahv_analysis import paper_scenario, run_scenario
-    >>> run = run_scenario(paper_scenario(duration=1.0, n_points=11))
-    >>> bool(run.completed), run.diagnostic
-    (True, None)
-    """
-    cl = build_closed_loop(scenario, replace=replace, progress=progress)
-    return simulate(cl, duration=duration)
-
 
 class BudgetExceeded(RuntimeError):
     """A python-control run reached its ``max_evaluations`` or ``max_wall_s`` budget."""
@@ -367,7 +191,7 @@ class _Progress:
 
     The default plant calls it at every evaluation of its right-hand side; past the
     scenario's ``max_evaluations`` or ``max_wall_s`` it raises :class:`BudgetExceeded`,
-    which :func:`simulate` turns into the run's diagnostic.
+    which :func:`~ahv_analysis.simulation.reference.simulate` turns into the run's diagnostic.
     """
 
     def __init__(self, duration, enabled):
@@ -453,57 +277,3 @@ def _add_actuators(blocks_by_name, scenario, *, replaced):
         blocks_by_name["plant"] = relabel(blocks_by_name["plant"],
                                           inputs={"Phi_com": "Phi_lag"})
         blocks_by_name["fer_lag"] = actuators.fer_lag(time_constant=s.fer_time_constant_s)
-
-
-def _append_sample(resp, t, x, y):
-    """``resp`` with one more sample (the state at which a run stopped)."""
-    return ct.TimeResponseData(
-        np.append(resp.time, t), np.column_stack([resp.outputs, y]),
-        np.column_stack([resp.states, x]), np.zeros((0, resp.time.size + 1)),
-        output_labels=resp.output_labels, state_labels=resp.state_labels,
-        input_labels=[], sysname=resp.sysname, issiso=False)
-
-
-def _with_recorded_steps(system, resp, steps):
-    """A failed run's response: its samples, then the solver steps recorded after them."""
-    t_last = resp.time[-1] if resp is not None and resp.time.size else -np.inf
-    later = [i for i, t in enumerate(steps["t"]) if t > t_last]
-    if resp is not None and resp.time.size and not later:
-        return resp
-    times = [steps["t"][i] for i in later]
-    states = [steps["x"][i] for i in later]
-    outputs = [system.output(t, x, np.zeros(0)) for t, x in zip(times, states)]
-    if resp is not None and resp.time.size:
-        times = np.concatenate([resp.time, times])
-        states = np.column_stack([resp.states] + [x[:, None] for x in states])
-        outputs = np.column_stack([resp.outputs] + [y[:, None] for y in outputs])
-    else:
-        times = np.asarray(times)
-        states = np.column_stack(states)
-        outputs = np.column_stack(outputs)
-    return ct.TimeResponseData(
-        times, outputs, states, np.zeros((0, len(times))),
-        output_labels=system.output_labels, state_labels=system.state_labels,
-        input_labels=[], sysname=system.name, issiso=False)
-
-
-def _recorded_trajectory(system, resp, steps):
-    """The run's :class:`Trajectory`: the recorded steps up to its last sample.
-
-    ``solve_ivp`` records the full step in which a terminal event fired; the steps
-    after the run's end (its located stop) are dropped and the end is the last node.
-    """
-    t_end = float(resp.time[-1])
-    keep = [i for i, t in enumerate(steps["t"]) if t < t_end - 1e-12 * max(1.0, abs(t_end))]
-    times = [steps["t"][i] for i in keep]
-    states = [steps["x"][i] for i in keep]
-    times.append(t_end)
-    states.append(np.asarray(resp.states[:, -1], dtype=float))
-    u = np.zeros(0)
-
-    def outputs_at(ts, xs):
-        return np.column_stack([system.output(t, xs[:, i], u) for i, t in enumerate(ts)])
-
-    return hermite_trajectory(times, np.column_stack(states),
-                              lambda t, x: system.dynamics(t, x, u), outputs_at,
-                              system.state_labels, system.output_labels)

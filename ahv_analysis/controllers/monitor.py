@@ -2,7 +2,7 @@
 
 Every engine applies it alike: python-control's ``input_output_response`` over the
 blocks or over the compiled closed loop
-(:func:`~ahv_analysis.controllers.closedloop.simulate`, whose terminal event is
+(:func:`~ahv_analysis.simulation.reference.simulate`, whose terminal event is
 :func:`bound_event`; :func:`~ahv_analysis.simulation.fast.compiled_iosys` carries the
 same event) and the compiled fast path (:func:`~ahv_analysis.simulation.fast.fast_run`).
 A run is refused before it starts when an initial error is outside its bound, and

@@ -8,7 +8,7 @@ two output samples is found.
 
 Interpolants:
 
-* reference path (:func:`~ahv_analysis.controllers.closedloop.simulate`):
+* reference path (:func:`~ahv_analysis.simulation.reference.simulate`):
   :func:`hermite_trajectory`, a piecewise cubic Hermite interpolant
   (``scipy.interpolate.CubicHermiteSpline``) through the recorded steps with the
   closed loop's right-hand side at each step as the slope.  It is exact at the steps

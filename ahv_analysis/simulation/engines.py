@@ -11,12 +11,12 @@ Every command that flies runs takes ``--engine NAME`` with these names:
     :func:`~ahv_analysis.simulation.fast.compiled_iosys` (one ``NonlinearIOSystem``
     whose update and output are the generated, numba-compiled functions), with the
     scenario's solver (Radau) and tolerances, the exact Jacobian and the bound monitor
-    as a terminal event (:func:`~ahv_analysis.controllers.closedloop.simulate` with
+    as a terminal event (:func:`~ahv_analysis.simulation.reference.simulate` with
     ``system=compiled_iosys(closed_loop)``).  The design card's way of running a closed
     loop, at compiled speed: ``reproduce``'s default.
 ``reference``
     python-control over the interconnection of the Python blocks
-    (:func:`~ahv_analysis.controllers.closedloop.simulate`): the slowest, the one
+    (:func:`~ahv_analysis.simulation.reference.simulate`): the slowest, the one
     every other engine is checked against.
 ``auto``
     ``fast`` when the fast path imports, else ``reference``.
@@ -88,7 +88,7 @@ def simulate_with(closed_loop, engine, *, monitor=True):
         from ahv_analysis.simulation.fast import simulate_fast
 
         return simulate_fast(closed_loop, monitor=monitor)
-    from ahv_analysis.controllers.closedloop import simulate
+    from ahv_analysis.simulation.reference import simulate
 
     if engine == "compiled-iosys":
         from ahv_analysis.simulation.fast import compiled_iosys

@@ -40,7 +40,7 @@ if TYPE_CHECKING:
     from ahv_analysis.model.parameters import ParameterSet
     from ahv_analysis.simulation.fast import FastSystem
 
-__all__ = ["fly", "fly_compiled", "run_loop"]
+__all__ = ["fly", "fly_compiled", "run_loop", "run_scenario"]
 
 
 @functools.lru_cache(maxsize=16)
@@ -181,3 +181,43 @@ def fly_compiled(fast: FastSystem, scenario: Scenario, plant_set: ParameterSet, 
                         nominal_set=None, plant_set=plant_set, counter=None, start=start)
     return RunResult(None, run.completed, run.diagnostic, run.wall_time_s, run.nfev,
                      record, run.trajectory)
+
+
+def run_scenario(scenario: Scenario, *,
+                 replace: Mapping[str, ct.InputOutputSystem] | None = None,
+                 progress: bool = False, duration: float | None = None) -> RunResult:
+    """Build and simulate ``scenario`` on the reference engine, with the default blocks.
+
+    :func:`~ahv_analysis.controllers.closedloop.build_closed_loop` then
+    :func:`~ahv_analysis.simulation.reference.simulate`: :func:`fly` with
+    ``engine="reference"`` and the closed loop's default blocks.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The scenario to fly.
+    replace : mapping of str to control.InputOutputSystem, optional
+        Blocks to use instead of the default ones, by block name (as
+        :func:`~ahv_analysis.controllers.closedloop.build_closed_loop`).
+    progress : bool, optional
+        Show a progress bar over simulated time while it runs.
+    duration : float, optional
+        Simulated time [s] (default the scenario's).
+
+    Returns
+    -------
+    RunResult
+        The run, as :func:`~ahv_analysis.simulation.reference.simulate` returns it.
+
+    Examples
+    --------
+    >>> from ahv_analysis import paper_scenario, run_scenario
+    >>> run = run_scenario(paper_scenario(duration=1.0, n_points=11))
+    >>> bool(run.completed), run.diagnostic
+    (True, None)
+    """
+    from ahv_analysis.controllers.closedloop import build_closed_loop
+    from ahv_analysis.simulation.reference import simulate
+
+    cl = build_closed_loop(scenario, replace=replace, progress=progress)
+    return simulate(cl, duration=duration)

@@ -15,7 +15,7 @@ from pathlib import Path
 import matplotlib.pyplot as plt
 import pandas as pd
 
-from ahv_analysis.controllers.closedloop import run_scenario
+from ahv_analysis.simulation.run import run_scenario
 from ahv_analysis.metrics import METRIC_KEYS, run_metrics, signal_peak
 from ahv_analysis.progress import progress_bar
 

@@ -86,7 +86,7 @@ generator, the compiler, the solver and the cache.
 
 Public interface: :func:`simulate_fast` (a scenario in, a
 :class:`~ahv_analysis.controllers.closedloop.RunResult` out, as
-:func:`~ahv_analysis.controllers.closedloop.simulate` gives), :func:`fast_system`,
+:func:`~ahv_analysis.simulation.reference.simulate` gives), :func:`fast_system`,
 :class:`FastSystem` and :func:`fast_run` (plain arrays in and out, the fast engine's
 integration of one run that :func:`ahv_analysis.simulation.run.fly_compiled` makes for
 workers doing thousands of runs), :func:`compiled_iosys` (the compiled closed loop as

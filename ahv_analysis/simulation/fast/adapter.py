@@ -110,7 +110,7 @@ def compiled_iosys(closed_loop, *, monitor=True, name=None):
     the run where a normalized error reaches
     :data:`~ahv_analysis.controllers.monitor.BOUND_THRESHOLD`, as the other engines do;
     ``None`` with ``monitor=False``.
-    :func:`~ahv_analysis.controllers.closedloop.simulate` with ``system=`` this (the
+    :func:`~ahv_analysis.simulation.reference.simulate` with ``system=`` this (the
     engine ``compiled-iosys``) flies it with that event, the Jacobian and the
     reference path's diagnostics.  Each evaluation of the update is counted by the
     closed loop's ``counter`` (its ``nfev`` and progress bar), as the plant block

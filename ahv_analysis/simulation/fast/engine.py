@@ -61,7 +61,7 @@ def simulate_fast(scenario: Scenario | ClosedLoop, *,
         Number of evenly spaced samples on ``[0, duration]``.
     monitor : bool, optional
         Watch the normalized errors and stop at the bound (as
-        :func:`~ahv_analysis.controllers.closedloop.simulate`); ``False`` for laws defined
+        :func:`~ahv_analysis.simulation.reference.simulate`); ``False`` for laws defined
         everywhere (a linear baseline): no initial-error refusal, no stop.
     plant_set : ParameterSet, optional
         Fly these plant coefficients on the compiled closed loop (see
@@ -72,7 +72,7 @@ def simulate_fast(scenario: Scenario | ClosedLoop, *,
     Returns
     -------
     RunResult
-        As :func:`~ahv_analysis.controllers.closedloop.simulate` returns it: a
+        As :func:`~ahv_analysis.simulation.reference.simulate` returns it: a
         ``control.TimeResponseData`` with the same state and output labels, the same
         stop rule and diagnostic.
 
