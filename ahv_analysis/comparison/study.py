@@ -41,6 +41,9 @@ from ahv_analysis.comparison.runs import case_list, resolve_engine, run_cases
 from ahv_analysis._types import PathLike
 
 if TYPE_CHECKING:
+    from ahv_analysis.baselines.registry import ControllerSpec
+    from ahv_analysis.comparison.complexity import Complexity
+    from ahv_analysis.controllers.result import RunResult
     from ahv_analysis.controllers.scenario import Scenario
 
 __all__ = ["ControllerComparison", "ComparisonResult", "run_comparison",
@@ -116,16 +119,23 @@ class ControllerComparison:
     perturbed_summary : dict or None
     """
 
-    spec: object
-    complexity_blocks: dict
-    complexity: dict
-    nominal: object
-    nominal_metrics: dict
-    perturbed_metrics: list
-    perturbed_summary: dict | None
+    spec: ControllerSpec
+    complexity_blocks: dict[str, Complexity]
+    complexity: dict[str, Any]
+    nominal: RunResult
+    nominal_metrics: dict[str, Any]
+    perturbed_metrics: list[dict[str, Any]]
+    perturbed_summary: dict[str, Any] | None
 
-    def to_dict(self):
-        """The controller's object of ``compare.json``."""
+    def to_dict(self) -> dict[str, Any]:
+        """The controller's object of ``compare.json``.
+
+        Returns
+        -------
+        dict
+            ``controller``, ``description``, ``monitored``, ``complexity``,
+            ``nominal``, ``perturbed`` and ``perturbed_runs`` (module docstring).
+        """
         complexity = dict(self.complexity)
         complexity["blocks"] = {k: c.to_dict() for k, c in self.complexity_blocks.items()}
         return {"controller": self.spec.name, "description": self.spec.description,
@@ -148,12 +158,12 @@ class ComparisonResult:
         ``"fast"`` or ``"reference"``: how the runs were integrated.
     """
 
-    scenario: object
-    seeds: list
-    controllers: list
+    scenario: Scenario
+    seeds: list[int]
+    controllers: list[ControllerComparison]
     engine: str = "reference"
 
-    def to_dict(self):
+    def to_dict(self) -> dict[str, Any]:
         """``compare.json`` (see the module docstring).
 
         Returns
@@ -228,13 +238,13 @@ def run_comparison(scenario: Scenario, *, controllers: Sequence[str] | None = No
                             "custom" if runner is not None else resolve_engine(engine))
 
 
-def comparison_table(result):
+def comparison_table(result: ComparisonResult) -> list[dict[str, Any]]:
     """Rows of the flat table (one dict per controller, keys :data:`TABLE_COLUMNS`)."""
     rows = []
     for c in result.controllers:
         sections = {"complexity": c.complexity, "nominal": c.nominal_metrics,
                     "perturbed": c.perturbed_summary or {}}
-        row = {"controller": c.spec.name}
+        row: dict[str, Any] = {"controller": c.spec.name}
         for column, section, key in _COLUMNS:
             value = sections[section].get(key)
             if key == "eval_time_compiled_s" and value is not None:
@@ -246,7 +256,7 @@ def comparison_table(result):
     return rows
 
 
-def markdown_tables(result):
+def markdown_tables(result: ComparisonResult) -> str:
     """The table as Markdown: complexity (totals, by block), nominal run, perturbed runs."""
     rows = comparison_table(result)
     groups = (
@@ -329,7 +339,7 @@ def write_comparison(result: ComparisonResult, out: PathLike, *,
     return files
 
 
-def _fmt(value):
+def _fmt(value: object) -> str:
     if value is None:
         return "-"
     if isinstance(value, bool):
@@ -341,7 +351,7 @@ def _fmt(value):
     return str(value)
 
 
-def _json_default(value):
+def _json_default(value: object) -> object:
     if hasattr(value, "item"):
         return value.item()
     return str(value)

@@ -8,8 +8,19 @@ real results without it.
 from __future__ import annotations
 
 import dataclasses
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+
+if TYPE_CHECKING:
+    import control as ct
+
+    from ahv_analysis.analysis.trim import TrimResult
+    from ahv_analysis.controllers.closedloop import _Progress
+    from ahv_analysis.controllers.scenario import Scenario
+    from ahv_analysis.controllers.start import Start
+    from ahv_analysis.controllers.trajectory import Trajectory
+    from ahv_analysis.model.parameters import ParameterSet
 
 __all__ = ["ClosedLoop", "RunResult"]
 
@@ -20,34 +31,36 @@ class ClosedLoop:
 
     Attributes
     ----------
-    system : control.InterconnectedSystem
-        The interconnection (no external inputs).
+    system : control.InterconnectedSystem or None
+        The interconnection (no external inputs); ``None`` in the record of a run
+        flown on plain arrays (:func:`ahv_analysis.simulation.run.fly_compiled`).
     blocks : dict of str to control.NonlinearIOSystem
         The blocks by name.
     x0 : ndarray
         Initial state, in the order of ``system.state_labels``.
     scenario : Scenario
-    trim : TrimResult
+    trim : TrimResult or None
         The trim the plant starts at: of the plant it flies (``start = "consistent"``)
-        or of the nominal model (``"zero-error"``).
+        or of the nominal model (``"zero-error"``); ``None`` on plain arrays.
     nominal_set, plant_set : ParameterSet
-        The designer's nominal set and the (perturbed) set of the simulated plant.
-    counter : _Progress
-        Right-hand-side evaluation counter (and progress bar).
-    start : Start
+        The designer's nominal set (``None`` on plain arrays) and the (perturbed) set
+        of the simulated plant.
+    counter : _Progress or None
+        Right-hand-side evaluation counter (and progress bar); ``None`` on plain arrays.
+    start : Start or None
         How ``x0`` was found (:mod:`ahv_analysis.controllers.start`): the mode, the
         offsets from the trim, the commands at ``t = 0`` against the trim's inputs.
     """
 
-    system: object
-    blocks: dict
+    system: ct.InterconnectedSystem | None
+    blocks: dict[str, ct.InputOutputSystem]
     x0: np.ndarray
-    scenario: object
-    trim: object
-    nominal_set: object
-    plant_set: object
-    counter: object
-    start: object = None
+    scenario: Scenario
+    trim: TrimResult | None
+    nominal_set: ParameterSet | None
+    plant_set: ParameterSet
+    counter: _Progress | None
+    start: Start | None = None
 
 
 @dataclasses.dataclass
@@ -56,8 +69,10 @@ class RunResult:
 
     Attributes
     ----------
-    response : control.TimeResponseData
+    response : control.TimeResponseData or None
         Every signal by name; ends at the stop time when a run stopped early.
+        ``None`` for a run flown on plain arrays
+        (:func:`ahv_analysis.simulation.run.fly_compiled`): read its ``trajectory``.
     completed : bool
         True when the run reached the scenario's duration.
     diagnostic : dict or None
@@ -75,10 +90,10 @@ class RunResult:
         record (the metrics then use the samples of ``response``).
     """
 
-    response: object
+    response: ct.TimeResponseData | None
     completed: bool
-    diagnostic: dict | None
+    diagnostic: dict[str, Any] | None
     wall_time_s: float
     nfev: int
     closed_loop: ClosedLoop
-    trajectory: object = None
+    trajectory: Trajectory | None = None

@@ -14,6 +14,7 @@ through :func:`ahv_analysis.simulation.run.fly`.
 from __future__ import annotations
 
 import time
+from typing import Any
 
 import control as ct
 import numpy as np
@@ -23,7 +24,7 @@ from ahv_analysis.controllers.monitor import (bound_event, check_initial_errors,
                                               failure_diagnostic, stop_diagnostic,
                                               watched_errors)
 from ahv_analysis.controllers.result import ClosedLoop, RunResult
-from ahv_analysis.controllers.trajectory import hermite_trajectory
+from ahv_analysis.controllers.trajectory import Trajectory, hermite_trajectory
 from ahv_analysis.model.domain import explain_domain_error
 
 __all__ = ["simulate"]
@@ -72,7 +73,8 @@ def simulate(closed_loop: ClosedLoop, *, duration: float | None = None,
         Before integrating, when an initial error is outside its bound
         (``|e(0)| >= beta(0)``) in any loop.
     ValueError
-        ``system`` does not have the closed loop's states.
+        ``system`` does not have the closed loop's states, or ``closed_loop`` is the
+        record of a run on plain arrays (no interconnection).
 
     Returns
     -------
@@ -80,11 +82,16 @@ def simulate(closed_loop: ClosedLoop, *, duration: float | None = None,
         The sampled run, with its diagnostic when it stopped early.
     """
     cl = closed_loop
+    if cl.system is None or cl.counter is None:
+        raise ValueError("closed_loop: a record without its interconnection (a run flown "
+                         "on plain arrays) cannot be simulated; build it with "
+                         "build_closed_loop")
+    counter = cl.counter
     s = cl.scenario
     duration = s.duration if duration is None else float(duration)
     n_points = s.n_points if n_points is None else int(n_points)
-    kwargs = {"rtol": s.rtol if rtol is None else float(rtol),
-              "atol": s.atol if atol is None else float(atol)}
+    kwargs: dict[str, Any] = {"rtol": s.rtol if rtol is None else float(rtol),
+                              "atol": s.atol if atol is None else float(atol)}
     if system is None:
         system = cl.system
     else:
@@ -101,14 +108,14 @@ def simulate(closed_loop: ClosedLoop, *, duration: float | None = None,
         if watched else None
     crossing = bound.crossing if bound is not None else {}
 
-    steps = {"t": [], "x": []}
+    steps: dict[str, list[Any]] = {"t": [], "x": []}
 
-    def record_step(t, x):
+    def record_step(t: float, x: np.ndarray) -> float:
         # solve_ivp evaluates events once per accepted step (and at the start), in
         # increasing time; root finding revisits earlier times, which are skipped.
         # The record lets a failed run keep the states it reached.  The wall-clock
         # budget is checked here too (a replaced plant may not count evaluations).
-        cl.counter.check_wall()
+        counter.check_wall()
         if not steps["t"] or t > steps["t"][-1]:
             steps["t"].append(float(t))
             steps["x"].append(np.array(x))
@@ -116,7 +123,7 @@ def simulate(closed_loop: ClosedLoop, *, duration: float | None = None,
 
     events = [record_step] + ([bound] if bound is not None else [])
     timepts = np.linspace(0.0, duration, n_points)
-    cl.counter.reset(duration, max_evaluations=s.max_evaluations, max_wall_s=s.max_wall_s)
+    counter.reset(duration, max_evaluations=s.max_evaluations, max_wall_s=s.max_wall_s)
     start = time.perf_counter()
     diagnostic = None
     try:
@@ -126,7 +133,7 @@ def simulate(closed_loop: ClosedLoop, *, duration: float | None = None,
         if not resp.success:
             # A solver failure keeps the samples computed before it.
             diagnostic = failure_diagnostic(
-                cl.counter.last_t, f"integration failed at t = {cl.counter.last_t:.4f} s "
+                counter.last_t, f"integration failed at t = {counter.last_t:.4f} s "
                 f"(last sample kept: t = {resp.time[-1]:.4f} s): {resp.message}")
     except BudgetExceeded as exc:
         # The budget ends the run as the fast path's step-size floor does: a failure
@@ -141,10 +148,10 @@ def simulate(closed_loop: ClosedLoop, *, duration: float | None = None,
     except (ValueError, RuntimeError, ArithmeticError) as exc:
         resp = None
         diagnostic = failure_diagnostic(
-            cl.counter.last_t, f"integration failed at t = {cl.counter.last_t:.4f} s: "
+            counter.last_t, f"integration failed at t = {counter.last_t:.4f} s: "
             f"{_domain_detail(exc, system, cl, steps)}")
     wall = time.perf_counter() - start
-    cl.counter.close()
+    counter.close()
     if diagnostic is not None:
         resp = _with_recorded_steps(system, resp, steps)
     completed = diagnostic is None and resp.time[-1] >= duration - 1e-9
@@ -159,10 +166,11 @@ def simulate(closed_loop: ClosedLoop, *, duration: float | None = None,
         diagnostic = stop_diagnostic(labels, float(resp.time[-1]), resp.outputs[:, -1],
                                      watched)
     trajectory = _recorded_trajectory(system, resp, steps)
-    return RunResult(resp, completed, diagnostic, wall, cl.counter.nfev, cl, trajectory)
+    return RunResult(resp, completed, diagnostic, wall, counter.nfev, cl, trajectory)
 
 
-def _domain_detail(exc, system, cl, steps):
+def _domain_detail(exc: Exception, system: ct.InputOutputSystem, cl: ClosedLoop,
+                   steps: dict[str, list[Any]]) -> str:
     """``exc``, or the model quantity that left its domain near the last accepted step."""
     plant = cl.blocks.get("plant")
     labels = list(system.state_labels)
@@ -175,7 +183,8 @@ def _domain_detail(exc, system, cl, steps):
                                 where=f"last accepted step, t = {steps['t'][-1]:.4f} s")
 
 
-def _append_sample(resp, t, x, y):
+def _append_sample(resp: ct.TimeResponseData, t: float, x: np.ndarray,
+                   y: np.ndarray) -> ct.TimeResponseData:
     """``resp`` with one more sample (the state at which a run stopped)."""
     return ct.TimeResponseData(
         np.append(resp.time, t), np.column_stack([resp.outputs, y]),
@@ -184,30 +193,32 @@ def _append_sample(resp, t, x, y):
         input_labels=[], sysname=resp.sysname, issiso=False)
 
 
-def _with_recorded_steps(system, resp, steps):
+def _with_recorded_steps(system: ct.InputOutputSystem, resp: ct.TimeResponseData | None,
+                         steps: dict[str, list[Any]]) -> ct.TimeResponseData:
     """A failed run's response: its samples, then the solver steps recorded after them."""
     t_last = resp.time[-1] if resp is not None and resp.time.size else -np.inf
     later = [i for i, t in enumerate(steps["t"]) if t > t_last]
     if resp is not None and resp.time.size and not later:
         return resp
-    times = [steps["t"][i] for i in later]
-    states = [steps["x"][i] for i in later]
-    outputs = [system.output(t, x, np.zeros(0)) for t, x in zip(times, states)]
+    t_new = [steps["t"][i] for i in later]
+    x_new = [steps["x"][i] for i in later]
+    y_new = [system.output(t, x, np.zeros(0)) for t, x in zip(t_new, x_new)]
     if resp is not None and resp.time.size:
-        times = np.concatenate([resp.time, times])
-        states = np.column_stack([resp.states] + [x[:, None] for x in states])
-        outputs = np.column_stack([resp.outputs] + [y[:, None] for y in outputs])
+        times = np.concatenate([resp.time, t_new])
+        states = np.column_stack([resp.states] + [x[:, None] for x in x_new])
+        outputs = np.column_stack([resp.outputs] + [y[:, None] for y in y_new])
     else:
-        times = np.asarray(times)
-        states = np.column_stack(states)
-        outputs = np.column_stack(outputs)
+        times = np.asarray(t_new)
+        states = np.column_stack(x_new)
+        outputs = np.column_stack(y_new)
     return ct.TimeResponseData(
         times, outputs, states, np.zeros((0, len(times))),
         output_labels=system.output_labels, state_labels=system.state_labels,
         input_labels=[], sysname=system.name, issiso=False)
 
 
-def _recorded_trajectory(system, resp, steps):
+def _recorded_trajectory(system: ct.InputOutputSystem, resp: ct.TimeResponseData,
+                         steps: dict[str, list[Any]]) -> Trajectory:
     """The run's :class:`Trajectory`: the recorded steps up to its last sample.
 
     ``solve_ivp`` records the full step in which a terminal event fired; the steps
@@ -221,7 +232,7 @@ def _recorded_trajectory(system, resp, steps):
     states.append(np.asarray(resp.states[:, -1], dtype=float))
     u = np.zeros(0)
 
-    def outputs_at(ts, xs):
+    def outputs_at(ts: np.ndarray, xs: np.ndarray) -> np.ndarray:
         return np.column_stack([system.output(t, xs[:, i], u) for i, t in enumerate(ts)])
 
     return hermite_trajectory(times, np.column_stack(states),

@@ -44,12 +44,13 @@ __all__ = ["fly", "fly_compiled", "run_loop", "run_scenario"]
 
 
 @functools.lru_cache(maxsize=16)
-def _controller_blocks(controller, scenario):
+def _controller_blocks(controller: str,
+                       scenario: Scenario) -> dict[str, ct.InputOutputSystem]:
     # A controller's blocks depend on the scenario alone (an LQR design takes 0.1 s):
     # made once per scenario, shared read-only by the closed loops built from them.
     from ahv_analysis.baselines.registry import get_controller
 
-    return get_controller(controller).blocks(scenario)
+    return dict(get_controller(controller).blocks(scenario))
 
 
 def run_loop(scenario: Scenario, *, controller: str = "tangent",
@@ -127,7 +128,7 @@ def fly(scenario: Scenario, *, controller: str = "tangent", engine: str = "auto"
 
 
 @functools.lru_cache(maxsize=8)
-def _template_loop(scenario, controller):
+def _template_loop(scenario: Scenario, controller: str) -> ClosedLoop:
     return run_loop(scenario, controller=controller)
 
 

@@ -10,7 +10,8 @@ compiled system, the parameter vector and the initial state;
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
+from collections.abc import Callable
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -19,7 +20,10 @@ from ahv_analysis.simulation.fast.index import compile_closed_loop
 from ahv_analysis.simulation.fast.system import FastSystem
 
 if TYPE_CHECKING:
+    import control as ct
+
     from ahv_analysis.controllers.result import ClosedLoop
+    from ahv_analysis.controllers.start import Start
     from ahv_analysis.model.parameters import ParameterSet
 
 __all__ = ["fast_inputs", "compiled_iosys"]
@@ -63,11 +67,23 @@ def fast_inputs(closed_loop: ClosedLoop, *, monitor: bool = True,
     return _compiled_inputs(closed_loop, monitor=monitor, plant_set=plant_set)[:3]
 
 
-def _compiled_inputs(closed_loop, *, monitor, plant_set):
+def _interconnection(closed_loop: ClosedLoop) -> ct.InterconnectedSystem:
+    """The closed loop's interconnection (refused for a record of a run on arrays)."""
+    if closed_loop.system is None:
+        raise ValueError("closed_loop: a record without its interconnection (a run flown "
+                         "on plain arrays) cannot be compiled; build it with "
+                         "build_closed_loop")
+    return closed_loop.system
+
+
+def _compiled_inputs(closed_loop: ClosedLoop, *, monitor: bool,
+                     plant_set: ParameterSet | None
+                     ) -> tuple[FastSystem, np.ndarray, np.ndarray, Start | None]:
     """:func:`fast_inputs` and the run's start (``Start``, or the closed loop's own)."""
-    system = compile_closed_loop(closed_loop.system, monitor=monitor)
+    interconnection = _interconnection(closed_loop)
+    system = compile_closed_loop(interconnection, monitor=monitor)
     s = closed_loop.scenario
-    values = closed_loop.system.params
+    values = interconnection.params
     if plant_set is not None:
         from ahv_analysis.model.plant import plant_params
 
@@ -89,7 +105,8 @@ def _compiled_inputs(closed_loop, *, monitor, plant_set):
     return system, params, x0, start
 
 
-def compiled_iosys(closed_loop, *, monitor=True, name=None):
+def compiled_iosys(closed_loop: ClosedLoop, *, monitor: bool = True,
+                   name: str | None = None) -> ct.NonlinearIOSystem:
     """The closed loop as one ``control.NonlinearIOSystem`` running the compiled code.
 
     Its update and output functions are the generated ones (:meth:`FastSystem.rhs`,
@@ -143,9 +160,10 @@ def compiled_iosys(closed_loop, *, monitor=True, name=None):
     fast, vector, _ = fast_inputs(closed_loop, monitor=monitor)
     n, m = len(fast.state_labels), len(fast.output_labels)
     module = fast.module
-    current = {"params": None, "vector": vector}
+    current: dict[str, Any] = {"params": None, "vector": vector}
+    interconnection = _interconnection(closed_loop)
 
-    def _vector(params):
+    def _vector(params: dict[str, Any]) -> np.ndarray:
         # python-control passes the same merged dictionary at every call of one
         # simulation's integration, and equal copies of it when it computes the
         # outputs at the samples: the vector is rebuilt only when the values change.
@@ -157,37 +175,38 @@ def compiled_iosys(closed_loop, *, monitor=True, name=None):
 
     counter = getattr(closed_loop, "counter", None)
 
-    def update(t, x, u, params):
+    def update(t: float, x: np.ndarray, u: np.ndarray, params: dict[str, Any]) -> np.ndarray:
         if counter is not None:
             counter(t)
         dx = np.empty(n)
         module.rhs(float(t), np.asarray(x, dtype=float), _vector(params), dx)
         return dx
 
-    def output(t, x, u, params):
+    def output(t: float, x: np.ndarray, u: np.ndarray, params: dict[str, Any]) -> np.ndarray:
         y = np.empty(m)
         module.outputs(float(t), np.asarray(x, dtype=float), _vector(params), y)
         return y
 
-    def jacobian(t, x):
+    def jacobian(t: float, x: np.ndarray) -> np.ndarray:
         dx, jac, dt = np.empty(n), np.empty((n, n)), np.empty(n)
         module.jac(float(t), np.asarray(x, dtype=float), current["vector"], dx, jac, dt)
         return jac
 
     system = ct.nlsys(update, output, inputs=0, outputs=list(fast.output_labels),
-                      states=list(fast.state_labels), params=dict(closed_loop.system.params),
-                      name=name or closed_loop.system.name)
+                      states=list(fast.state_labels), params=dict(interconnection.params),
+                      name=name or interconnection.name)
     system.jacobian = jacobian
     system.fast_system = fast
     labels = list(fast.output_labels)
     watched = watched_errors(labels) if monitor else []
 
-    def outputs_now(t, x):
+    def outputs_now(t: float, x: np.ndarray) -> np.ndarray:
         # at the parameters of the simulation under way (as the Jacobian)
         y = np.empty(m)
         module.outputs(float(t), np.asarray(x, dtype=float), current["vector"], y)
         return y
 
-    system.bound_event = (lambda: bound_event(outputs_now, labels, watched)) \
-        if watched else None
+    make_event: Callable[[], Callable[..., float]] | None = (
+        (lambda: bound_event(outputs_now, labels, watched)) if watched else None)
+    system.bound_event = make_event
     return system

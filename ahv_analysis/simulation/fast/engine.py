@@ -10,7 +10,7 @@ worker makes.  Every caller flies a run through :func:`ahv_analysis.simulation.r
 from __future__ import annotations
 
 from collections.abc import Mapping
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 import dataclasses
 import math
 import time
@@ -21,9 +21,10 @@ import numpy as np
 from ahv_analysis.controllers.monitor import (BOUND_THRESHOLD, check_initial_errors,
                                               failure_diagnostic, stop_diagnostic,
                                               watched_errors)
-from ahv_analysis.simulation.fast.adapter import _compiled_inputs
+from ahv_analysis.controllers.trajectory import Trajectory
+from ahv_analysis.simulation.fast.adapter import _compiled_inputs, _interconnection
 from ahv_analysis.simulation.fast.system import (STATUS_COMPLETED, STATUS_FAILED,
-                                                 STATUS_STOPPED)
+                                                 STATUS_STOPPED, FastSystem)
 
 if TYPE_CHECKING:
     import control as ct
@@ -92,7 +93,8 @@ def simulate_fast(scenario: Scenario | ClosedLoop, *,
     """
     import control as ct
 
-    from ahv_analysis.controllers.closedloop import ClosedLoop, RunResult, build_closed_loop
+    from ahv_analysis.controllers.closedloop import build_closed_loop
+    from ahv_analysis.controllers.result import ClosedLoop, RunResult
 
     if isinstance(scenario, ClosedLoop):
         if replace:
@@ -105,16 +107,18 @@ def simulate_fast(scenario: Scenario | ClosedLoop, *,
     if plant_set is not None:
         cl = dataclasses.replace(cl, plant_set=plant_set, x0=x0, start=start)
     s = cl.scenario
+    interconnection = _interconnection(cl)
     duration = s.duration if duration is None else float(duration)
     n_points = s.n_points if n_points is None else int(n_points)
     run = fast_run(system, params, x0, np.linspace(0.0, duration, n_points),
-              rtol=s.rtol if rtol is None else rtol, atol=s.atol if atol is None else atol,
-              monitor=monitor)
+                   rtol=s.rtol if rtol is None else rtol,
+                   atol=s.atol if atol is None else atol, monitor=monitor)
     resp = ct.TimeResponseData(
         run.time, run.outputs, run.states, np.zeros((0, run.time.size)),
-        issiso=cl.system.issiso(), output_labels=list(system.output_labels),
-        state_labels=list(system.state_labels), input_labels=[], sysname=cl.system.name,
-        title=f"Input/output response for {cl.system.name} (fast path)",
+        issiso=interconnection.issiso(), output_labels=list(system.output_labels),
+        state_labels=list(system.state_labels), input_labels=[],
+        sysname=interconnection.name,
+        title=f"Input/output response for {interconnection.name} (fast path)",
         success=run.status != STATUS_FAILED, message=run.message or None)
     return RunResult(resp, run.completed, run.diagnostic, run.wall_time_s, run.nfev, cl,
                      run.trajectory)
@@ -152,15 +156,16 @@ class FastRun:
     outputs: np.ndarray
     status: str
     completed: bool
-    diagnostic: object
+    diagnostic: dict[str, Any] | None
     message: str
     wall_time_s: float
     nfev: int
-    trajectory: object = None
+    trajectory: Trajectory | None = None
 
 
-def fast_run(system, params, x0, times, *, rtol, atol, monitor=True,
-             sample_outputs=True):
+def fast_run(system: FastSystem, params: np.ndarray, x0: np.ndarray, times: np.ndarray, *,
+             rtol: float, atol: float, monitor: bool = True,
+             sample_outputs: bool = True) -> FastRun:
     """The fast engine's integration of one run on plain arrays (no python-control object).
 
     :func:`simulate_fast` is this with a ``TimeResponseData`` around it, so both give
@@ -218,7 +223,7 @@ def fast_run(system, params, x0, times, *, rtol, atol, monitor=True,
                    system.trajectory(sol, params, x0))
 
 
-def _domain_note(system, params, x):
+def _domain_note(system: FastSystem, params: np.ndarray, x: np.ndarray) -> str:
     """Which model quantity left its domain at the failed run's last state ("" if none).
 
     The compiled equations give NaN where the ``math`` functions would raise; the state
@@ -232,7 +237,7 @@ def _domain_note(system, params, x):
     if not all(n in labels for n in names):
         return ""
     V, h, alpha = (float(x[labels.index(n)]) for n in names)
-    c = dict(zip(system.param_names, (float(v) for v in params)))
+    c: dict[str, Any] = dict(zip(system.param_names, (float(v) for v in params)))
     c["choking"] = types.SimpleNamespace(kind=system.choking)
     try:
         found = domain_violation(V, h, alpha, c)

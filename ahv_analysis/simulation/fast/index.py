@@ -14,7 +14,9 @@ import hashlib
 import json
 import re
 import time
+import types
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 from ahv_analysis.controllers.monitor import NORMALIZED_ERRORS
 from ahv_analysis.controllers.scenario import paper_scenario
@@ -22,6 +24,11 @@ from ahv_analysis.model.aliases import ChokingLike
 from ahv_analysis.model.propulsion import ChokingModel
 from ahv_analysis.simulation.fast.cache import DamagedModule, cache_dir, import_module
 from ahv_analysis.simulation.fast.system import FastSystem
+
+if TYPE_CHECKING:
+    import control as ct
+
+    from ahv_analysis.controllers.scenario import Scenario
 
 __all__ = ["fast_system", "compile_closed_loop"]
 
@@ -60,10 +67,11 @@ def fast_system(*, choking: ChokingLike = "rayleigh") -> FastSystem:
     return compile_closed_loop(build_closed_loop(_template_scenario(choking)).system)
 
 
-_COMPILED = {}
+_COMPILED: dict[Any, FastSystem] = {}
 
 
-def compile_closed_loop(system, *, monitor=True, progress=True, processes=None):
+def compile_closed_loop(system: ct.InterconnectedSystem, *, monitor: bool = True,
+                        progress: bool = True, processes: int | None = None) -> FastSystem:
     """The :class:`FastSystem` of an interconnected closed loop (cached per process).
 
     The code is generated from ``system`` itself: its blocks' formulations and the
@@ -108,7 +116,9 @@ def compile_closed_loop(system, *, monitor=True, progress=True, processes=None):
     return fast
 
 
-def _compile(system, key, monitor, *, progress=True, processes=None, timings=None):
+def _compile(system: ct.InterconnectedSystem, key: Any, monitor: bool, *,
+             progress: bool = True, processes: int | None = None,
+             timings: dict[str, Any] | None = None) -> FastSystem:
     """Generate (or find) and compile the module of ``system``: :func:`compile_closed_loop`.
 
     ``timings`` (a dict) receives the seconds of each phase: ``equations_s``,
@@ -185,7 +195,7 @@ def _compile(system, key, monitor, *, progress=True, processes=None, timings=Non
     return fast
 
 
-def _index_path(system, key):
+def _index_path(system: ct.InterconnectedSystem, key: Any) -> Path | None:
     """Where the cache records which module a structure compiles to (``None``: nowhere).
 
     Generating the equations takes seconds of sympy; the index lets another process
@@ -212,7 +222,7 @@ def _index_path(system, key):
 
 
 @functools.lru_cache(maxsize=1)
-def _package_digest():
+def _package_digest() -> str:
     """Digest of every source file of ahv_analysis and of the code generator's versions."""
     import numba
     import sympy
@@ -225,7 +235,7 @@ def _package_digest():
     return digest.hexdigest()
 
 
-def _read_index(index):
+def _read_index(index: Path | None) -> dict[str, Any] | None:
     """The cache index entry of a structure, ``None`` if absent or unusable."""
     if index is None or not index.is_file():
         return None
@@ -241,13 +251,13 @@ def _read_index(index):
         return None  # an unreadable entry: generate again
 
 
-def _from_entry(entry, path, module):
+def _from_entry(entry: dict[str, Any], path: Path, module: types.ModuleType) -> FastSystem:
     return FastSystem(tuple(entry["state_labels"]), tuple(entry["output_labels"]),
                       tuple(entry["param_names"]), tuple(entry["watched"]),
                       entry["choking"], path, module)
 
 
-def _write_index(index, fast):
+def _write_index(index: Path, fast: FastSystem) -> None:
     from ahv_analysis.simulation.fast.cache import atomic_write
 
     entry = {"module": Path(fast.source).stem, "state_labels": list(fast.state_labels),
@@ -257,6 +267,6 @@ def _write_index(index, fast):
     atomic_write(index, json.dumps(entry))
 
 
-def _template_scenario(choking):
+def _template_scenario(choking: str) -> Scenario:
     """A scenario whose closed loop has the labels and parameter names of every run."""
     return paper_scenario() if choking == "rayleigh" else paper_scenario(choking="2.0")

@@ -11,9 +11,13 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import types
+from collections.abc import Mapping
 from pathlib import Path
+from typing import Any
 
 import numpy as np
+import numpy.typing as npt
 
 from ahv_analysis.controllers.monitor import BOUND_THRESHOLD
 from ahv_analysis.controllers.trajectory import Trajectory
@@ -65,7 +69,7 @@ class FastSolution:
     njev: int
     nsteps: int
     nrejected: int
-    steps: np.ndarray = None
+    steps: np.ndarray | None = None
 
 
 @dataclasses.dataclass(frozen=True)
@@ -91,15 +95,15 @@ class FastSystem:
         ``watch`` and ``integrate``.
     """
 
-    state_labels: tuple
-    output_labels: tuple
-    param_names: tuple
-    watched: tuple
+    state_labels: tuple[str, ...]
+    output_labels: tuple[str, ...]
+    param_names: tuple[str, ...]
+    watched: tuple[int, ...]
     choking: str
     source: Path
-    module: object
+    module: types.ModuleType
 
-    def params_vector(self, params):
+    def params_vector(self, params: Mapping[str, Any]) -> np.ndarray:
         """The parameter vector of a merged parameter dictionary.
 
         Parameters
@@ -132,7 +136,7 @@ class FastSystem:
                 raise ValueError(f"params[{key!r}] = {value!r} is not a number") from None
         return out
 
-    def rhs(self, t, x, params):
+    def rhs(self, t: float, x: npt.ArrayLike, params: np.ndarray) -> np.ndarray:
         """State derivative ``dx/dt`` at time ``t`` [s], state ``x``, parameters ``params``.
 
         Parameters
@@ -153,7 +157,8 @@ class FastSystem:
         self.module.rhs(float(t), np.asarray(x, dtype=float), params, dx)
         return dx
 
-    def jacobian(self, t, x, params):
+    def jacobian(self, t: float, x: npt.ArrayLike,
+                 params: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Exact ``(df/dx, df/dt)``: an ``(n, n)`` and an ``(n,)`` array.
 
         Parameters
@@ -173,7 +178,7 @@ class FastSystem:
         self.module.jac(float(t), np.asarray(x, dtype=float), params, dx, jac, dt)
         return jac, dt
 
-    def outputs(self, t, x, params):
+    def outputs(self, t: float, x: npt.ArrayLike, params: np.ndarray) -> np.ndarray:
         """Every output of :attr:`output_labels` at one time and state.
 
         Parameters
@@ -190,7 +195,8 @@ class FastSystem:
         self.module.outputs(float(t), np.asarray(x, dtype=float), params, y)
         return y
 
-    def outputs_many(self, times, states, params):
+    def outputs_many(self, times: npt.ArrayLike, states: npt.ArrayLike,
+                     params: np.ndarray) -> np.ndarray:
         """Outputs at many times: ``states`` of shape ``(n_states, m)`` -> ``(n_outputs, m)``.
 
         Parameters
@@ -213,8 +219,10 @@ class FastSystem:
         self.module.outputs_many(times, states, params, y)
         return y.T
 
-    def integrate(self, params, x0, times, *, rtol=1e-6, atol=1e-6, first_step=None,
-                  max_steps=1_000_000, threshold=BOUND_THRESHOLD):
+    def integrate(self, params: npt.ArrayLike, x0: npt.ArrayLike,
+                  times: npt.ArrayLike, *, rtol: float = 1e-6, atol: float = 1e-6,
+                  first_step: float | None = None, max_steps: int = 1_000_000,
+                  threshold: float = BOUND_THRESHOLD) -> FastSolution:
         """Integrate from ``x0`` at ``times[0]`` to ``times[-1]`` with Rodas5P.
 
         Parameters
@@ -278,7 +286,8 @@ class FastSystem:
                             x_stop.copy(), message, int(counts[0]), int(counts[1]),
                             int(counts[2]), int(counts[3]), steps)
 
-    def trajectory(self, sol, params, x0):
+    def trajectory(self, sol: FastSolution, params: np.ndarray,
+                   x0: npt.ArrayLike) -> Trajectory:
         """The :class:`~ahv_analysis.controllers.trajectory.Trajectory` of a solution.
 
         Its steps are the accepted Rodas5P steps up to ``sol.t_stop``; between them the
@@ -298,7 +307,8 @@ class FastSystem:
             States and outputs at any time of the run.
         """
         n = len(self.state_labels)
-        rec = np.ascontiguousarray(sol.steps)
+        rec = np.ascontiguousarray(np.zeros((0, 2 + 5 * n)) if sol.steps is None
+                                   else sol.steps)
         t_stop = float(sol.t_stop)
         inside = rec[:, 0] < t_stop - 1e-12 * max(1.0, abs(t_stop))
         times = np.append(rec[inside, 0], t_stop)
@@ -306,7 +316,7 @@ class FastSystem:
         if rec.shape[0] == 0:
             times, states = np.array([t_stop]), np.asarray(x0, dtype=float)[:, None]
 
-        def states_at(t):
+        def states_at(t: np.ndarray) -> np.ndarray:
             if rec.shape[0] == 0:
                 return np.repeat(states, t.size, axis=1)
             out = np.empty((t.size, n))

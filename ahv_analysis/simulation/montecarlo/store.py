@@ -15,6 +15,7 @@ import json
 import os
 import warnings
 from pathlib import Path
+from collections.abc import Iterator, Sequence
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -27,7 +28,8 @@ from ahv_analysis.outputs import atomic_write_text
 from ahv_analysis.simulation.errors import MonteCarloError
 
 if TYPE_CHECKING:
-    pass
+    import pandas as pd
+    import pyarrow as pa
 
 __all__ = ["CorruptChunkWarning", "read_study", "read_results", "iter_results",
            "result_columns", "write_chunk", "METRIC_COLUMNS", "TIMING_COLUMNS",
@@ -50,7 +52,7 @@ class CorruptChunkWarning(RuntimeWarning):
     """A chunk file that cannot be read was set aside; its runs count as missing."""
 
 
-def result_columns(params="an2020-substitute"):
+def result_columns(params: PathLike = "an2020-substitute") -> pa.Schema:
     """The Arrow schema of a result row for a parameter set (see the module table).
 
     Parameters
@@ -104,7 +106,7 @@ def read_study(out_dir: PathLike) -> dict[str, Any]:
     return study
 
 
-def read_results(out_dir, columns=None):
+def read_results(out_dir: PathLike, columns: Sequence[str] | None = None) -> pd.DataFrame:
     """Every run written in a study folder, one row per run, sorted by ``run``.
 
     A run found in more than one chunk file (possible only if files were copied in
@@ -137,7 +139,8 @@ def read_results(out_dir, columns=None):
     return frame.sort_values("run", kind="stable").reset_index(drop=True)
 
 
-def iter_results(out_dir, columns=None):
+def iter_results(out_dir: PathLike,
+                 columns: Sequence[str] | None = None) -> Iterator[pd.DataFrame]:
     """The runs of a study folder, one chunk file at a time (bounded memory).
 
     Yields one ``pandas.DataFrame`` per sound chunk file, in file-name order (the
@@ -192,7 +195,7 @@ def iter_results(out_dir, columns=None):
         yield frame.sort_values("run", kind="stable").reset_index(drop=True)
 
 
-def _repeated(values):
+def _repeated(values: np.ndarray) -> np.ndarray:
     """``True`` where a value already occurred earlier in the 1-D array ``values``."""
     _, first = np.unique(values, return_index=True)
     out = np.ones(values.size, dtype=bool)
@@ -200,17 +203,17 @@ def _repeated(values):
     return out
 
 
-def _study_params(out_dir):
+def _study_params(out_dir: PathLike) -> PathLike:
     study = Path(out_dir) / STUDY_FILE
     return read_study(out_dir)["scenario"]["params"] if study.is_file() \
         else Scenario.params
 
 
-def _checksum_file(path):
+def _checksum_file(path: Path) -> Path:
     return path.with_name(path.name + ".sha256")
 
 
-def _checked_chunk(path, schema):
+def _checked_chunk(path: Path, schema: pa.Schema) -> tuple[bytes | None, str | None]:
     """``(bytes, None)`` of a sound chunk, or ``(None, what is wrong with it)``."""
     import hashlib
 
@@ -246,7 +249,7 @@ def _checked_chunk(path, schema):
     return data, None
 
 
-def _set_aside(path, problem):
+def _set_aside(path: Path, problem: str) -> None:
     """Rename a chunk that fails its checks to ``<name>.corrupt-<n>`` (its checksum file
     too): its runs are then missing."""
     n = 0
@@ -261,7 +264,7 @@ def _set_aside(path, problem):
                   CorruptChunkWarning, stacklevel=3)
 
 
-def write_chunk(folder, table):
+def write_chunk(folder: PathLike, table: pa.Table) -> None:
     """Write one chunk of a study: ``runs-<first>-<last>.parquet`` and its SHA-256.
 
     ``table`` holds the rows (columns of :func:`result_columns`, sorted by ``run``);
@@ -289,11 +292,11 @@ def write_chunk(folder, table):
 
 
 
-def _perturbed_keys(params):
+def _perturbed_keys(params: PathLike) -> list[str]:
     pset = load_parameters(params)
     return [k for k, c in pset.coefficients.items() if c.group in PERTURBABLE_GROUPS]
 
 
-def _write_json(path, data):
+def _write_json(path: Path, data: object) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     atomic_write_text(path, json.dumps(data, indent=2))

@@ -14,7 +14,7 @@ import datetime
 import functools
 import time
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -29,7 +29,7 @@ from ahv_analysis.simulation.montecarlo.store import (STUDY_FILE, _write_json,
 from ahv_analysis.simulation.montecarlo.worker import resolve_engine
 
 if TYPE_CHECKING:
-    pass
+    import pandas as pd
 
 __all__ = ["StudyResult", "run_montecarlo", "run_seeds"]
 
@@ -62,21 +62,23 @@ class StudyResult:
     """
 
     out_dir: Path
-    study: dict
+    study: dict[str, Any]
     runs_computed: int
     wall_time_s: float
     engine: str
 
     @functools.cached_property
-    def table(self):
+    def table(self) -> pd.DataFrame:
+        """Every run of the study (see the class docstring)."""
         return read_results(self.out_dir)
 
     @functools.cached_property
-    def runs_in_study(self):
+    def runs_in_study(self) -> int:
+        """Runs the study folder holds (see the class docstring)."""
         return int(sum(len(f) for f in iter_results(self.out_dir, columns=["run"])))
 
 
-def run_seeds(seed, runs):
+def run_seeds(seed: int, runs: int) -> np.ndarray:
     """Seeds of the coefficient draws of runs 0 to ``runs - 1`` of a study.
 
     Run ``i`` gets the first 32-bit word of ``numpy.random.SeedSequence(seed,
@@ -183,7 +185,7 @@ def run_montecarlo(scenario: Scenario, *, runs: int, seed: int, out_dir: PathLik
     seeds = run_seeds(seed, runs)
     done = set(read_results(out, columns=["run"])["run"]) if resume else set()
     missing = [i for i in range(runs) if i not in done]
-    session = {
+    session: dict[str, Any] = {
         "started_utc": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
         "wall_time_s": 0.0, "runs_computed": 0,
         "workers": None if scheduler else workers, "scheduler": scheduler,
@@ -213,7 +215,7 @@ def run_montecarlo(scenario: Scenario, *, runs: int, seed: int, out_dir: PathLik
 _FIELDS_BEFORE = {"start": "zero-error", "max_evaluations": 1_000_000, "max_wall_s": 1800.0}
 
 
-def _as_now(fields):
+def _as_now(fields: dict[str, Any]) -> dict[str, Any]:
     """A stored study's scenario fields in today's terms (for the resume check)."""
     old = dict(fields)
     for key, value in _FIELDS_BEFORE.items():
@@ -224,7 +226,8 @@ def _as_now(fields):
     return old
 
 
-def _check_study(out, scenario, *, runs, seed, resume, engine, controller="tangent"):
+def _check_study(out: Path, scenario: Scenario, *, runs: int, seed: int, resume: bool,
+                 engine: str, controller: str = "tangent") -> dict[str, Any]:
     """The study dictionary to run: the one in ``out`` (checked) or a new one."""
     fields = scenario.to_dict()
     # The command's ownership marker (ahv_analysis.outputs.MARKER) is not study content.
@@ -270,7 +273,7 @@ def _check_study(out, scenario, *, runs, seed, resume, engine, controller="tange
             "scenario": fields, "sessions": []}
 
 
-def _check_int(name, value, *, minimum):
+def _check_int(name: str, value: object, *, minimum: int) -> None:
     if isinstance(value, bool) or not isinstance(value, (int, np.integer)) \
             or value < minimum:
         raise MonteCarloError(f"{name} = {value!r} must be an integer >= {minimum}")
