@@ -153,3 +153,39 @@ def test_a_study_chunk_flies_on_every_engine_with_the_same_numbers():
         for key in ("max_ratio_eV_betaV", "max_ratio_egamma_betagamma",
                     "max_abs_delta_e_deg", "final_abs_eV_ftps"):
             assert row[key] == pytest.approx(ref[key], rel=AGREEMENT_REL), (engine, key)
+
+
+def _edge_estimate(tol, engine):
+    """Back-stepping's estimate ``d_CD_de`` over 20 s at ``rtol = atol = tol``, its box."""
+    from ahv_analysis.simulation.run import fly
+
+    scenario = paper_scenario(duration=20.0, n_points=41, rtol=tol, atol=tol)
+    run = fly(scenario, controller="abs", engine=engine)
+    labels = list(run.response.state_labels)
+    return (run.response.states[labels.index("velocity_d_CD_de")],
+            run.closed_loop.system.params["abv_box_CD_de"])
+
+
+def test_backstepping_estimate_on_its_projection_edge_differs_by_the_tolerance():
+    """Issue 20: ``abs``'s ``d_CD_de`` differs between the engines where it sits on its
+    projection edge, by how far each integrator's steps overshoot the edge; the
+    difference shrinks with the tolerance (docs/guide-comparison.md, "The engines on
+    an estimate at its projection edge").  Expected values measured on 2026-12-24 with
+    these runs (fast against compiled-iosys, Radau through python-control): relative
+    difference 1.39 % at 1e-6 and 0.048 % at 1e-9; the fast path's largest overshoot
+    beyond the edge 1.33 % and 0.05 % of the box half-width."""
+    found = {}
+    for tol in (1e-6, 1e-9):
+        fast, box = _edge_estimate(tol, "fast")
+        radau, _ = _edge_estimate(tol, "compiled-iosys")
+        assert np.max(np.abs(radau)) >= box * (1.0 - 1e-6)   # both reach the edge
+        assert np.max(np.abs(fast)) >= box * (1.0 - 1e-6)
+        found[tol] = (np.max(np.abs(fast - radau)) / np.max(np.abs(radau)),
+                      np.max(np.abs(fast)) / box - 1.0)
+    rel_loose, over_loose = found[1e-6]
+    rel_tight, over_tight = found[1e-9]
+    assert 5e-3 < rel_loose < 5e-2
+    assert rel_tight < 2e-3
+    assert rel_loose > 10.0 * rel_tight
+    assert 5e-3 < over_loose < 3e-2
+    assert over_tight < 2e-3
