@@ -17,7 +17,8 @@ Quick map of the subpackages:
 * :mod:`ahv_analysis.analysis` -- trim, linearisation, envelope sweeps.
 * :mod:`ahv_analysis.controllers` -- performance functions, references, the velocity and
   altitude laws of An et al. (2020), scenarios, the closed loop.
-* :mod:`ahv_analysis.simulation` -- the compiled fast path, Monte Carlo.
+* :mod:`ahv_analysis.simulation` -- flying a run (:mod:`~ahv_analysis.simulation.run`,
+  both engines' runs), the compiled fast path, Monte Carlo.
 * :mod:`ahv_analysis.symbolic`, :mod:`ahv_analysis.certify` -- the proof's expressions
   and their certified bounds.
 * :mod:`ahv_analysis.baselines`, :mod:`ahv_analysis.comparison` -- baseline controllers
