@@ -1,4 +1,4 @@
-"""Robustness report of a Monte Carlo study: counts, worst cases, distributions, plots.
+"""The robustness report of a Monte Carlo study: its summary.json, figures and worst-case reruns.
 
 From the table of a study (:func:`~ahv_analysis.simulation.montecarlo.read_results`)
 :func:`summarize_study` counts the runs that kept every prescribed bound and the AoA
