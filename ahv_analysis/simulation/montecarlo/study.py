@@ -69,12 +69,10 @@ class StudyResult:
 
     @functools.cached_property
     def table(self) -> pd.DataFrame:
-        """Every run of the study (see the class docstring)."""
         return read_results(self.out_dir)
 
     @functools.cached_property
     def runs_in_study(self) -> int:
-        """Runs the study folder holds (see the class docstring)."""
         return int(sum(len(f) for f in iter_results(self.out_dir, columns=["run"])))
 
 
