@@ -189,3 +189,15 @@ def test_backstepping_estimate_on_its_projection_edge_differs_by_the_tolerance()
     assert rel_loose > 10.0 * rel_tight
     assert 5e-3 < over_loose < 3e-2
     assert over_tight < 2e-3
+
+
+def test_simulate_takes_a_scenario_as_simulate_fast_does():
+    # Issue 20: the two engines' runs take the same arguments (docs/flying-a-run.md).
+    # The same closed loop built here or by simulate: the same numbers, exactly.
+    scenario = paper_scenario(duration=0.5, n_points=6)
+    built = simulate(build_closed_loop(scenario))
+    given = simulate(scenario)
+    np.testing.assert_array_equal(given.response.states, built.response.states)
+    assert given.nfev == built.nfev
+    with pytest.raises(ValueError, match="replace: give the replacement blocks"):
+        simulate(build_closed_loop(scenario), replace={"altitude": None})

@@ -14,12 +14,13 @@ through :func:`ahv_analysis.simulation.run.fly`.
 from __future__ import annotations
 
 import time
-from typing import Any
+from collections.abc import Mapping
+from typing import TYPE_CHECKING, Any
 
 import control as ct
 import numpy as np
 
-from ahv_analysis.controllers.closedloop import BudgetExceeded
+from ahv_analysis.controllers.closedloop import BudgetExceeded, build_closed_loop
 from ahv_analysis.controllers.monitor import (bound_event, check_initial_errors,
                                               failure_diagnostic, stop_diagnostic,
                                               watched_errors)
@@ -27,12 +28,16 @@ from ahv_analysis.controllers.result import ClosedLoop, RunResult
 from ahv_analysis.controllers.trajectory import Trajectory, hermite_trajectory
 from ahv_analysis.model.domain import explain_domain_error
 
+if TYPE_CHECKING:
+    from ahv_analysis.controllers.scenario import Scenario
+
 __all__ = ["simulate"]
 
 
-def simulate(closed_loop: ClosedLoop, *, duration: float | None = None,
-             rtol: float | None = None, atol: float | None = None,
-             n_points: int | None = None, monitor: bool = True,
+def simulate(closed_loop: ClosedLoop | Scenario, *,
+             replace: Mapping[str, ct.InputOutputSystem] | None = None,
+             duration: float | None = None, rtol: float | None = None,
+             atol: float | None = None, n_points: int | None = None, monitor: bool = True,
              system: ct.InputOutputSystem | None = None) -> RunResult:
     """Integrate a closed loop with ``control.input_output_response``.
 
@@ -51,7 +56,12 @@ def simulate(closed_loop: ClosedLoop, *, duration: float | None = None,
 
     Parameters
     ----------
-    closed_loop : ClosedLoop
+    closed_loop : ClosedLoop or Scenario
+        The assembled closed loop, or a scenario whose closed loop is built here
+        (:func:`~ahv_analysis.controllers.closedloop.build_closed_loop`), as
+        :func:`~ahv_analysis.simulation.fast.simulate_fast` takes either.
+    replace : mapping of str to control.InputOutputSystem, optional
+        With a scenario: blocks to use instead of the defaults, by name.
     duration, n_points : optional
         Simulated time [s] and number of samples (default the scenario's).
     rtol, atol : float, optional
@@ -73,15 +83,22 @@ def simulate(closed_loop: ClosedLoop, *, duration: float | None = None,
         Before integrating, when an initial error is outside its bound
         (``|e(0)| >= beta(0)``) in any loop.
     ValueError
-        ``system`` does not have the closed loop's states, or ``closed_loop`` is the
-        record of a run on plain arrays (no interconnection).
+        ``system`` does not have the closed loop's states, ``closed_loop`` is the
+        record of a run on plain arrays (no interconnection), or ``replace`` is given
+        with an assembled closed loop.
 
     Returns
     -------
     RunResult
         The sampled run, with its diagnostic when it stopped early.
     """
-    cl = closed_loop
+    if isinstance(closed_loop, ClosedLoop):
+        if replace:
+            raise ValueError("replace: give the replacement blocks to build_closed_loop, "
+                             "not with an assembled ClosedLoop")
+        cl = closed_loop
+    else:
+        cl = build_closed_loop(closed_loop, replace=replace)
     if cl.system is None or cl.counter is None:
         raise ValueError("closed_loop: a record without its interconnection (a run flown "
                          "on plain arrays) cannot be simulated; build it with "
