@@ -8,7 +8,7 @@ real results without it.
 from __future__ import annotations
 
 import dataclasses
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 
@@ -16,13 +16,37 @@ if TYPE_CHECKING:
     import control as ct
 
     from ahv_analysis.analysis.trim import TrimResult
-    from ahv_analysis.controllers.closedloop import _Progress
     from ahv_analysis.controllers.scenario import Scenario
     from ahv_analysis.controllers.start import Start
     from ahv_analysis.controllers.trajectory import Trajectory
     from ahv_analysis.model.parameters import ParameterSet
 
-__all__ = ["ClosedLoop", "RunResult"]
+__all__ = ["ClosedLoop", "RunResult", "RunCounter"]
+
+
+class RunCounter(Protocol):
+    """What a closed loop's evaluation counter does for a python-control run.
+
+    The default plant calls it at each right-hand-side evaluation; it holds the run's
+    budget (``max_evaluations``, ``max_wall_s``) and drives the progress bar
+    (:func:`~ahv_analysis.controllers.closedloop.build_closed_loop` makes one).
+    """
+
+    nfev: int
+    last_t: float
+
+    def __call__(self, t: float) -> None:
+        """Count one evaluation at time ``t`` [s] (raises past the budget)."""
+
+    def reset(self, duration: float, *, max_evaluations: int | None = None,
+              max_wall_s: float | None = None) -> None:
+        """Start counting a run of ``duration`` [s] under the given budget."""
+
+    def check_wall(self) -> None:
+        """Raise once the run has used its wall-clock budget."""
+
+    def close(self) -> None:
+        """Close the progress bar."""
 
 
 @dataclasses.dataclass
@@ -45,7 +69,7 @@ class ClosedLoop:
     nominal_set, plant_set : ParameterSet
         The designer's nominal set (``None`` on plain arrays) and the (perturbed) set
         of the simulated plant.
-    counter : _Progress or None
+    counter : RunCounter or None
         Right-hand-side evaluation counter (and progress bar); ``None`` on plain arrays.
     start : Start or None
         How ``x0`` was found (:mod:`ahv_analysis.controllers.start`): the mode, the
@@ -59,7 +83,7 @@ class ClosedLoop:
     trim: TrimResult | None
     nominal_set: ParameterSet | None
     plant_set: ParameterSet
-    counter: _Progress | None
+    counter: RunCounter | None
     start: Start | None = None
 
 
