@@ -154,9 +154,11 @@ def test_second_order_wiring_and_names():
     assert "Phi_lag" in cl.blocks["plant"].input_labels
     assert cl.blocks["velocity"].input_labels.count("delta_c") == 1
     acts = sorted(k for k in cl.system.params if k.startswith("act_"))
-    assert acts == ["act_dc_pos_limit", "act_dc_rate_limit", "act_dc_wn", "act_dc_zeta",
-                    "act_de_pos_limit", "act_de_rate_limit", "act_de_wn", "act_de_zeta",
-                    "act_fer_tau"]
+    assert acts == ["act_dc_surface_limit", "act_dc_surface_omega_n",
+                    "act_dc_surface_rate_limit", "act_dc_surface_zeta",
+                    "act_de_surface_limit", "act_de_surface_omega_n",
+                    "act_de_surface_rate_limit", "act_de_surface_zeta",
+                    "act_fer_time_constant_s"]
     labels = list(cl.system.state_labels)
     # the servos start at the trim deflections, the engine at the trim FER
     assert cl.x0[labels.index("elevator_actuator_delta_e")] == cl.trim.inputs[2]

@@ -145,5 +145,6 @@ def test_signs_from_coefficients():
 
 
 def test_thrust_disturbance():
-    p = {"dist_amp": 0.05, "dist_freq": 1.0, "dist_phase": 0.0}
+    p = {"dist_disturbance_amplitude": 0.05, "dist_disturbance_frequency": 1.0,
+         "dist_disturbance_phase": 0.0}
     assert laws.thrust_disturbance(math.pi / 2, p) == pytest.approx(0.05, rel=1e-14)

@@ -216,7 +216,7 @@ def test_compiled_iosys_is_the_block_by_block_interconnection():
     assert rel.max() < 1e-6, cl.system.output_labels[int(np.argmax(rel))]
     # parameters given to input_output_response reach the compiled code
     faster = ct.input_output_response(compiled, timepts, 0.0, cl.x0,
-                                      params={"vfilt_wn": 2 * scenario.filter_omega_n},
+                                      params={"vfilt_filter_omega_n": 2 * scenario.filter_omega_n},
                                       solve_ivp_method="Radau", solve_ivp_kwargs=opts)
     assert not np.allclose(faster.outputs, new.outputs)
 

@@ -34,6 +34,11 @@ def setup():
     return expr, nominal, ctl["altitude"], ctl["velocity"]
 
 
+def _bound(p_alt, loop):
+    """``(w0, winf, tau)`` of the bound of ``loop`` (the altitude block's parameters)."""
+    return tuple(p_alt[f"alt_beta_{loop}_{part}"] for part in ("w0", "winf", "tau"))
+
+
 def _points(expr, nominal, seed):
     """Random states, inputs, errors, times and coefficient draws."""
     rng = np.random.default_rng(seed)
@@ -81,9 +86,8 @@ def test_fpa_split_equals_plant_rate(setup):
         e_nor = rng.uniform(-0.95, 0.95)
         gref_dot = math.radians(rng.uniform(-0.1, 0.1))
         xdot, _ = _plant(s, c, alpha, 0.0)
-        beta = bound(s["t"], p_alt["alt_bg_w0"], p_alt["alt_bg_winf"], p_alt["alt_bg_tau"])
-        beta_dot = bound_rate(s["t"], p_alt["alt_bg_w0"], p_alt["alt_bg_winf"],
-                              p_alt["alt_bg_tau"])
+        beta = bound(s["t"], *_bound(p_alt, "gamma"))
+        beta_dot = bound_rate(s["t"], *_bound(p_alt, "gamma"))
         expected = normalized_error_rate(xdot[2] - gref_dot, e_nor, beta, beta_dot)
         values = {**s, **coef, **_decays(expr, s["t"]), "alpha": alpha, "e_gamma_nor": e_nor,
                   "gamma_ref_dot": gref_dot}
@@ -101,9 +105,9 @@ def _aoa_point(rng, p_alt, spread=0.95):
     t = rng.uniform(0, 300)
     e = {k: rng.uniform(-spread, spread) for k in ("e_gamma_nor", "e_alpha_nor", "e_Q_nor")}
     gamma = math.radians(rng.uniform(-1, 2))
-    b_g = bound(t, p_alt["alt_bg_w0"], p_alt["alt_bg_winf"], p_alt["alt_bg_tau"])
-    b_a = bound(t, p_alt["alt_ba_w0"], p_alt["alt_ba_winf"], p_alt["alt_ba_tau"])
-    b_q = bound(t, p_alt["alt_bq_w0"], p_alt["alt_bq_winf"], p_alt["alt_bq_tau"])
+    b_g = bound(t, *_bound(p_alt, "gamma"))
+    b_a = bound(t, *_bound(p_alt, "alpha"))
+    b_q = bound(t, *_bound(p_alt, "Q"))
     a_nom, a_nom_dot = alpha_nominal(t, p_alt)
     gamma_ref = gamma - b_g * e["e_gamma_nor"]                             # (34), (38)
     alpha = a_nom - b_g * e["e_gamma_nor"] + b_a * e["e_alpha_nor"]        # (36)
@@ -125,7 +129,7 @@ def test_aoa_split_equals_law_rate(setup):
         gref_dot = math.radians(rng.uniform(-0.1, 0.1))
         xdot, _ = _plant(s, c, alpha, Q)
         e_alpha_dot = xdot[3] + xdot[2] - a_nom_dot - gref_dot             # (34)-(36)
-        b_a_dot = bound_rate(t, p_alt["alt_ba_w0"], p_alt["alt_ba_winf"], p_alt["alt_ba_tau"])
+        b_a_dot = bound_rate(t, *_bound(p_alt, "alpha"))
         expected = normalized_error_rate(e_alpha_dot, e["e_alpha_nor"], b_a, b_a_dot)
         values = {**e, **_decays(expr, t), "gamma_ref_dot": gref_dot, "v_Q": law["v_Q"]}
         got = _evaluate(f, values) + _evaluate(g, values) * law["v_Q"]
@@ -176,9 +180,8 @@ def test_pitch_split_equals_plant_rate(setup):
         e_nor = rng.uniform(-0.95, 0.95)
         v_q_dot = rng.uniform(-1.0, 1.0)
         xdot, sig = _plant(s, c, alpha, 0.0)
-        b_q = bound(s["t"], p_alt["alt_bq_w0"], p_alt["alt_bq_winf"], p_alt["alt_bq_tau"])
-        b_q_dot = bound_rate(s["t"], p_alt["alt_bq_w0"], p_alt["alt_bq_winf"],
-                             p_alt["alt_bq_tau"])
+        b_q = bound(s["t"], *_bound(p_alt, "Q"))
+        b_q_dot = bound_rate(s["t"], *_bound(p_alt, "Q"))
         expected = normalized_error_rate(xdot[4] - v_q_dot, e_nor, b_q, b_q_dot)
         values = {**s, **coef, **_decays(expr, s["t"]), "alpha": alpha, "e_Q_nor": e_nor,
                   "v_Q_dot": v_q_dot, "eta1_ddot": sig["eta1_ddot"],
@@ -215,7 +218,8 @@ def test_upsilon_equals_velocity_law(setup):
     for _ in range(N_POINTS):
         t, V = rng.uniform(0, 30), rng.uniform(5800, 8200)
         e_nor = rng.uniform(-0.95, 0.95)
-        beta = bound(t, p_vel["vel_w0"], p_vel["vel_winf"], p_vel["vel_tau"])
+        beta = bound(t, p_vel["vel_beta_V_w0"], p_vel["vel_beta_V_winf"],
+                     p_vel["vel_beta_V_tau"])
         out = velocity_law(t, V, V - e_nor * beta, 0.0, 0.0, 0.0, 0.05, 0.0, 0.2, 1500.0, 0.3,
                            0.0, (-11.0, 0.8, 1.0, 0.19), p_vel)
         got = _evaluate(expr.Upsilon_V, {"e_V_nor": e_nor, **_decays(expr, t)})

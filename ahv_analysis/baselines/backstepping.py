@@ -162,9 +162,10 @@ def backstepping_params(scenario, gains=None):
     trim = find_trim(s.V0, s.h0, math.radians(s.gamma0_deg),
                      alpha=math.radians(s.alpha0_deg),
                      params=plant_params(n, choking=choking))
-    vel = {"abv_k_V": s.k_V, "abv_mass": n["mass"], "abv_S": n["S"], "abv_g": n["g0"],
+    vel = {"abv_k_V": s.k_V, "abv_mass": n["mass"], "abv_S": n["S"], "abv_g0": n["g0"],
            "abv_G_V": gains.G_V, "abv_G_Phi": gains.G_Phi, "abv_kappa": gains.kappa,
-           "abv_w0": s.beta_V_w0, "abv_winf": s.beta_V_winf, "abv_tau": s.beta_V_tau}
+           "abv_beta_V_w0": s.beta_V_w0, "abv_beta_V_winf": s.beta_V_winf,
+           "abv_beta_V_tau": s.beta_V_tau}
     for key in THETA_V_KEYS + THETA_PHI_KEYS:
         vel[f"abv_{key}"] = n[key]
         vel[f"abv_box_{key}"] = gains.box_fraction * abs(n[key])
@@ -174,13 +175,14 @@ def backstepping_params(scenario, gains=None):
            "aba_tau_Q": gains.tau_Q, "aba_tau_T": gains.tau_T,
            "aba_T0": trim.signals["T"], "aba_G_L": gains.G_L, "aba_G_M": gains.G_M,
            "aba_kappa": gains.kappa, "aba_mass": n["mass"], "aba_S": n["S"],
-           "aba_cbar": n["cbar"], "aba_g": n["g0"], "aba_zT": n["zT"],
+           "aba_cbar": n["cbar"], "aba_g0": n["g0"], "aba_zT": n["zT"],
            "aba_I": n["Iyy"] - n["psi1"] * n["psi1p"] - n["psi2"] * n["psi2p"],
-           "aba_bg_w0": bg.w0, "aba_bg_winf": bg.winf, "aba_bg_tau": bg.tau,
-           "aba_ba_w0": ba.w0, "aba_ba_winf": ba.winf, "aba_ba_tau": ba.tau,
-           "alt_anom_a": math.radians(s.alpha_nom_a_deg),
-           "alt_anom_b": math.radians(s.alpha_nom_b_deg),
-           "alt_anom_rate": s.alpha_nom_rate}
+           "aba_beta_gamma_w0": bg.w0, "aba_beta_gamma_winf": bg.winf,
+           "aba_beta_gamma_tau": bg.tau, "aba_beta_alpha_w0": ba.w0,
+           "aba_beta_alpha_winf": ba.winf, "aba_beta_alpha_tau": ba.tau,
+           "aba_alpha_nom_a": math.radians(s.alpha_nom_a_deg),
+           "aba_alpha_nom_b": math.radians(s.alpha_nom_b_deg),
+           "aba_alpha_nom_rate": s.alpha_nom_rate}
     for key in THETA_L_KEYS + THETA_M_KEYS:
         alt[f"aba_{key}"] = n[key]
         alt[f"aba_box_{key}"] = gains.box_fraction * abs(n[key])
@@ -241,7 +243,7 @@ def _velocity_evaluate(t, x, u, p, ops):
     e_V = V - V_ref
     thetaphi_psi = sum(a * b for a, b in zip(est_phi, psi_phi))
     k_V = p["abv_k_V"]
-    Phi_com = (-k_V * e_V + V_des_dot - k_V * V_adj + p["abv_g"] * ops.sin(gamma)
+    Phi_com = (-k_V * e_V + V_des_dot - k_V * V_adj + p["abv_g0"] * ops.sin(gamma)
                - sum(a * b for a, b in zip(est_v, psi_v))) / thetaphi_psi
     rates = []
     for k, d, reg in zip(keys_v, x[:len(keys_v)], psi_v):
@@ -250,7 +252,7 @@ def _velocity_evaluate(t, x, u, p, ops):
     for k, d, reg in zip(keys_phi, x[len(keys_v):], psi_phi):
         raw = p["abv_G_Phi"] * e_V * reg * Phi - p["abv_kappa"] * d
         rates.append(_projected(raw, d, p[f"abv_box_{k}"], ops))
-    beta = bound(t, p["abv_w0"], p["abv_winf"], p["abv_tau"], ops)
+    beta = bound(t, p["abv_beta_V_w0"], p["abv_beta_V_winf"], p["abv_beta_V_tau"], ops)
     return tuple(rates), {"Phi_com": Phi_com, "thetaphi_psi": thetaphi_psi, "e_V": e_V,
                           "beta_V": beta, "e_V_nor": e_V / beta}
 
@@ -269,14 +271,14 @@ def _altitude_evaluate(t, x, u, p, ops):
 
     e_g = gamma - gamma_ref
     gamma_ref_dot = (gamma_ref - gamma_f) / p["aba_tau_gamma"]
-    a_nom, a_nom_dot = laws.alpha_nominal(t, p, ops)
+    a_nom, a_nom_dot = laws.alpha_nominal(t, p, ops, prefix="aba_")
     e_a = alpha - (a_nom - e_g)
     Q_c = -p["aba_k_alpha"] * e_a + a_nom_dot + gamma_ref_dot
     Q_f_dot = (Q_c - Q_f) / p["aba_tau_Q"]
     e_q = Q - Q_f
 
     r_gamma = (gamma_ref_dot - p["aba_k_gamma"] * e_g - T_f * ops.sin(alpha) / (m * V)
-               + p["aba_g"] * ops.cos(gamma) / V - bL * (L_a * alpha + L_0)) / bL
+               + p["aba_g0"] * ops.cos(gamma) / V - bL * (L_a * alpha + L_0)) / bL
     r_Q = (inertia * (-p["aba_k_Q"] * e_q + Q_f_dot - e_a) - p["aba_zT"] * T_f
            - bM * (M_a2 * alpha * alpha + M_a * alpha + M_0)) / bM
     det = L_dc * M_de - L_de * M_dc
@@ -291,8 +293,8 @@ def _altitude_evaluate(t, x, u, p, ops):
     for k, d, reg in zip(THETA_M_KEYS, dev_M,
                          (alpha * alpha, alpha, 1.0, delta_c, delta_e)):
         rates.append(_projected(gM * reg - p["aba_kappa"] * d, d, p[f"aba_box_{k}"], ops))
-    b_g = bound(t, p["aba_bg_w0"], p["aba_bg_winf"], p["aba_bg_tau"], ops)
-    b_a = bound(t, p["aba_ba_w0"], p["aba_ba_winf"], p["aba_ba_tau"], ops)
+    b_g, b_a = (bound(t, p[f"aba_beta_{loop}_w0"], p[f"aba_beta_{loop}_winf"],
+                      p[f"aba_beta_{loop}_tau"], ops) for loop in ("gamma", "alpha"))
     return tuple(rates), {
         "delta_c": delta_c, "delta_e": delta_e, "e_gamma": e_g,
         "e_gamma_nor": e_g / b_g, "beta_gamma": b_g, "alpha_nom": a_nom,

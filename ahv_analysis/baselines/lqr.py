@@ -275,8 +275,8 @@ def lqr_forms(design, scenario, *, anti_windup_s=None):
     trim = design.trim
     pv = {"lqv_Phi0": trim.Phi, "lqv_k_e": float(design.K_velocity[0, 0]),
           "lqv_k_z": float(design.K_velocity[0, 1]), "lqv_mass": nominal["mass"],
-          "lqv_S": nominal["S"], "lqv_w0": vel["vel_w0"], "lqv_winf": vel["vel_winf"],
-          "lqv_tau": vel["vel_tau"],
+          "lqv_S": nominal["S"], "lqv_w0": vel["vel_beta_V_w0"],
+          "lqv_winf": vel["vel_beta_V_winf"], "lqv_tau": vel["vel_beta_V_tau"],
           "lqv_aw_gain": 0.0 if anti_windup_s is None
           else 1.0 / (float(design.K_velocity[0, 1]) * anti_windup_s)}
     for i, value in enumerate(ctl["theta_phi0"]):
@@ -285,8 +285,9 @@ def lqr_forms(design, scenario, *, anti_windup_s=None):
     for i, row in enumerate(("dc", "de")):
         for j, col in enumerate(("eg", "alpha", "Q", "z")):
             pa[f"lqa_k_{row}_{col}"] = float(design.K_altitude[i, j])
-    for key in ("bg_w0", "bg_winf", "bg_tau", "ba_w0", "ba_winf", "ba_tau", "anom_a",
-                "anom_b", "anom_rate"):
+    for key in ("beta_gamma_w0", "beta_gamma_winf", "beta_gamma_tau", "beta_alpha_w0",
+                "beta_alpha_winf", "beta_alpha_tau", "alpha_nom_a", "alpha_nom_b",
+                "alpha_nom_rate"):
         pa[f"lqa_{key}"] = alt[f"alt_{key}"]
     point = {"t": 1.0, "z_V": 0.0, "z_gamma": 0.0, "V": trim.V, "V_ref": trim.V + 1.0,
              "V_des_dot": 0.0, "V_adj": 0.0, "gamma": trim.gamma, "gamma_ref": 1e-3,
@@ -368,11 +369,9 @@ def _altitude_evaluate(t, x, u, p, ops):
     cols = ("eg", "alpha", "Q", "z")
     delta_c = p["lqa_dc0"] - sum(p[f"lqa_k_dc_{k}"] * v for k, v in zip(cols, dev))
     delta_e = p["lqa_de0"] - sum(p[f"lqa_k_de_{k}"] * v for k, v in zip(cols, dev))
-    b_g = bound(t, p["lqa_bg_w0"], p["lqa_bg_winf"], p["lqa_bg_tau"], ops)
-    b_a = bound(t, p["lqa_ba_w0"], p["lqa_ba_winf"], p["lqa_ba_tau"], ops)
-    a_nom, _ = laws.alpha_nominal(t, {"alt_anom_a": p["lqa_anom_a"],
-                                      "alt_anom_b": p["lqa_anom_b"],
-                                      "alt_anom_rate": p["lqa_anom_rate"]}, ops)
+    b_g, b_a = (bound(t, p[f"lqa_beta_{loop}_w0"], p[f"lqa_beta_{loop}_winf"],
+                      p[f"lqa_beta_{loop}_tau"], ops) for loop in ("gamma", "alpha"))
+    a_nom, _ = laws.alpha_nominal(t, p, ops, prefix="lqa_")
     return (e_g,), {"delta_c": delta_c, "delta_e": delta_e, "e_gamma": e_g,
                     "e_gamma_nor": e_g / b_g, "beta_gamma": b_g, "alpha_nom": a_nom,
                     "alpha_lo": a_nom - b_g - b_a,

@@ -57,8 +57,10 @@ vehicle, so each is an assumption, stated with its reason:
 * ``fer_time_constant_s = 0.1``: the fuel system and combustor answer about ten times
   faster than the velocity bound contracts (``1 / beta_V_tau = 1.25`` s).
 
-Parameters of the blocks carry the prefix ``act_`` (``act_dc_*``, ``act_de_*``,
-``act_fer_tau``), unique across the closed loop.
+Parameters of the blocks are the prefix ``act_dc_``, ``act_de_`` (the two servos),
+``act_`` (the engine lag) or ``act_clip_`` (the limiter) plus the scenario field's
+name (radians without its ``_deg`` ending): ``act_dc_surface_omega_n``,
+``act_de_surface_limit``, ``act_fer_time_constant_s``, unique across the closed loop.
 """
 
 import functools
@@ -124,8 +126,9 @@ def fer_lag_rate(phi_lag, phi_com, time_constant):
 
 
 def _surface_evaluate(t, x, u, p, ops=NUMERIC, *, signal, prefix):
-    r = surface_actuator_rates(x[0], x[1], u[0], p[f"{prefix}wn"], p[f"{prefix}zeta"],
-                               p[f"{prefix}pos_limit"], p[f"{prefix}rate_limit"], ops)
+    r = surface_actuator_rates(x[0], x[1], u[0], p[f"{prefix}surface_omega_n"],
+                               p[f"{prefix}surface_zeta"], p[f"{prefix}surface_limit"],
+                               p[f"{prefix}surface_rate_limit"], ops)
     return (r["delta_dot"], r["rate_dot"]), {
         signal: r["position"], f"{signal}_rate": r["delta_dot"],
         f"{signal}_rate_demand": r["rate_demand"]}
@@ -157,8 +160,9 @@ def surface_actuator(signal, *, omega_n, zeta, position_limit_deg, rate_limit_de
     -------
     control.NonlinearIOSystem
         States ``<signal>`` [rad] and ``<signal>_rate`` [rad/s]; parameters
-        ``<prefix>wn``, ``<prefix>zeta``, ``<prefix>pos_limit`` [rad],
-        ``<prefix>rate_limit`` [rad/s].
+        ``<prefix>surface_omega_n``, ``<prefix>surface_zeta``,
+        ``<prefix>surface_limit`` [rad], ``<prefix>surface_rate_limit`` [rad/s] (the
+        scenario's fields, in radians without their ``_deg`` ending).
     """
     for label, value in (("omega_n", omega_n), ("zeta", zeta),
                          ("position_limit_deg", position_limit_deg),
@@ -169,17 +173,19 @@ def surface_actuator(signal, *, omega_n, zeta, position_limit_deg, rate_limit_de
         name=name, inputs=(f"{signal}_cmd",), states=names,
         outputs=names + (f"{signal}_rate_demand",), control_outputs=(signal,),
         evaluate=functools.partial(_surface_evaluate, signal=signal, prefix=prefix),
-        params={f"{prefix}wn": float(omega_n), f"{prefix}zeta": float(zeta),
-                f"{prefix}pos_limit": math.radians(position_limit_deg),
-                f"{prefix}rate_limit": math.radians(rate_limit_deg_s)}))
+        params={f"{prefix}surface_omega_n": float(omega_n),
+                f"{prefix}surface_zeta": float(zeta),
+                f"{prefix}surface_limit": math.radians(position_limit_deg),
+                f"{prefix}surface_rate_limit": math.radians(rate_limit_deg_s)}))
 
 
 def _fer_evaluate(t, x, u, p, ops=NUMERIC):
-    return (fer_lag_rate(x[0], u[0], p["act_fer_tau"]),), {"Phi_lag": x[0]}
+    rate = fer_lag_rate(x[0], u[0], p["act_fer_time_constant_s"])
+    return (rate,), {"Phi_lag": x[0]}
 
 
 def fer_lag(*, time_constant, name="fer_lag"):
-    """First-order engine lag: ``Phi_com`` in, ``Phi_lag`` out (parameter ``act_fer_tau``).
+    """First-order engine lag: ``Phi_com`` in, ``Phi_lag`` out (``act_fer_time_constant_s``).
 
     Parameters
     ----------
@@ -190,11 +196,11 @@ def fer_lag(*, time_constant, name="fer_lag"):
     return _block(ControllerForm(
         name=name, inputs=("Phi_com",), states=("Phi_lag",), outputs=("Phi_lag",),
         control_outputs=("Phi_lag",), evaluate=_fer_evaluate,
-        params={"act_fer_tau": float(time_constant)}))
+        params={"act_fer_time_constant_s": float(time_constant)}))
 
 
 def _limiter_evaluate(t, x, u, p, ops=NUMERIC):
-    limit = p["act_clip_limit"]
+    limit = p["act_clip_surface_limit"]
     return (), {"delta_c": ops.clip(u[0], -limit, limit),
                 "delta_e": ops.clip(u[1], -limit, limit)}
 
@@ -208,14 +214,14 @@ def surface_limiter(*, position_limit_deg, name="surface_limiter"):
     Parameters
     ----------
     position_limit_deg : float
-        ``L`` [deg], > 0 (parameter ``act_clip_limit`` [rad]).
+        ``L`` [deg], > 0 (parameter ``act_clip_surface_limit`` [rad]).
     """
     _positive(position_limit_deg, "surface_limiter position_limit_deg")
     return _block(ControllerForm(
         name=name, inputs=("delta_c_cmd", "delta_e_cmd"), states=(),
         outputs=("delta_c", "delta_e"), control_outputs=("delta_c", "delta_e"),
         evaluate=_limiter_evaluate,
-        params={"act_clip_limit": math.radians(position_limit_deg)}))
+        params={"act_clip_surface_limit": math.radians(position_limit_deg)}))
 
 
 def _block(form):

@@ -70,9 +70,15 @@ ALTITUDE_OUTPUTS = (
 )
 
 
+def _command_name(signal):
+    """The scenario field of ``signal``'s step command: ``V_des`` -> ``V_cmd``."""
+    return signal.split("_", 1)[0] + "_cmd"
+
+
 def _filter_evaluate(t, x, u, p, ops=NUMERIC, *, signal, prefix):
-    rates = laws.command_filter_rates(x[0], x[1], p[f"{prefix}cmd"], p[f"{prefix}zeta"],
-                                      p[f"{prefix}wn"])
+    rates = laws.command_filter_rates(x[0], x[1], p[prefix + _command_name(signal)],
+                                      p[f"{prefix}filter_zeta"],
+                                      p[f"{prefix}filter_omega_n"])
     return rates, {signal: x[0], f"{signal}_dot": x[1]}
 
 
@@ -93,18 +99,22 @@ def command_filter(signal, *, command, initial, zeta, omega_n, prefix, name):
     omega_n : float
         Natural frequency [rad/s], > 0.
     prefix : str
-        Parameter prefix (``"vfilt_"``, ``"hfilt_"``).
+        Parameter prefix (``"vfilt_"``, ``"hfilt_"``): the parameters are
+        ``<prefix>V_cmd`` (the command of ``V_des``; ``h_cmd`` of ``h_ref``),
+        ``<prefix>filter_zeta``, ``<prefix>filter_omega_n``, ``<prefix>initial``.
     name : str
         Block name.
     """
-    _positive(zeta, f"{prefix}zeta")
-    _positive(omega_n, f"{prefix}omega_n")
+    _positive(zeta, f"{prefix}filter_zeta")
+    _positive(omega_n, f"{prefix}filter_omega_n")
     names = (signal, f"{signal}_dot")
     return block_from_form(ControllerForm(
         name=name, inputs=(), states=names, outputs=names, control_outputs=names,
         evaluate=functools.partial(_filter_evaluate, signal=signal, prefix=prefix),
-        params={f"{prefix}cmd": float(command), f"{prefix}zeta": float(zeta),
-                f"{prefix}wn": float(omega_n), f"{prefix}initial": float(initial)}))
+        params={prefix + _command_name(signal): float(command),
+                f"{prefix}filter_zeta": float(zeta),
+                f"{prefix}filter_omega_n": float(omega_n),
+                f"{prefix}initial": float(initial)}))
 
 
 def _fpa_evaluate(t, x, u, p, ops=NUMERIC):
@@ -201,11 +211,12 @@ def velocity_controller(params, *, name="velocity"):
     Parameters
     ----------
     params : mapping
-        The ``vel_*`` parameters: ``vel_k_V`` [1/s]; bound ``vel_w0``, ``vel_winf``
-        [ft/s], ``vel_tau`` [1/s]; ``vel_rho1``, ``vel_rho2``, ``vel_kappa1``,
-        ``vel_kappa2``, ``vel_eps``, ``vel_c``; model knowledge ``vel_mass``
-        [slug/ft], ``vel_S`` [ft^2/ft], ``vel_g`` [ft/s^2]; projection box
-        ``vel_box_lo_i``, ``vel_box_hi_i`` (i = 0..3 in the order of ``Theta_Phi``).
+        ``vel_`` plus the scenario field: ``vel_k_V`` [1/s]; bound
+        ``vel_beta_V_w0``, ``vel_beta_V_winf`` [ft/s], ``vel_beta_V_tau`` [1/s];
+        ``vel_rho_V1``, ``vel_rho_V2``, ``vel_kappa_V1``, ``vel_kappa_V2``,
+        ``vel_eps``, ``vel_c_tanh``; model knowledge ``vel_mass`` [slug/ft],
+        ``vel_S`` [ft^2/ft], ``vel_g0`` [ft/s^2]; projection box ``vel_box_lo_i``,
+        ``vel_box_hi_i`` (i = 0..3 in the order of ``Theta_Phi``).
         Build them with :func:`ahv_analysis.controllers.scenario.controller_params`.
     """
     return block_from_form(velocity_form(params, name=name))
@@ -217,11 +228,13 @@ def altitude_controller(params, *, name="altitude"):
     Parameters
     ----------
     params : mapping
-        The ``alt_*`` parameters: gains ``alt_k_gamma``, ``alt_k_alpha`` [1/s],
-        ``alt_k_Q``; bounds ``alt_bg_*`` [rad], ``alt_ba_*`` [rad], ``alt_bq_*``
-        [rad/s] (``w0``, ``winf``, ``tau``); nominal AoA ``alt_anom_a``,
-        ``alt_anom_b`` [rad], ``alt_anom_rate`` [1/s]; ``alt_sign_g_gamma``,
-        ``alt_sign_g_Q``; ``alt_limit_dc``, ``alt_limit_de`` [rad] or ``None``.
+        ``alt_`` plus the scenario field (radians where the field is in degrees):
+        gains ``alt_k_gamma``, ``alt_k_alpha`` [1/s], ``alt_k_Q``; bounds
+        ``alt_beta_gamma_*`` [rad], ``alt_beta_alpha_*`` [rad], ``alt_beta_Q_*``
+        [rad/s] (``w0``, ``winf``, ``tau``); nominal AoA ``alt_alpha_nom_a``,
+        ``alt_alpha_nom_b`` [rad], ``alt_alpha_nom_rate`` [1/s]; derived
+        ``alt_sign_g_gamma``, ``alt_sign_g_Q``; ``alt_limit_dc``, ``alt_limit_de``
+        [rad] or ``None``.
 
     Returns
     -------
@@ -236,7 +249,7 @@ def _disturbance_evaluate(t, x, u, p, ops=NUMERIC):
 
 
 def disturbance_source(*, amplitude, frequency, phase=0.0, name="disturbance"):
-    """Relative thrust disturbance ``amp sin(w t + phi)`` (parameters ``dist_*``).
+    """Relative thrust disturbance ``amp sin(w t + phi)`` (``dist_disturbance_*``).
 
     Parameters
     ----------
@@ -254,8 +267,9 @@ def disturbance_source(*, amplitude, frequency, phase=0.0, name="disturbance"):
     return block_from_form(ControllerForm(
         name=name, inputs=(), states=(), outputs=("thrust_dist",),
         control_outputs=("thrust_dist",), evaluate=_disturbance_evaluate,
-        params={"dist_amp": float(amplitude), "dist_freq": float(frequency),
-                "dist_phase": float(phase)}))
+        params={"dist_disturbance_amplitude": float(amplitude),
+                "dist_disturbance_frequency": float(frequency),
+                "dist_disturbance_phase": float(phase)}))
 
 
 def _positive(value, label):

@@ -94,7 +94,12 @@ def build_closed_loop(scenario: Scenario, *,
         ``disturbance``).
     add : dict of str to control.NonlinearIOSystem, optional
         More blocks, by name (not one of the defaults); each block's ``name`` must be its
-        key, and its parameter names must not clash with other blocks'.
+        key, and its parameter names must not clash with other blocks' (give them a
+        prefix of the block's own: the paper's blocks use ``vel_``, ``alt_``, ...).
+        Signals join by name: to put a block behind another, rename the reader's input
+        with :func:`~ahv_analysis.forms.relabel` (``relabel(altitude,
+        inputs={"alpha": "alpha_meas"})`` for an AoA sensor; see
+        ``docs/flying-a-run.md``, "Adding a block").
     initial : dict of str to float, optional
         Initial values of states by closed-loop label (``"<block>_<state>"``), over the
         defaults (plant at its trim, filters at the scenario's start, estimates as the

@@ -7,7 +7,10 @@ compiled fast path all call these functions; nothing else writes the laws again.
 
 Parameter names carry the prefix of their block (``vfilt_``, ``hfilt_``, ``fpag_``,
 ``vgov_``, ``vel_``, ``alt_``, ``dist_``), because ``control.interconnect`` merges the
-parameters of all blocks into one dictionary.
+parameters of all blocks into one dictionary; after the prefix comes the name of the
+scenario field the value comes from (``vel_kappa_V1`` is ``kappa_V1``,
+``alt_beta_gamma_w0`` is ``beta_gamma_w0_deg`` in radians), so one quantity has one
+name from the scenario to the law (``docs/controllers.md``).
 
 Angles are in rad and rates in rad/s throughout; the gains act on radians
 (``delta_c = -k_gamma e_gamma_tan`` gives rad), as the paper's laws are written.
@@ -139,8 +142,8 @@ def velocity_law(t, V, V_ref, V_des_dot, V_adj, gamma, alpha, delta_c, delta_e, 
     def q(key):
         return p[prefix + key]
 
-    beta = bound(t, q("w0"), q("winf"), q("tau"), ops)
-    beta_dot = bound_rate(t, q("w0"), q("winf"), q("tau"), ops)
+    beta = bound(t, q("beta_V_w0"), q("beta_V_winf"), q("beta_V_tau"), ops)
+    beta_dot = bound_rate(t, q("beta_V_w0"), q("beta_V_winf"), q("beta_V_tau"), ops)
     e_V = V - V_ref
     e_nor = e_V / beta
     e_tan = transform.value(e_nor, ops)                                     # (18)
@@ -150,16 +153,16 @@ def velocity_law(t, V, V_ref, V_des_dot, V_adj, gamma, alpha, delta_c, delta_e, 
     norm_psi_v = ops.sqrt(sum(v * v for v in psi_v))
     thetaphi_psi = sum(a * b for a, b in zip(theta_phi_hat, psi_phi))
     robust = norm_psi_v * theta_hat * ops.tanh(
-        q("c") * upsilon * e_tan * norm_psi_v * theta_hat / q("eps"))
+        q("c_tanh") * upsilon * e_tan * norm_psi_v * theta_hat / q("eps"))
     k_V = q("k_V")
     Phi_com = (-k_V * e_tan / upsilon + beta_dot * e_V / beta
-               + q("g") * ops.sin(gamma) + V_des_dot - k_V * V_adj
+               + q("g0") * ops.sin(gamma) + V_des_dot - k_V * V_adj
                - robust) / thetaphi_psi                                       # (29)
     theta_hat_dot = (upsilon * ops.abs(e_tan) * norm_psi_v
-                     - q("kappa1") * theta_hat) / q("rho1")           # (30)
+                     - q("kappa_V1") * theta_hat) / q("rho_V1")       # (30)
     rates = []
     for i, (est, reg) in enumerate(zip(theta_phi_hat, psi_phi)):
-        raw = (upsilon * e_tan * reg * Phi - q("kappa2") * est) / q("rho2")  # (31)
+        raw = (upsilon * e_tan * reg * Phi - q("kappa_V2") * est) / q("rho_V2")  # (31)
         lo, hi = q(f"box_lo_{i}"), q(f"box_hi_{i}")
         outward = ops.or_(ops.and_(ops.le(est, lo), ops.lt(raw, 0.0)),
                           ops.and_(ops.ge(est, hi), ops.gt(raw, 0.0)))
@@ -174,7 +177,8 @@ def velocity_law(t, V, V_ref, V_des_dot, V_adj, gamma, alpha, delta_c, delta_e, 
 
 def alpha_nominal(t, p, ops=NUMERIC, *, prefix="alt_"):
     """Nominal AoA ``alpha_nom(t) = a exp(-r t) + b`` [rad] and its rate (Sect. 4)."""
-    a, b, r = p[prefix + "anom_a"], p[prefix + "anom_b"], p[prefix + "anom_rate"]
+    a, b = p[prefix + "alpha_nom_a"], p[prefix + "alpha_nom_b"]
+    r = p[prefix + "alpha_nom_rate"]
     e = ops.exp(-r * t)
     return a * e + b, -r * a * e
 
@@ -215,9 +219,8 @@ def altitude_law(t, gamma, gamma_ref, alpha, Q, p, ops=NUMERIC, *, transform=TAN
     def q(key):
         return p[prefix + key]
 
-    b_g = bound(t, q("bg_w0"), q("bg_winf"), q("bg_tau"), ops)
-    b_a = bound(t, q("ba_w0"), q("ba_winf"), q("ba_tau"), ops)
-    b_q = bound(t, q("bq_w0"), q("bq_winf"), q("bq_tau"), ops)
+    b_g, b_a, b_q = (bound(t, q(f"beta_{loop}_w0"), q(f"beta_{loop}_winf"),
+                           q(f"beta_{loop}_tau"), ops) for loop in ("gamma", "alpha", "Q"))
     a_nom, _ = alpha_nominal(t, p, ops, prefix=prefix)
 
     e_g = gamma - gamma_ref                                                  # (34)
@@ -255,4 +258,5 @@ def altitude_law(t, gamma, gamma_ref, alpha, Q, p, ops=NUMERIC, *, transform=TAN
 
 def thrust_disturbance(t, p, ops=NUMERIC):
     """Relative thrust disturbance ``d(t) = amp sin(w t + phi)`` (Sect. 4: 5 %)."""
-    return p["dist_amp"] * ops.sin(p["dist_freq"] * t + p["dist_phase"])
+    return p["dist_disturbance_amplitude"] * ops.sin(
+        p["dist_disturbance_frequency"] * t + p["dist_disturbance_phase"])

@@ -101,6 +101,10 @@ __all__ = ["Scenario", "ScenarioError", "paper_scenario", "load_scenario",
 # Values of Scenario.actuators (see ahv_analysis.controllers.actuators).
 ACTUATOR_MODELS = ("ideal", "second-order")
 
+# The scenario fields the velocity law reads, each as the block parameter ``vel_<field>``.
+VELOCITY_FIELDS = ("k_V", "beta_V_w0", "beta_V_winf", "beta_V_tau", "rho_V1", "rho_V2",
+                   "kappa_V1", "kappa_V2", "eps", "c_tanh")
+
 # Values the paper reports for its own run (Sect. 4), set beside ours in summaries.
 PAPER_REPORTED = {
     "t_precision_V_s": 0.71,
@@ -459,7 +463,13 @@ def controller_params(scenario, nominal_set):
     Returns
     -------
     dict
-        ``{"velocity": {...}, "altitude": {...}, "theta_phi0": (4 floats)}``.
+        ``{"velocity": {...}, "altitude": {...}, "theta_phi0": (4 floats)}``.  A
+        parameter is the block's prefix plus the name of its quantity: the scenario
+        field (``vel_kappa_V1`` from ``kappa_V1``; in radians without the ``_deg``
+        ending where the field is in degrees, ``alt_beta_gamma_w0`` from
+        ``beta_gamma_w0_deg``), the parameter set's coefficient (``vel_mass``,
+        ``vel_S``, ``vel_g0``) or a derived value (``vel_box_lo_<i>``,
+        ``alt_sign_g_gamma``, ``alt_limit_dc``); see ``docs/controllers.md``.
     """
     s = scenario
     theta_phi_nom = tuple(nominal_set[k] for k in ("CTPhi_3", "CTPhi_2", "CTPhi_1",
@@ -470,13 +480,8 @@ def controller_params(scenario, nominal_set):
     hi = tuple(v + half * abs(v) for v in theta_phi_nom)
     _check_projection_box(lo, hi, math.radians(s.proj_alpha_min_deg),
                           math.radians(s.proj_alpha_max_deg))
-    vel = {
-        "vel_k_V": s.k_V, "vel_w0": s.beta_V_w0, "vel_winf": s.beta_V_winf,
-        "vel_tau": s.beta_V_tau, "vel_rho1": s.rho_V1, "vel_rho2": s.rho_V2,
-        "vel_kappa1": s.kappa_V1, "vel_kappa2": s.kappa_V2, "vel_eps": s.eps,
-        "vel_c": s.c_tanh, "vel_mass": nominal_set["mass"], "vel_S": nominal_set["S"],
-        "vel_g": nominal_set["g0"],
-    }
+    vel = {f"vel_{field}": getattr(s, field) for field in VELOCITY_FIELDS}
+    vel.update({f"vel_{key}": nominal_set[key] for key in ("mass", "S", "g0")})
     for i in range(4):
         vel[f"vel_box_lo_{i}"] = lo[i]
         vel[f"vel_box_hi_{i}"] = hi[i]
@@ -505,23 +510,21 @@ def initial_references(scenario):
 def _altitude_params(s, sign_g_gamma, sign_g_Q):
     """``alt_*`` parameters of the altitude controller for scenario ``s``."""
     limit = math.radians(s.surface_limit_deg) if s.limit_surfaces else None
-    bg, ba, bq = s.beta_gamma, s.beta_alpha, s.beta_Q
-    return {
-        "alt_k_gamma": s.k_gamma, "alt_k_alpha": s.k_alpha, "alt_k_Q": s.k_Q,
-        "alt_bg_w0": bg.w0, "alt_bg_winf": bg.winf, "alt_bg_tau": bg.tau,
-        "alt_ba_w0": ba.w0, "alt_ba_winf": ba.winf, "alt_ba_tau": ba.tau,
-        "alt_bq_w0": bq.w0, "alt_bq_winf": bq.winf, "alt_bq_tau": bq.tau,
-        **_alpha_nominal_params(s),
-        "alt_sign_g_gamma": sign_g_gamma, "alt_sign_g_Q": sign_g_Q,
-        "alt_limit_dc": limit, "alt_limit_de": limit,
-    }
+    out = {f"alt_{gain}": getattr(s, gain) for gain in ("k_gamma", "k_alpha", "k_Q")}
+    for loop in ("gamma", "alpha", "Q"):
+        bound = getattr(s, f"beta_{loop}")
+        out.update({f"alt_beta_{loop}_w0": bound.w0, f"alt_beta_{loop}_winf": bound.winf,
+                    f"alt_beta_{loop}_tau": bound.tau})
+    return {**out, **_alpha_nominal_params(s),
+            "alt_sign_g_gamma": sign_g_gamma, "alt_sign_g_Q": sign_g_Q,
+            "alt_limit_dc": limit, "alt_limit_de": limit}
 
 
 def _alpha_nominal_params(s, prefix="alt_"):
     """The parameters of :func:`~ahv_analysis.controllers.laws.alpha_nominal` [rad]."""
-    return {f"{prefix}anom_a": math.radians(s.alpha_nom_a_deg),
-            f"{prefix}anom_b": math.radians(s.alpha_nom_b_deg),
-            f"{prefix}anom_rate": s.alpha_nom_rate}
+    return {f"{prefix}alpha_nom_a": math.radians(s.alpha_nom_a_deg),
+            f"{prefix}alpha_nom_b": math.radians(s.alpha_nom_b_deg),
+            f"{prefix}alpha_nom_rate": s.alpha_nom_rate}
 
 
 def _check_projection_box(lo, hi, alpha_min, alpha_max):

@@ -298,7 +298,7 @@ def derive_expressions(scenario=None):
     v_dot = xdot[0].subs(sym["thrust_dist"], 0)
     v_dot_param = (sum(a * b for a, b in zip(theta_v, psi_v))
                    + sum(a * b for a, b in zip(theta_phi, psi_phi)) * sym["Phi"]
-                   - p_vel["vel_g"] * SYMBOLIC.sin(sym["gamma"]))
+                   - p_vel["vel_g0"] * SYMBOLIC.sin(sym["gamma"]))
     v_ref = sp.Symbol("_V_ref")
     vel = velocity_law(t, sym["V"], v_ref, 0, 0, sym["gamma"], sym["alpha"],
                        sym["delta_c"], sym["delta_e"], qbar, sym["Phi"], 0,
@@ -337,22 +337,23 @@ def derive_expressions(scenario=None):
         "sign_g_Q": p_alt["alt_sign_g_Q"], "Iyy": c["Iyy"],
         "psi1": c["psi1"], "psi2": c["psi2"],
     }
-    for loop, prefix in (("gamma", "bg"), ("alpha", "ba"), ("Q", "bq")):
+    # the block parameters without their prefix: the scenario fields' names
+    for loop in ("gamma", "alpha", "Q"):
         for part in ("w0", "winf", "tau"):
-            constants[f"beta_{loop}_{part}"] = p_alt[f"alt_{prefix}_{part}"]
-    for part in ("w0", "winf", "tau"):
-        constants[f"beta_V_{part}"] = p_vel[f"vel_{part}"]
-    constants.update(alpha_nom_a=p_alt["alt_anom_a"], alpha_nom_b=p_alt["alt_anom_b"],
-                     alpha_nom_rate=p_alt["alt_anom_rate"])
-    for key in ("k_V", "rho1", "rho2", "kappa1", "kappa2", "eps"):
-        constants[f"vel_{key}"] = p_vel[f"vel_{key}"]
+            constants[f"beta_{loop}_{part}"] = p_alt[f"alt_beta_{loop}_{part}"]
+    for part in ("alpha_nom_a", "alpha_nom_b", "alpha_nom_rate"):
+        constants[part] = p_alt[f"alt_{part}"]
+    for key in ("beta_V_w0", "beta_V_winf", "beta_V_tau", "k_V", "rho_V1", "rho_V2",
+                "kappa_V1", "kappa_V2", "eps"):
+        constants[key] = p_vel[f"vel_{key}"]
     for name in decay:
         sym[name] = sp.Symbol(name, real=True)
     for name in ("Theta", "Theta_Phi_norm", "L_V0"):
         sym[name] = sp.Symbol(name, nonnegative=True)
     a_v, b_v = chain.velocity_constants(
-        p_vel["vel_k_V"], p_vel["vel_kappa1"], p_vel["vel_rho1"], p_vel["vel_kappa2"],
-        p_vel["vel_rho2"], p_vel["vel_eps"], sym["Theta"], sym["Theta_Phi_norm"], SYMBOLIC)
+        p_vel["vel_k_V"], p_vel["vel_kappa_V1"], p_vel["vel_rho_V1"],
+        p_vel["vel_kappa_V2"], p_vel["vel_rho_V2"], p_vel["vel_eps"], sym["Theta"],
+        sym["Theta_Phi_norm"], SYMBOLIC)
     velocity = {"a_V": sp.sympify(a_v), "b_V": b_v,
                 "lambda_V": chain.lambda_velocity(sym["L_V0"], a_v, b_v, SYMBOLIC)}
     mp = types.MappingProxyType
