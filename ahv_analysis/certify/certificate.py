@@ -751,11 +751,10 @@ def _velocity(expr, envelope, coefs, e_V_nor0):
     theta_hat0 = arb(float(scenario.theta_hat0))
     dtheta = (theta_b - theta_hat0).abs_upper().max(theta_hat0.abs_upper())
     e_tan0 = chain.tangent_of(e_V_nor0, chain.BALL)
-    L0 = (e_tan0 * e_tan0 / 2 + arb(k["vel_rho1"]) * dtheta * dtheta / 2
-          + arb(k["vel_rho2"]) * dphi_b * dphi_b / 2)
+    L0 = (e_tan0 * e_tan0 / 2 + arb(k["rho_V1"]) * dtheta * dtheta / 2
+          + arb(k["rho_V2"]) * dphi_b * dphi_b / 2)
     d_rate = _disturbance_rate(scenario) if (d_lo, d_hi) != (0.0, 0.0) else arb(0)
-    gains = (k["vel_k_V"], k["vel_kappa1"], k["vel_rho1"], k["vel_kappa2"], k["vel_rho2"],
-             k["vel_eps"])
+    gains = tuple(k[f] for f in ("k_V", "kappa_V1", "rho_V1", "kappa_V2", "rho_V2", "eps"))
 
     def constants(theta, phi, phi0, mu):
         if mu is None:
@@ -776,7 +775,7 @@ def _velocity(expr, envelope, coefs, e_V_nor0):
         out[side] = {"Theta": _num(theta), "Theta_Phi_norm": _num(phi), "a_V": _num(a),
                      "b_V": _num(b), "L_V0": _num(L0)}
         out[f"_lambda_{side}"] = lam
-    out["kappa_V1"] = k["vel_kappa1"]
+    out["kappa_V1"] = k["kappa_V1"]
     out["disturbance_rate_max"] = _num(d_rate)
     out["mu"] = mu
     out["Theta_Phi0_norm"] = _num(phi0_b)
@@ -805,8 +804,9 @@ def _disturbance_rate(scenario):
     from ahv_analysis.ops import SYMBOLIC
 
     t = sp.Symbol("t", real=True)
-    p = {"dist_amp": float(scenario.disturbance_amplitude),
-         "dist_freq": float(scenario.disturbance_frequency), "dist_phase": 0.0}
+    p = {"dist_disturbance_amplitude": float(scenario.disturbance_amplitude),
+         "dist_disturbance_frequency": float(scenario.disturbance_frequency),
+         "dist_disturbance_phase": 0.0}
     rate = sp.diff(thrust_disturbance(t, p, SYMBOLIC), t)
     units = {}
     for atom in rate.atoms(sp.sin, sp.cos):
