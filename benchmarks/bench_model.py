@@ -18,7 +18,7 @@ import time
 
 import numpy as np
 
-from ahv_analysis.analysis.envelope import sweep_envelope
+from ahv_analysis.analysis.flight_envelope import sweep_envelope
 from ahv_analysis.analysis.linearize import linearize_at_trim
 from ahv_analysis.analysis.trim import find_trim
 

@@ -11,7 +11,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from ahv_analysis.analysis.envelope import envelope_columns
+from ahv_analysis.analysis.flight_envelope import envelope_columns
 from ahv_analysis.analysis.linearize import CHANNELS, linearize_at_trim
 from ahv_analysis.analysis.trim import find_trim
 from ahv_analysis.cli import main

@@ -7,7 +7,7 @@ import matplotlib.figure
 import numpy as np
 import pytest
 
-from ahv_analysis.analysis.envelope import (
+from ahv_analysis.analysis.flight_envelope import (
     envelope_columns, plot_rhp_zero_map, plot_unstable_pole_map, sweep_envelope)
 from ahv_analysis.analysis.linearize import CHANNELS, linearize_at_trim
 from ahv_analysis.analysis.trim import find_trim

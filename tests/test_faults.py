@@ -184,7 +184,7 @@ WRITERS = {
     "reproduce": (["--duration", "0.5", "--nominal", "--no-progress"],
                   "ahv_analysis.controllers.closedloop", "build_closed_loop", "folder",
                   ("index.html", "summary.json")),
-    "envelope": (_ONE_POINT, "ahv_analysis.analysis.envelope", "sweep_envelope", "folder",
+    "envelope": (_ONE_POINT, "ahv_analysis.analysis.flight_envelope", "sweep_envelope", "folder",
                  ("envelope.csv",)),
     "compare": (["--controllers", "tangent", "--runs", "0", "--duration", "0.5",
                  "--no-timing", "--no-figures", "--engine", "reference", "--nominal"],

@@ -6,7 +6,7 @@ included); the trim rule flags of ``ahv-analysis trim`` (``--gamma-deg``,
 ``--alpha-deg`` | ``--delta-c-deg``, ``--params``).  Writes to ``--out DIR``:
 
 * ``envelope.csv``: one row per grid point, the columns of
-  :func:`ahv_analysis.analysis.envelope.envelope_columns` (failed points included,
+  :func:`ahv_analysis.analysis.flight_envelope.envelope_columns` (failed points included,
   with their status and error);
 * ``unstable_pole.png``: the unstable-pole map;
 * ``rhp_zeros.png``: the map of each channel's largest right-half-plane zero.
@@ -62,7 +62,7 @@ def run(args):
         rule = {"delta_c_deg": args.delta_c_deg or 0.0}
     pset = load_parameters(args.params)
     # imported once the flags are checked: a refused input is said at once
-    from ahv_analysis.analysis.envelope import (
+    from ahv_analysis.analysis.flight_envelope import (
         plot_rhp_zero_map, plot_unstable_pole_map, sweep_envelope)
 
     out = Path(args.out)

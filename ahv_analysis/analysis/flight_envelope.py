@@ -1,4 +1,4 @@
-"""Trim and linearise the AHV over a velocity x altitude grid.
+"""The flight envelope: trim and linearise the AHV over a velocity x altitude grid.
 
 :func:`sweep_envelope` trims (:func:`~ahv_analysis.analysis.trim.find_trim`) and
 linearises (:func:`~ahv_analysis.analysis.linearize.linearize_at_trim`) at every grid
