@@ -41,8 +41,8 @@ import tempfile
 from pathlib import Path
 
 __all__ = ["MARKER", "OutputError", "OutputBusy", "owned_output", "owned_file",
-           "hold_study_folder", "atomic_write_text", "atomic_savefig", "add_force_argument",
-           "finite_or_null"]
+           "hold_study_folder", "atomic_path", "atomic_write_text", "atomic_write_bytes",
+           "atomic_write_json", "atomic_savefig", "add_force_argument", "finite_or_null"]
 
 MARKER = ".ahv-analysis-output.json"
 
@@ -240,26 +240,61 @@ def finite_or_null(data):
     return clean(data, ""), missing
 
 
-def atomic_write_text(path, text):
-    """Write ``text`` to ``path`` under a temporary name, then rename it into place."""
+@contextlib.contextmanager
+def atomic_path(path, *, mtime_ns=None):
+    """A temporary path beside ``path`` to write; renamed onto ``path`` when it is done.
+
+    The one atomic writer of the package: a reader sees the old file or the whole new
+    one, never part of it.  The temporary name is ``.<name>.<pid>.tmp`` (hidden, and
+    matched by a ``*.tmp`` clean-up of stale files); on an exception (an interruption
+    included) it is removed and ``path`` is left as it was.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The file to write.
+    mtime_ns : int, optional
+        Modification time [ns] given to the file before the rename.
+
+    Yields
+    ------
+    pathlib.Path
+        The temporary path; the caller writes the file there (any writer: text, bytes,
+        ``pyarrow.parquet.write_table``, ``savefig``).
+    """
     path = Path(path)
-    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
     try:
-        tmp.write_text(text)
+        yield tmp
+        if mtime_ns is not None:
+            os.utime(tmp, ns=(mtime_ns, mtime_ns))
         os.replace(tmp, path)
     finally:
         tmp.unlink(missing_ok=True)
+
+
+def atomic_write_text(path, text):
+    """Write ``text`` to ``path`` under a temporary name, then rename it into place."""
+    with atomic_path(path) as tmp:
+        tmp.write_text(text)
+
+
+def atomic_write_bytes(path, data, *, mtime_ns=None):
+    """Write ``data`` to ``path`` under a temporary name, then rename it into place."""
+    with atomic_path(path, mtime_ns=mtime_ns) as tmp:
+        tmp.write_bytes(data)
+
+
+def atomic_write_json(path, data, *, indent=2):
+    """``data`` as JSON (ending in a newline) written atomically to ``path``."""
+    atomic_write_text(path, json.dumps(data, indent=indent) + "\n")
 
 
 def atomic_savefig(fig, path, **kwargs):
     """``fig.savefig`` to a temporary name beside ``path``, then renamed into place."""
-    path = Path(path)
-    tmp = path.with_name(f".{path.stem}.tmp-{os.getpid()}{path.suffix}")
-    try:
+    kwargs.setdefault("format", Path(path).suffix.lstrip(".") or None)
+    with atomic_path(path) as tmp:
         fig.savefig(tmp, **kwargs)
-        os.replace(tmp, path)
-    finally:
-        tmp.unlink(missing_ok=True)
 
 
 # -------------------------------------------------------------------------------------

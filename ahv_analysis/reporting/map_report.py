@@ -15,6 +15,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from ahv_analysis.outputs import atomic_savefig, atomic_write_text  # noqa: E402
 from ahv_analysis.reporting.pages import render  # noqa: E402
 
 __all__ = ["figure_heatmap", "write_map_report"]
@@ -80,15 +81,11 @@ def write_map_report(out_dir, result, timing=None):
     for controller in result["settings"]["controllers"]:
         fig = figure_heatmap(result, controller)
         path = out / f"heatmap_{controller}.png"
-        tmp = path.with_name(path.name + ".tmp.png")
-        fig.savefig(tmp, dpi=100)
+        atomic_savefig(fig, path, dpi=100)
         plt.close(fig)
-        tmp.replace(path)
         written.append(path)
     page = out / "index.html"
-    tmp = page.with_name("index.html.tmp")
-    tmp.write_text(_page(result, timing or {}))
-    tmp.replace(page)
+    atomic_write_text(page, _page(result, timing or {}))
     written.append(page)
     return written
 

@@ -25,8 +25,6 @@ the fit and on other coefficient draws.
 
 import json
 import math
-import os
-import tempfile
 import time
 from importlib import resources
 from pathlib import Path
@@ -34,6 +32,7 @@ from pathlib import Path
 import numpy as np
 
 from ahv_analysis.controllers.scenario import PAPER_REPORTED, paper_scenario
+from ahv_analysis.outputs import atomic_write_json
 
 __all__ = ["preset_record", "slow_adaptation_fit", "SLOW_ADAPTATION", "SLOW_ADAPTATION_TEXT",
            "VARIABLES", "TARGETS", "OBJECTIVE_TEXT", "SURFACE_LIMIT_DEG",
@@ -311,7 +310,7 @@ def slow_adaptation_fit(base=None):
 def write_preset(fit, draws, path, *, base_changes=None, tradeoff=None, description=None):
     """Write a preset file: ``scenario`` (the fitted fields), ``fit`` and ``draws``.
 
-    Written to a temporary file beside ``path`` and moved into place (``os.replace``).
+    Written atomically (:func:`ahv_analysis.outputs.atomic_write_json`).
     """
     path = Path(path)
     doc = {
@@ -325,11 +324,7 @@ def write_preset(fit, draws, path, *, base_changes=None, tradeoff=None, descript
         "draws": draws,
         "tradeoff": tradeoff,
     }
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.")
-    with os.fdopen(fd, "w") as fh:
-        json.dump(doc, fh, indent=2)
-        fh.write("\n")
-    os.replace(tmp, path)
+    atomic_write_json(path, doc)
     return path
 
 

@@ -32,14 +32,12 @@ engine named (default the compiled fast path, :mod:`ahv_analysis.simulation.engi
 """
 
 import dataclasses
-import json
 import math
-import os
-import tempfile
 import time
 from pathlib import Path
 
 from ahv_analysis.controllers.scenario import PAPER_REPORTED, paper_scenario
+from ahv_analysis.outputs import atomic_savefig, atomic_write_json
 
 __all__ = ["Factor", "FACTORS", "HEADLINES", "FINE_WINDOW_S", "headline_numbers",
            "run_sensitivity", "write_sensitivity", "plot_tornado"]
@@ -326,8 +324,8 @@ def plot_tornado(study, key):
 def write_sensitivity(study, out_dir):
     """Write ``sensitivity.json`` and ``tornado_<headline>.png`` into ``out_dir``.
 
-    The files are written into a temporary folder beside ``out_dir`` and moved into
-    place one by one with ``os.replace``, so a reader never sees a half-written file.
+    Each file is written atomically (:mod:`ahv_analysis.outputs`), so a reader never
+    sees a half-written file.
 
     Returns
     -------
@@ -341,19 +339,13 @@ def write_sensitivity(study, out_dir):
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    written = []
-    with tempfile.TemporaryDirectory(dir=out, prefix=".sensitivity-") as tmp:
-        tmp = Path(tmp)
-        names = ["sensitivity.json"]
-        (tmp / "sensitivity.json").write_text(json.dumps(study, indent=2) + "\n")
-        for key in HEADLINES:
-            fig = plot_tornado(study, key)
-            fig.savefig(tmp / f"tornado_{key}.png", dpi=100)
-            plt.close(fig)
-            names.append(f"tornado_{key}.png")
-        for name in names:
-            os.replace(tmp / name, out / name)
-            written.append(out / name)
+    atomic_write_json(out / "sensitivity.json", study)
+    written = [out / "sensitivity.json"]
+    for key in HEADLINES:
+        fig = plot_tornado(study, key)
+        atomic_savefig(fig, out / f"tornado_{key}.png", dpi=100)
+        plt.close(fig)
+        written.append(out / f"tornado_{key}.png")
     return written
 
 
