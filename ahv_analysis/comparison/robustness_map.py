@@ -76,13 +76,13 @@ import dataclasses
 import functools
 import json
 import math
-import os
 import time
 from pathlib import Path
 
 import numpy as np
 from threadpoolctl import threadpool_limits
 
+from ahv_analysis.outputs import atomic_write_json
 from ahv_analysis.controllers.scenario import ACTUATOR_MODELS, Scenario
 from ahv_analysis.metrics import RATIO_KEYS as _RATIO_BY_LOOP
 from ahv_analysis.simulation.montecarlo import (MonteCarloError, gather_bounded,
@@ -674,6 +674,4 @@ def _read_json(path):
 def _write_json(path, data):
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_suffix(".json.tmp")
-    tmp.write_text(json.dumps(data, indent=2))
-    os.replace(tmp, path)
+    atomic_write_json(path, data)

@@ -98,7 +98,7 @@ import psutil
 from distributed import Client, LocalCluster
 from threadpoolctl import threadpool_limits
 
-from ahv_analysis.outputs import MARKER
+from ahv_analysis.outputs import MARKER, atomic_path, atomic_write_json, atomic_write_text
 from ahv_analysis.model.parameters import PERTURBABLE_GROUPS, load_parameters
 from ahv_analysis.metrics import metric_columns, run_metrics
 from ahv_analysis.controllers.scenario import Scenario, parameter_sets
@@ -1190,15 +1190,11 @@ def write_chunk(folder, table):
     first, last = runs[0].as_py(), runs[-1].as_py()
     folder = Path(folder)
     final = folder / f"runs-{first:07d}-{last:07d}.parquet"
-    tmp = final.with_suffix(".parquet.tmp")
-    pq.write_table(table, tmp)
-    # The checksum first: a chunk in place always has its own beside it.
-    digest = hashlib.sha256(tmp.read_bytes()).hexdigest()
-    side = _checksum_file(final)
-    side_tmp = side.with_name(side.name + ".tmp")
-    side_tmp.write_text(f"{digest}  {final.name}\n")
-    os.replace(side_tmp, side)
-    os.replace(tmp, final)
+    with atomic_path(final) as tmp:
+        pq.write_table(table, tmp)
+        # The checksum first: a chunk in place always has its own beside it.
+        digest = hashlib.sha256(tmp.read_bytes()).hexdigest()
+        atomic_write_text(_checksum_file(final), f"{digest}  {final.name}\n")
 
 
 # Scenario fields added after studies were written, with the value a study written
@@ -1289,9 +1285,7 @@ def _chunks(missing, chunk_size, slots):
 
 def _write_json(path, data):
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_suffix(".json.tmp")
-    tmp.write_text(json.dumps(data, indent=2))
-    os.replace(tmp, path)
+    atomic_write_json(path, data)
 
 
 def _check_int(name, value, *, minimum):

@@ -12,6 +12,8 @@ import os
 import sys
 from pathlib import Path
 
+from ahv_analysis.outputs import atomic_path
+
 __all__ = ["atomic_write", "cache_dir", "import_module", "seal", "intact", "DamagedModule"]
 
 #: The first line of a generated module: the SHA-256 of every line below it (first, so
@@ -59,19 +61,11 @@ def atomic_write(path, data, *, mtime_ns=None):
     (SIGINT, SIGTERM, an error) removes the temporary file.  ``mtime_ns`` sets the
     file's modification time [ns] before the rename.
     """
-    path = Path(path)
-    tmp = path.with_name(f"{path.name}.{os.getpid()}.tmp")
-    try:
+    with atomic_path(path, mtime_ns=mtime_ns) as tmp:
         if isinstance(data, str):
             tmp.write_text(data)
         else:
             tmp.write_bytes(data)
-        if mtime_ns is not None:
-            os.utime(tmp, ns=(mtime_ns, mtime_ns))
-        os.replace(tmp, path)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
 
 
 def import_module(path):
