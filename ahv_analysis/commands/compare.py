@@ -1,7 +1,7 @@
 """``ahv-analysis compare``: the paper's controller beside its baselines.
 
 Runs every controller of ``--controllers`` (default: all of
-:data:`~ahv_analysis.comparison.controllers.CONTROLLERS`) on the scenario's nominal
+:data:`~ahv_analysis.baselines.registry.CONTROLLERS`) on the scenario's nominal
 plant and on ``--runs`` seeded perturbed plants, and writes ``compare.json``,
 ``compare.csv``, ``compare.md`` and the figures to ``--out``
 (:func:`ahv_analysis.comparison.study.write_comparison`), atomically
@@ -52,7 +52,7 @@ def add_arguments(parser):
 
 def run(args):
     scenario = scenario_from_args(args)     # a refused scenario is said before the imports
-    from ahv_analysis.comparison.controllers import CONTROLLERS
+    from ahv_analysis.baselines.registry import CONTROLLERS
     from ahv_analysis.comparison.study import markdown_tables, run_comparison, \
         write_comparison
 

@@ -1,7 +1,7 @@
 """The controller comparison: every controller on the same scenario, measured alike.
 
 :func:`run_comparison` runs each controller of
-:data:`~ahv_analysis.comparison.controllers.CONTROLLERS` on the scenario's nominal
+:data:`~ahv_analysis.baselines.registry.CONTROLLERS` on the scenario's nominal
 plant and on ``runs`` seeded perturbed plants (:mod:`ahv_analysis.comparison.runs`),
 measures each run (:mod:`ahv_analysis.comparison.metrics`) and the controller's
 complexity (:mod:`ahv_analysis.comparison.complexity`).  :func:`write_comparison` writes
@@ -34,7 +34,7 @@ import math
 from pathlib import Path
 
 from ahv_analysis.comparison.complexity import measure_complexity, sum_complexities
-from ahv_analysis.comparison.controllers import CONTROLLERS, get_controller
+from ahv_analysis.baselines.registry import CONTROLLERS, get_controller
 from ahv_analysis.comparison.metrics import aggregate_metrics, run_metrics
 from ahv_analysis.comparison.runs import case_list, resolve_engine, run_cases
 
@@ -180,7 +180,7 @@ def run_comparison(scenario: Scenario, *, controllers: Sequence[str] | None = No
         Its ``nominal``/``seed`` fields are overridden per case; everything else
         (duration, commands, bounds, solver) is shared by all controllers.
     controllers : sequence of str, optional
-        Names from :data:`~ahv_analysis.comparison.controllers.CONTROLLERS` (default:
+        Names from :data:`~ahv_analysis.baselines.registry.CONTROLLERS` (default:
         all, in that order).
     runs : int, optional
         Perturbed runs per controller (>= 0).
