@@ -16,10 +16,10 @@ the nominal runs only (``--runs 0``); the other scenario flags are those of
 
 import sys
 
+from ahv_analysis.commands.flags import add_engine_argument, add_out_folder_arguments
 from ahv_analysis.commands import status
 from ahv_analysis.commands.reproduce import add_scenario_arguments, scenario_from_args
-from ahv_analysis.simulation.engines import ENGINE_HELP, ENGINES
-from ahv_analysis.outputs import add_force_argument, owned_output
+from ahv_analysis.outputs import owned_output
 
 #: File names ``compare`` writes (ownership is decided by the marker alone, not by them).
 OUTPUT_FILES = ("compare.json", "compare.csv", "compare.md", "trajectories.png",
@@ -31,10 +31,7 @@ DEFAULT_RUNS = 4
 
 
 def add_arguments(parser):
-    parser.add_argument("--out", default="out/compare", metavar="DIR",
-                        help="output folder (default out/compare; a previous output of "
-                             "compare there is replaced)")
-    add_force_argument(parser)
+    add_out_folder_arguments(parser, "compare")
     parser.add_argument("--controllers", metavar="NAMES",
                         help="comma-separated controllers (default: tangent,log_ppc,lqr,abs)")
     parser.add_argument("--runs", type=int, default=DEFAULT_RUNS, metavar="N",
@@ -44,8 +41,7 @@ def add_arguments(parser):
     parser.add_argument("--no-timing", action="store_true",
                         help="skip the compiled (numba) and Python evaluation timings")
     parser.add_argument("--no-figures", action="store_true", help="tables and JSON only")
-    parser.add_argument("--engine", choices=ENGINES, default="auto",
-                        help=f"simulator (default auto; {ENGINE_HELP})")
+    add_engine_argument(parser, default="auto")
     parser.add_argument("--json", action="store_true", help="print compare.json")
     add_scenario_arguments(parser)
 

@@ -23,9 +23,9 @@ import json
 import math
 import sys
 
+from ahv_analysis.commands.flags import add_engine_argument
 from ahv_analysis.commands import status
 from ahv_analysis.commands.reproduce import scenario_from_args
-from ahv_analysis.simulation.engines import ENGINE_HELP, ENGINES
 from ahv_analysis.outputs import hold_study_folder
 
 # The study and its report (Dask, scipy, matplotlib) are imported where they run:
@@ -63,8 +63,7 @@ def add_arguments(parser):
     study.add_argument("--quick", action="store_true",
                        help=f"a small study: {QUICK_RUNS} runs of {QUICK_DURATION_S:g} s "
                             "(unless --runs / --duration say otherwise)")
-    study.add_argument("--engine", choices=ENGINES, default="auto",
-                       help=f"simulator (default auto; {ENGINE_HELP})")
+    add_engine_argument(study, default="auto")
     study.add_argument("--out", default="out/montecarlo", metavar="DIR",
                        help="study folder (default out/montecarlo); must be empty "
                             "unless --resume (or --force)")

@@ -17,11 +17,11 @@ import json
 import sys
 from pathlib import Path
 
+from ahv_analysis.commands.flags import add_engine_argument, add_out_folder_arguments
 from ahv_analysis.commands import status
 from ahv_analysis.controllers.scenario import (ScenarioError, check_duration, load_scenario,
                                                paper_scenario, parse_field)
-from ahv_analysis.outputs import add_force_argument, owned_output
-from ahv_analysis.simulation.engines import ENGINE_HELP, ENGINES
+from ahv_analysis.outputs import owned_output
 
 #: File names ``reproduce`` writes (ownership is decided by the marker alone, not by them).
 OUTPUT_FILES = ("fig*_*.png", "timeseries.csv", "timeseries.parquet", "summary.json",
@@ -99,16 +99,12 @@ def scenario_from_args(args):
 
 
 def add_arguments(parser):
-    parser.add_argument("--out", default="out/reproduce", metavar="DIR",
-                        help="output folder (default out/reproduce; a previous output "
-                             "of reproduce there is replaced)")
-    add_force_argument(parser)
+    add_out_folder_arguments(parser, "reproduce")
     add_scenario_arguments(parser)
     parser.add_argument("--parquet", action="store_true",
                         help="also write the time series as Parquet")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
-    parser.add_argument("--engine", choices=ENGINES, default=None,
-                        help=f"simulator (default {DEFAULT_ENGINE}; {ENGINE_HELP})")
+    add_engine_argument(parser, default=None, shown=DEFAULT_ENGINE)
     parser.add_argument("--fast", action="store_true",
                         help="short for --engine fast (compiled right-hand side, Rodas5P)")
     parser.add_argument("--json", action="store_true", help="print summary.json")

@@ -10,7 +10,7 @@ level; writes ``map.json``, ``timing.json``, a heat map per controller and
 import json
 import sys
 
-from ahv_analysis.simulation.engines import ENGINE_HELP, ENGINES
+from ahv_analysis.commands.flags import add_engine_argument
 from ahv_analysis.outputs import hold_study_folder
 
 __all__ = ["add_arguments", "run", "DEFAULT_RUNS_PER_CELL", "QUICK"]
@@ -58,10 +58,8 @@ def add_arguments(parser):
                            "cell, 10-run searches (unless other flags say otherwise)")
     grid.add_argument("--resume", action="store_true",
                       help="finish the map in --out (same settings), keeping what is done")
-    grid.add_argument("--engine", choices=ENGINES, default="fast",
-                      help=f"simulator of the cells and searches (default fast; "
-                           f"{ENGINE_HELP}; the worst corners are always confirmed on "
-                           "python-control)")
+    add_engine_argument(grid, default="fast", what="simulator of the cells and searches",
+                        note="; the worst corners are always confirmed on python-control")
     dask = parser.add_argument_group("execution")
     dask.add_argument("--workers", type=int, default=2, metavar="K",
                       help="worker processes of the LocalCluster (default 2)")

@@ -14,25 +14,21 @@ and atomically, a folder it did not write replaced only with ``--force``.
 
 import json
 
+from ahv_analysis.commands.flags import add_engine_argument, add_out_folder_arguments
 from ahv_analysis.commands.reproduce import add_scenario_arguments, scenario_from_args
-from ahv_analysis.simulation.engines import ENGINE_HELP, ENGINES
-from ahv_analysis.outputs import add_force_argument, owned_output
+from ahv_analysis.outputs import owned_output
 
 __all__ = ["add_arguments", "run"]
 
 
 def add_arguments(parser):
-    parser.add_argument("--out", default="out/sensitivity", metavar="DIR",
-                        help="output folder (default out/sensitivity; a previous output "
-                             "of sensitivity there is replaced)")
-    add_force_argument(parser)
+    add_out_folder_arguments(parser, "sensitivity")
     parser.add_argument("--quick", action="store_true",
                         help="two or three values per factor (under 30 s)")
     parser.add_argument("--factors", metavar="NAMES",
                         help="comma-separated factors (default: all; see "
                              "ahv_analysis.simulation.sensitivity.FACTORS)")
-    parser.add_argument("--engine", choices=ENGINES, default="fast",
-                        help=f"simulator of every run (default fast; {ENGINE_HELP})")
+    add_engine_argument(parser, default="fast", what="simulator of every run")
     parser.add_argument("--json", action="store_true", help="print the attribution as JSON")
     add_scenario_arguments(parser)
 
