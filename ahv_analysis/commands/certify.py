@@ -43,8 +43,8 @@ import time
 from pathlib import Path
 
 from ahv_analysis.commands import status
+from ahv_analysis.commands.flags import add_engine_argument
 from ahv_analysis.outputs import add_force_argument, atomic_savefig, owned_file
-from ahv_analysis.simulation.engines import ENGINE_HELP, ENGINES
 
 __all__ = ["add_arguments", "run", "NOT_DOMINATED", "RECHECK_FAILED"]
 
@@ -86,9 +86,8 @@ def add_arguments(parser):
                         help="with --search: Monte Carlo runs (fast path) of the best "
                              "setting at the largest uncertainty level, held against its "
                              "certified bounds (default 4; 0: none)")
-    parser.add_argument("--engine", choices=ENGINES, default="fast",
-                        help=f"with --search: simulator of the --fly-runs (default fast; "
-                             f"{ENGINE_HELP})")
+    add_engine_argument(parser, default="fast", what="with --search: simulator of the "
+                        "--fly-runs")
     parser.add_argument("--surface-limit-deg", type=float, default=30.0, metavar="DEG",
                         help="with --close: the surfaces' limit (default 30)")
     parser.add_argument("--max-iterations", type=int, default=8, metavar="N",
