@@ -143,18 +143,12 @@ def surface_actuator(signal, *, omega_n, zeta, position_limit_deg, rate_limit_de
     signal : {"delta_c", "delta_e"}
         The surface; the block reads ``<signal>_cmd`` and outputs ``<signal>``,
         ``<signal>_rate`` [rad/s] and ``<signal>_rate_demand`` [rad/s].
-    omega_n : float
-        Natural frequency [rad/s], > 0.
-    zeta : float
-        Damping ratio [-], > 0.
-    position_limit_deg : float
-        Position limit [deg], > 0.
-    rate_limit_deg_s : float
-        Rate limit [deg/s], > 0.
-    prefix : str
-        Parameter prefix (``"act_dc_"``, ``"act_de_"``).
-    name : str
-        Block name.
+    omega_n, zeta : float
+        Natural frequency [rad/s] and damping ratio [-] of the servo, both > 0.
+    position_limit_deg, rate_limit_deg_s : float
+        Position limit [deg] and rate limit [deg/s], both > 0.
+    prefix, name : str
+        Parameter prefix (``"act_dc_"``, ``"act_de_"``) and block name.
 
     Returns
     -------

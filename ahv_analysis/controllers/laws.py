@@ -202,10 +202,9 @@ def altitude_law(t, gamma, gamma_ref, alpha, Q, p, ops=NUMERIC, *, transform=TAN
         Pitch rate [rad/s].
     p : mapping
         ``alt_*`` parameters (see :func:`ahv_analysis.controllers.blocks.altitude_controller`).
-    transform : ErrorTransform, optional
-        The error transformation (default: the tangent of eq. (39)).
-    prefix : str, optional
-        Prefix of the parameter names (default ``"alt_"``).
+    transform, prefix : optional
+        The error transformation (an ``ErrorTransform``, default: the tangent of eq.
+        (39)) and the prefix of the parameter names (default ``"alt_"``).
 
     Returns
     -------
