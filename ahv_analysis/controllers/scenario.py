@@ -1,5 +1,11 @@
 """The simulation scenario as data: the paper's Sect. 4 study and its choices.
 
+The settings are grouped by component (:mod:`ahv_analysis.controllers.scenario_settings`:
+vehicle and start, command filters, velocity loop, altitude loops, actuators,
+uncertainty, run and solver); a :class:`Scenario` is all groups at once, with one flat
+name per field.  The rules of the fields are in
+:mod:`ahv_analysis.controllers.scenario_rules`.
+
 A :class:`Scenario` holds everything a closed-loop run needs: the parameter set, the
 initial trim, the commands and filters, the performance functions, the gains, the
 adaptive-law settings, the uncertainty draw, the thrust disturbance and the solver.
@@ -73,7 +79,7 @@ Choices the paper leaves open (see also ``README.md``):
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, ClassVar
 import dataclasses
 import functools
 import json
@@ -86,9 +92,11 @@ from pathlib import Path
 import numpy as np
 
 from ahv_analysis.controllers import laws
-from ahv_analysis.controllers.laws import alpha_nominal
-from ahv_analysis.controllers.performance import PerformanceFunction
-from ahv_analysis.ops import NUMERIC
+from ahv_analysis.controllers.scenario_rules import (
+    DURATION_MAX_S, N_POINTS_MAX, Rule, ScenarioError, check_value)
+from ahv_analysis.controllers.scenario_settings import (
+    ACTUATOR_MODELS, GROUPS, RULES, VELOCITY_FIELDS, Actuators, AltitudeLoops,
+    CommandFilters, RunSettings, Uncertainty, VelocityLoop, Vehicle, alpha_nominal_params)
 
 from ahv_analysis._types import PathLike
 
@@ -97,13 +105,6 @@ __all__ = ["Scenario", "ScenarioError", "paper_scenario", "load_scenario",
            "FIELD_RULES", "Rule", "check_field", "parse_field", "check_duration",
            "DURATION_MAX_S", "N_POINTS_MAX",
            "ACTUATOR_MODELS"]
-
-# Values of Scenario.actuators (see ahv_analysis.controllers.actuators).
-ACTUATOR_MODELS = ("ideal", "second-order")
-
-# The scenario fields the velocity law reads, each as the block parameter ``vel_<field>``.
-VELOCITY_FIELDS = ("k_V", "beta_V_w0", "beta_V_winf", "beta_V_tau", "rho_V1", "rho_V2",
-                   "kappa_V1", "kappa_V2", "eps", "c_tanh")
 
 # Values the paper reports for its own run (Sect. 4), set beside ours in summaries.
 PAPER_REPORTED = {
@@ -120,108 +121,24 @@ PAPER_REPORTED = {
 }
 
 
-class ScenarioError(ValueError):
-    """A scenario that is inconsistent or outside what the laws allow."""
+
+#: Range of each field (fields not listed: type and finiteness only), from the groups.
+FIELD_RULES: dict[str, Rule] = RULES
 
 
 @dataclasses.dataclass(frozen=True)
-class Scenario:
-    """A closed-loop run of the An et al. (2020) controller (defaults: Sect. 4)."""
+class Scenario(RunSettings, Uncertainty, Actuators, AltitudeLoops, VelocityLoop,
+               CommandFilters, Vehicle):
+    """A closed-loop run of the An et al. (2020) controller (defaults: Sect. 4).
 
-    # vehicle and initial condition (trim at V0, h0, gamma0 with alpha0 given)
-    params: str = "an2020-substitute"
-    choking: str = "rayleigh"
-    V0: float = 6000.0
-    h0: float = 80000.0
-    gamma0_deg: float = 0.0
-    alpha0_deg: float = 3.5
-    # commands and second-order filters
-    V_cmd: float = 8000.0
-    h_cmd: float = 90000.0
-    filter_zeta: float = 0.9
-    filter_omega_n: float = 0.02
-    # velocity loop
-    beta_V_w0: float = 50.0
-    beta_V_winf: float = 4.0
-    beta_V_tau: float = 0.8
-    k_V: float = 5.0
-    # the governor (14) decays at k_V, the gain the law (29) cancels it with: None (the
-    # default) is k_V itself; any other value is refused (it would break (20))
-    k_V_governor: float | None = None
-    rho_V1: float = 0.5
-    rho_V2: float = 0.05
-    kappa_V1: float = 5.0
-    kappa_V2: float = 0.5
-    eps: float = 0.1
-    c_tanh: float = 0.2785
-    theta_hat0: float = 0.0
-    projection_halfwidth: float = 0.5
-    proj_alpha_min_deg: float = -2.0
-    proj_alpha_max_deg: float = 10.0
-    # altitude loop
-    k_h: float = 0.02
-    k_gamma: float = 0.5
-    k_alpha: float = 8.0
-    k_Q: float = 25.0
-    alpha_nom_a_deg: float = 2.0
-    alpha_nom_b_deg: float = 1.5
-    alpha_nom_rate: float = 0.01
-    beta_gamma_w0_deg: float = 0.4
-    beta_gamma_winf_deg: float = 0.2
-    beta_gamma_tau: float = 0.1
-    beta_alpha_w0_deg: float = 0.4
-    beta_alpha_winf_deg: float = 0.2
-    beta_alpha_tau: float = 0.1
-    beta_Q_w0_deg: float = 14.0
-    beta_Q_winf_deg: float = 4.0
-    beta_Q_tau: float = 0.1
-    alpha_min_deg: float | None = None
-    alpha_max_deg: float | None = None
-    # surfaces: the laws assume unlimited deflection; limits are an option
-    limit_surfaces: bool = False
-    surface_limit_deg: float = 30.0
-    # where a run starts (ahv_analysis.controllers.start): "consistent", the plant at its
-    # own trim with the laws commanding that trim at t = 0 (the paper's Sect. 4), or
-    # "zero-error", the nominal trim with zero errors (the former start)
-    start: str = "consistent"
-    # initial errors: the references start offset, the plant at its trim (Sect. 3.1)
-    e_V0: float = 0.0
-    e_h0: float = 0.0
-    # choking-limit scale (None: the parameter set's choke_scale, 1 as shipped)
-    choke_scale: float | None = None
-    # initial estimate of Theta_Phi: this factor times the nominal thrust coefficients
-    theta_phi_hat0_scale: float = 1.0
-    # actuators: "ideal" surfaces and engine do at once what they are told (the paper);
-    # "second-order" puts limited surface servos and an engine lag behind the commands
-    actuators: str = "ideal"
-    surface_omega_n: float = 40.0
-    surface_zeta: float = 0.7
-    surface_rate_limit_deg_s: float = 60.0
-    fer_time_constant_s: float = 0.1
-    # uncertainty and disturbance
-    nominal: bool = False
-    uncertainty: float = 0.2
-    uncertainty_lift: float | None = None
-    uncertainty_drag: float | None = None
-    uncertainty_moment: float | None = None
-    uncertainty_thrust: float = 0.0
-    uncertainty_generalized_force: float = 0.0
-    seed: int = 2020
-    time_varying: bool = False
-    disturbance_amplitude: float = 0.05
-    disturbance_frequency: float = 1.0
-    # run
-    duration: float = 250.0
-    n_points: int = 2501
-    method: str = "Radau"
-    rtol: float = 1e-6
-    atol: float = 1e-6
-    # budget of a python-control run: it stops (a failure diagnostic, results kept)
-    # after this many right-hand-side evaluations or this much wall time [s]
-    max_evaluations: int = 1_000_000
-    max_wall_s: float = 1800.0
+    Its fields are those of the groups of
+    :mod:`ahv_analysis.controllers.scenario_settings`, in the order vehicle and start,
+    command filters, velocity loop, altitude loops, actuators, uncertainty, run.
+    """
 
-    def __post_init__(self):
+    RULES: ClassVar[dict[str, Rule]] = RULES
+
+    def __post_init__(self) -> None:
         _validate(self)
 
     def replace(self, **changes):
@@ -253,80 +170,6 @@ class Scenario:
         """
         return dataclasses.asdict(self)
 
-    @property
-    def choking_model(self):
-        """The plant's choking setting: ``"rayleigh"`` or the constant FER limit (float).
-
-        The one place the ``choking`` field is read: every plant, trim and compiled
-        structure of the scenario takes this value.
-        """
-        return "rayleigh" if self.choking == "rayleigh" else float(self.choking)
-
-    def uncertainty_fractions(self):
-        """Largest relative deviation per perturbed coefficient group [fraction].
-
-        ``uncertainty`` applies to the aerodynamic groups ``lift``, ``drag`` and
-        ``moment`` unless ``uncertainty_<group>`` is given; ``thrust`` and
-        ``generalized_force`` have their own fields (0 in the paper's scenario).
-        Groups at 0 are left out; ``nominal = True`` gives an empty mapping.
-
-        Returns
-        -------
-        dict of str to float
-            Group name to its largest relative deviation.
-        """
-        if self.nominal:
-            return {}
-        out = {}
-        for group in ("lift", "drag", "moment"):
-            own = getattr(self, f"uncertainty_{group}")
-            out[group] = self.uncertainty if own is None else own
-        out["thrust"] = self.uncertainty_thrust
-        out["generalized_force"] = self.uncertainty_generalized_force
-        return {g: float(x) for g, x in out.items() if x > 0.0}
-
-    # performance functions in native units -----------------------------------------
-    @property
-    def beta_V(self):
-        return PerformanceFunction(self.beta_V_w0, self.beta_V_winf, self.beta_V_tau)
-
-    @property
-    def beta_gamma(self):
-        return PerformanceFunction(math.radians(self.beta_gamma_w0_deg),
-                                   math.radians(self.beta_gamma_winf_deg),
-                                   self.beta_gamma_tau)
-
-    @property
-    def beta_alpha(self):
-        return PerformanceFunction(math.radians(self.beta_alpha_w0_deg),
-                                   math.radians(self.beta_alpha_winf_deg),
-                                   self.beta_alpha_tau)
-
-    @property
-    def beta_Q(self):
-        return PerformanceFunction(math.radians(self.beta_Q_w0_deg),
-                                   math.radians(self.beta_Q_winf_deg), self.beta_Q_tau)
-
-    def alpha_nom(self, t, ops=NUMERIC):
-        """Nominal AoA [rad] at time ``t`` [s], by :func:`~.laws.alpha_nominal`.
-
-        ``ops=numpy`` evaluates it on an array of times.
-
-        Parameters
-        ----------
-        t : float or ndarray
-            Time [s].
-        ops : optional
-            The operations the law is evaluated with: ``ahv_analysis.ops.NUMERIC``
-            (default, floats), ``numpy`` (arrays), or another set of
-            :mod:`ahv_analysis.ops` (symbols, balls).
-
-        Returns
-        -------
-        float or ndarray
-            The nominal angle of attack [rad], of the shape of ``t``.
-        """
-        return alpha_nominal(t, _alpha_nominal_params(self), ops)[0]
 
 
 def paper_scenario(**overrides: Any) -> Scenario:
@@ -515,16 +358,11 @@ def _altitude_params(s, sign_g_gamma, sign_g_Q):
         bound = getattr(s, f"beta_{loop}")
         out.update({f"alt_beta_{loop}_w0": bound.w0, f"alt_beta_{loop}_winf": bound.winf,
                     f"alt_beta_{loop}_tau": bound.tau})
-    return {**out, **_alpha_nominal_params(s),
+    return {**out, **alpha_nominal_params(s),
             "alt_sign_g_gamma": sign_g_gamma, "alt_sign_g_Q": sign_g_Q,
             "alt_limit_dc": limit, "alt_limit_de": limit}
 
 
-def _alpha_nominal_params(s, prefix="alt_"):
-    """The parameters of :func:`~ahv_analysis.controllers.laws.alpha_nominal` [rad]."""
-    return {f"{prefix}alpha_nom_a": math.radians(s.alpha_nom_a_deg),
-            f"{prefix}alpha_nom_b": math.radians(s.alpha_nom_b_deg),
-            f"{prefix}alpha_nom_rate": s.alpha_nom_rate}
 
 
 def _check_projection_box(lo, hi, alpha_min, alpha_max):
@@ -541,154 +379,34 @@ def _check_projection_box(lo, hi, alpha_min, alpha_max):
             "law (29) divides by it: narrow projection_halfwidth or the AoA range")
 
 
+
 # -------------------------------------------------------------------------------------
-# Validation, table-driven: every field is checked against its annotation (type, and
-# finiteness for numbers), then against its rule in FIELD_RULES, then the cross-field
-# conditions.  A new field gets its type check for free and its range with one line.
+# Validation, table-driven: every field is checked against its annotation and its rule
+# in FIELD_RULES, then the conditions of its group, then the cross-field conditions.
 
-#: Longest simulated time a scenario may ask for [s] (40 times the paper's 250 s).
-DURATION_MAX_S = 10000.0
-#: Most output samples a run may ask for (10 per second over DURATION_MAX_S).
-N_POINTS_MAX = 100001
-
-
-@dataclasses.dataclass(frozen=True)
-class Rule:
-    """A range (or a set of choices) a scenario field must satisfy.
-
-    ``low``/``high`` bound the value (``None``: unbounded), ``open_low``/``open_high``
-    exclude the bound itself, ``choices`` lists the allowed values, ``text`` says the
-    rule in the refusal message (default: built from the bounds).
-    """
-
-    low: float | None = None
-    high: float | None = None
-    open_low: bool = False
-    open_high: bool = False
-    choices: tuple = ()
-    text: str = ""
-
-    def holds(self, value):
-        if self.choices:
-            return value in self.choices
-        if self.low is not None and not (value > self.low if self.open_low
-                                         else value >= self.low):
-            return False
-        return self.high is None or (value < self.high if self.open_high
-                                     else value <= self.high)
-
-    def describe(self):
-        if self.text:
-            return self.text
-        if self.choices:
-            return "one of " + ", ".join(map(repr, self.choices))
-        if self.high is None:
-            return f"a finite number {'>' if self.open_low else '>='} {self.low:g}"
-        if self.low is None:
-            return f"a finite number {'<' if self.open_high else '<='} {self.high:g}"
-        return (f"a number in {'(' if self.open_low else '['}{self.low:g}, {self.high:g}"
-                f"{')' if self.open_high else ']'}")
-
-
-_POS = Rule(low=0.0, open_low=True)
-_FRACTION = Rule(low=0.0, high=1.0, open_high=True, text="a fraction in [0, 1)")
-_NONNEG = Rule(low=0.0)
-_ALT = Rule(low=0.0, high=282152.0, text="an altitude in [0, 282152] ft (the standard "
-            "atmosphere's range)")
-_AOA = Rule(low=-30.0, high=30.0, text="an angle of attack in [-30, 30] deg (the model's "
-            "validity)")
-
-#: Range of each field (fields not listed: type and finiteness only).
-FIELD_RULES = {
-    "V0": _POS, "h0": _ALT,
-    "gamma0_deg": Rule(low=-90.0, high=90.0, open_low=True, open_high=True),
-    "alpha0_deg": _AOA,
-    "V_cmd": _POS, "h_cmd": _ALT,
-    "filter_zeta": _POS, "filter_omega_n": _POS,
-    "beta_V_w0": _POS, "beta_V_winf": _POS, "beta_V_tau": _POS,
-    "k_V": _POS, "k_V_governor": _POS, "rho_V1": _POS, "rho_V2": _POS,
-    "kappa_V1": _POS, "kappa_V2": _POS, "eps": _POS, "c_tanh": _POS,
-    "theta_hat0": _NONNEG,
-    "projection_halfwidth": Rule(low=0.0, high=1.0, open_low=True, open_high=True),
-    "proj_alpha_min_deg": _AOA, "proj_alpha_max_deg": _AOA,
-    "k_h": _POS, "k_gamma": _POS, "k_alpha": _POS, "k_Q": _POS,
-    "alpha_nom_rate": _NONNEG,
-    "beta_gamma_w0_deg": _POS, "beta_gamma_winf_deg": _POS, "beta_gamma_tau": _POS,
-    "beta_alpha_w0_deg": _POS, "beta_alpha_winf_deg": _POS, "beta_alpha_tau": _POS,
-    "beta_Q_w0_deg": _POS, "beta_Q_winf_deg": _POS, "beta_Q_tau": _POS,
-    "alpha_min_deg": _AOA, "alpha_max_deg": _AOA,
-    "surface_limit_deg": Rule(low=0.0, high=90.0, open_low=True),
-    "actuators": Rule(choices=ACTUATOR_MODELS),
-    "start": Rule(choices=("consistent", "zero-error")),
-    "surface_omega_n": _POS, "surface_zeta": _POS, "surface_rate_limit_deg_s": _POS,
-    "fer_time_constant_s": _NONNEG,
-    "uncertainty": _FRACTION,
-    "uncertainty_lift": _FRACTION, "uncertainty_drag": _FRACTION,
-    "uncertainty_moment": _FRACTION, "uncertainty_thrust": _FRACTION,
-    "uncertainty_generalized_force": _FRACTION,
-    "choke_scale": _POS, "theta_phi_hat0_scale": _POS,
-    "seed": Rule(low=0, text="a non-negative integer"),
-    "disturbance_amplitude": Rule(low=0.0, high=1.0, text="a fraction of the thrust in "
-                                  "[0, 1]"),
-    "disturbance_frequency": _NONNEG,
-    "duration": Rule(low=0.0, high=DURATION_MAX_S, open_low=True,
-                     text=f"a finite number > 0 and <= {DURATION_MAX_S:g} s"),
-    "n_points": Rule(low=2, high=N_POINTS_MAX,
-                     text=f"an integer in [2, {N_POINTS_MAX}]"),
-    "method": Rule(choices=("LSODA", "Radau", "BDF", "RK45", "DOP853")),
-    "params": Rule(text="a string: a parameter set name or a TOML file"),
-    "choking": Rule(text="a string: 'rayleigh' or a constant FER limit such as '0.9'"),
-    "rtol": Rule(low=0.0, high=1.0, open_low=True, open_high=True),
-    "atol": _POS,
-    "max_evaluations": Rule(low=1, text="an integer >= 1 (right-hand-side evaluations)"),
-    "max_wall_s": Rule(low=0.0, open_low=True, text="a finite number of seconds > 0"),
-}
-
-
-def check_field(name, value, annotation):
+def check_field(name: str, value: Any, annotation: Any) -> Any:
     """``value`` converted to the field's type, or :class:`ScenarioError`.
 
     Numbers (``float``) accept an integer and must be finite; ``int`` needs an integer
     (not a bool); ``bool`` needs ``True``/``False`` (not ``"false"`` or ``0``);
-    ``X | None`` accepts ``None``; other annotations are taken as they are.
+    ``X | None`` accepts ``None``; other annotations are taken as they are
+    (:func:`~ahv_analysis.controllers.scenario_rules.check_value` with the field's rule).
+
+    Parameters
+    ----------
+    name : str
+        The field's name.
+    value : object
+        The value given.
+    annotation : type
+        The field's annotation.
+
+    Returns
+    -------
+    object
+        The value as the field's type.
     """
-    options = typing.get_args(annotation) if isinstance(annotation, types.UnionType) \
-        else (annotation,)
-    if value is None:
-        if type(None) in options:
-            return None
-        raise ScenarioError(f"{name} = None: a value is needed")
-    kinds = [k for k in options if k is not type(None)]
-    rule = FIELD_RULES.get(name)
-    # A value of another declared kind (a mapping, a tuple, ...) is that kind's to check.
-    others = tuple(typing.get_origin(k) or k for k in kinds
-                   if (typing.get_origin(k) or k) not in (float, int, bool, str))
-    others = tuple(k for k in others if isinstance(k, type))
-    if others and isinstance(value, others):
-        return value
-    if float in kinds:
-        if isinstance(value, (bool, np.bool_)) \
-                or not isinstance(value, (int, float, np.integer, np.floating)) \
-                or not math.isfinite(value):
-            raise ScenarioError(f"{name} = {value!r} must be "
-                                f"{rule.describe() if rule else 'a finite number'}")
-        return float(value)
-    if int in kinds:
-        if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)):
-            raise ScenarioError(f"{name} = {value!r} must be "
-                                f"{rule.describe() if rule else 'an integer'}")
-        return int(value)
-    if bool in kinds:
-        if not isinstance(value, (bool, np.bool_)):
-            raise ScenarioError(f"{name} = {value!r} must be true or false (a boolean, "
-                                "not a string or a number)")
-        return bool(value)
-    if str in kinds:
-        if not isinstance(value, str):
-            raise ScenarioError(f"{name} = {value!r} must be "
-                                f"{rule.describe() if rule else 'a string'}")
-        return value
-    return value
+    return check_value(name, value, annotation, FIELD_RULES.get(name))
 
 
 def parse_field(name, text):
@@ -742,13 +460,18 @@ def check_duration(value, flag="--duration"):
     return float(value)
 
 
+
 @functools.cache
 def _field_types(cls=None):
     """Each field's annotation as a type (the module defers annotations to strings)."""
     return typing.get_type_hints(Scenario if cls is None else cls)
 
 
-def _validate(s):
+
+
+def _validate(s: Scenario) -> None:
+    """Each field against its type and rule, then each group's conditions, then the
+    scenario's (the AoA band, the initial errors)."""
     types_ = _field_types(type(s))
     for field in dataclasses.fields(s):
         value = check_field(field.name, getattr(s, field.name), types_[field.name])
@@ -758,40 +481,8 @@ def _validate(s):
         if rule is not None and isinstance(value, (int, float, str)) \
                 and not rule.holds(value):
             raise ScenarioError(f"{field.name} = {value!r} must be {rule.describe()}")
-    if s.k_V_governor is not None and s.k_V_governor != s.k_V:
-        raise ScenarioError(
-            f"k_V_governor = {s.k_V_governor!r} must equal k_V = {s.k_V!r} (or be None): "
-            "the FER law (29) cancels the governor's decay -k_V V_adj of (14) with k_V, "
-            "and the error dynamics (20) hold only when the two are one gain")
-    scale = s.theta_phi_hat0_scale
-    if not abs(scale - 1.0) <= s.projection_halfwidth:
-        raise ScenarioError(
-            f"theta_phi_hat0_scale = {scale!r} must lie in [1 - projection_halfwidth, "
-            f"1 + projection_halfwidth] = [{1.0 - s.projection_halfwidth:g}, "
-            f"{1.0 + s.projection_halfwidth:g}]: Theta_Phi_hat(0) starts inside the "
-            "projection box")
-    for label in ("V", "gamma", "alpha", "Q"):
-        w0 = getattr(s, f"beta_{label}_w0" + ("" if label == "V" else "_deg"))
-        winf = getattr(s, f"beta_{label}_winf" + ("" if label == "V" else "_deg"))
-        if not 0.0 < winf < w0:
-            raise ScenarioError(f"beta_{label}: need 0 < winf < w0 (eq. (16)), got "
-                                f"w0 = {w0!r}, winf = {winf!r}")
-    if not s.proj_alpha_min_deg < s.proj_alpha_max_deg:
-        raise ScenarioError(f"proj_alpha_min_deg = {s.proj_alpha_min_deg!r} must be below "
-                            f"proj_alpha_max_deg = {s.proj_alpha_max_deg!r}")
-    if s.alpha_min_deg is not None and s.alpha_max_deg is not None \
-            and not s.alpha_min_deg < s.alpha_max_deg:
-        raise ScenarioError(f"alpha_min_deg = {s.alpha_min_deg!r} must be below "
-                            f"alpha_max_deg = {s.alpha_max_deg!r}")
-    if s.choking != "rayleigh":
-        try:
-            limit = float(s.choking)
-        except (TypeError, ValueError):
-            raise ScenarioError(f"choking = {s.choking!r}: 'rayleigh' or a constant "
-                                "FER limit") from None
-        if not (math.isfinite(limit) and limit > 0.0):
-            raise ScenarioError(f"choking = {s.choking!r}: a constant FER limit must be "
-                                "a finite number > 0")
+    for group in GROUPS:
+        group._check(s)
     _check_alpha_band(s)
     _check_initial_errors(s)
 
