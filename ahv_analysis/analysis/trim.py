@@ -29,7 +29,8 @@ condition, never as a bare "math domain error".
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
+from typing import Any
 import dataclasses
 import math
 
@@ -67,12 +68,23 @@ class OutsideEnvelopeError(TrimError):
     that flag (``trim``, ``linearize``, ``envelope``), never elsewhere.
     """
 
-    def __init__(self, condition):
+    def __init__(self, condition: str) -> None:
         self.condition = condition
         super().__init__(f"{condition}; pass outside_envelope=True to trim there anyway")
 
-    def for_command(self, has_flag):
-        """The refusal of a command with (or without) the ``--outside-envelope`` flag."""
+    def for_command(self, has_flag: bool) -> str:
+        """The refusal of a command with (or without) the ``--outside-envelope`` flag.
+
+        Parameters
+        ----------
+        has_flag : bool
+            Whether the command has ``--outside-envelope``.
+
+        Returns
+        -------
+        str
+            The message naming the flag, or asking for a condition inside.
+        """
         if has_flag:
             return f"{self.condition}; pass --outside-envelope to trim there anyway"
         return f"{self.condition}; give a flight condition inside it"
@@ -116,19 +128,19 @@ class TrimResult:
     success: bool
     message: str
     nfev: int
-    signals: dict
-    solved_for: tuple
-    params: dict = dataclasses.field(repr=False)
-    outside_envelope: tuple = ()
+    signals: dict[str, float]
+    solved_for: tuple[str, ...]
+    params: dict[str, Any] = dataclasses.field(repr=False)
+    outside_envelope: tuple[str, ...] = ()
 
-    def __getattr__(self, name):
+    def __getattr__(self, name: str) -> float:
         if name in STATES:
             return float(self.states[STATES.index(name)])
         if name in ("Phi", "delta_c", "delta_e"):
             return float(self.inputs[INPUTS.index("Phi_com" if name == "Phi" else name)])
         raise AttributeError(name)
 
-    def to_dict(self):
+    def to_dict(self) -> dict[str, Any]:
         """JSON-ready summary with stable keys (degrees only in ``*_deg`` names).
 
         Returns
@@ -153,7 +165,7 @@ class TrimResult:
         }
 
 
-def envelope_violations(V, h):
+def envelope_violations(V: float, h: float) -> list[str]:
     """Messages for each quantity of ``(V, h)`` beyond :data:`VALIDATED_ENVELOPE`."""
     found = []
     for name, value in (("V", V), ("h", h)):
@@ -223,7 +235,10 @@ def find_trim(V: float, h: float, gamma: float = 0.0, *, alpha: float | None = N
     if alpha is not None and delta_c is not None:
         raise TrimError(f"give alpha or delta_c, not both (alpha = {alpha!r}, "
                         f"delta_c = {delta_c!r}): the trim has three unknowns")
-    c = params if isinstance(params, dict) else plant_params(params, choking=choking)
+    if isinstance(params, Mapping):
+        c = params if isinstance(params, dict) else dict(params)
+    else:
+        c = plant_params(params, choking=choking)
     free = dict(c, Phi_cool=-1e9, choking=CONSTANT, choke_const=1e9)
     g = c["g0"]
 
@@ -231,7 +246,7 @@ def find_trim(V: float, h: float, gamma: float = 0.0, *, alpha: float | None = N
         alpha = _check_angle(alpha, "alpha", limit=math.radians(30.0))
         solved_for = ("Phi", "delta_c", "delta_e")
 
-        def unpack(z):
+        def unpack(z: Sequence[float]) -> tuple[float, float, float, float]:
             return alpha, z[0], z[1], z[2]
         guesses = [[0.3, 0.0, 0.2], [0.3, -0.1, 0.2], [0.4, 0.1, 0.25], [0.5, -0.2, 0.1]]
     else:
@@ -239,13 +254,14 @@ def find_trim(V: float, h: float, gamma: float = 0.0, *, alpha: float | None = N
                                                            limit=math.radians(60.0))
         solved_for = ("alpha", "Phi", "delta_e")
 
-        def unpack(z):
+        def unpack(z: Sequence[float]) -> tuple[float, float, float, float]:
             return z[0], z[1], delta_c, z[2]
         guesses = [[0.03, 0.3, 0.2], [0.06, 0.3, 0.1], [0.01, 0.4, 0.3], [0.1, 0.5, 0.0]]
     if x0 is not None:
         guesses = [list(x0)]
 
-    def point(z, coeffs):
+    def point(z: Sequence[float], coeffs: Mapping[str, Any]
+              ) -> tuple[tuple[float, ...], tuple[float, ...]]:
         a, phi, dc, de = unpack(z)
         n1 = coeffs["N1_alpha2"] * a * a + coeffs["N1_alpha"] * a + coeffs["N1_0"]
         n2 = (coeffs["N2_alpha2"] * a * a + coeffs["N2_alpha"] * a + coeffs["N2_0"]
@@ -255,10 +271,10 @@ def find_trim(V: float, h: float, gamma: float = 0.0, *, alpha: float | None = N
         u = (phi, dc, de, 0.0)
         return x, u
 
-    def scaled(xdot):
+    def scaled(xdot: Sequence[float]) -> np.ndarray:
         return np.array([xdot[0] / g, xdot[2] * V / g, xdot[4]])
 
-    def residual(z):
+    def residual(z: Sequence[float]) -> np.ndarray:
         x, u = point(z, free)
         try:
             xdot, _ = plant_equations(0.0, x, u, free)
@@ -308,12 +324,12 @@ def find_trim(V: float, h: float, gamma: float = 0.0, *, alpha: float | None = N
             b.split(" ", 1)[0] for b in beyond))
 
 
-def _domain_message(exc, x, c):
+def _domain_message(exc: BaseException, x: Sequence[float], c: Mapping[str, Any]) -> str:
     """Say which quantity of the model left its domain at trial point ``x``."""
     return explain_domain_error(exc, x, c, where="a point the trim evaluated")
 
 
-def _check_condition(V, h, gamma):
+def _check_condition(V: Any, h: Any, gamma: Any) -> tuple[float, float, float]:
     for label, value in (("V", V), ("h", h), ("gamma", gamma)):
         if isinstance(value, bool) or not isinstance(value, (int, float, np.floating)) \
                 or not math.isfinite(value):
@@ -328,11 +344,12 @@ def _check_condition(V, h, gamma):
     return float(V), float(h), float(gamma)
 
 
-def _check_angle(value, label, *, limit):
+def _check_angle(value: Any, label: str, *, limit: float) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float, np.floating)) \
             or not math.isfinite(value):
         raise TrimError(f"{label} = {value!r} must be a finite number [rad]")
-    if abs(value) > limit:
-        raise TrimError(f"{label} = {value!r} rad ({math.degrees(value):.1f} deg) is "
+    angle = float(value)
+    if abs(angle) > limit:
+        raise TrimError(f"{label} = {value!r} rad ({math.degrees(angle):.1f} deg) is "
                         f"beyond +/-{math.degrees(limit):.0f} deg")
-    return float(value)
+    return angle

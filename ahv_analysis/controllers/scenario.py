@@ -79,7 +79,7 @@ Choices the paper leaves open (see also ``README.md``):
 
 from __future__ import annotations
 
-from typing import Any, ClassVar
+from typing import TYPE_CHECKING, Any, ClassVar
 import dataclasses
 import functools
 import json
@@ -99,6 +99,9 @@ from ahv_analysis.controllers.scenario_settings import (
     CommandFilters, RunSettings, Uncertainty, VelocityLoop, Vehicle, alpha_nominal_params)
 
 from ahv_analysis._types import PathLike
+
+if TYPE_CHECKING:
+    from ahv_analysis.model.parameters import ParameterSet
 
 __all__ = ["Scenario", "ScenarioError", "paper_scenario", "load_scenario",
            "controller_params", "parameter_sets", "initial_references", "PAPER_REPORTED",
@@ -141,7 +144,7 @@ class Scenario(RunSettings, Uncertainty, Actuators, AltitudeLoops, VelocityLoop,
     def __post_init__(self) -> None:
         _validate(self)
 
-    def replace(self, **changes):
+    def replace(self, **changes: Any) -> Scenario:
         """A copy with some fields changed (validated); unknown names are refused.
 
         Returns
@@ -160,7 +163,7 @@ class Scenario(RunSettings, Uncertainty, Actuators, AltitudeLoops, VelocityLoop,
                                 f"{', '.join(f.name for f in dataclasses.fields(self))}")
         return dataclasses.replace(self, **changes)
 
-    def to_dict(self):
+    def to_dict(self) -> dict[str, Any]:
         """All fields as a JSON-ready dictionary.
 
         Returns
@@ -256,7 +259,8 @@ def load_scenario(path: PathLike, **overrides: Any) -> Scenario:
         raise ScenarioError(f"scenario file {str(path)!r}: {exc}") from exc
 
 
-def parameter_sets(scenario, *, seed=None):
+def parameter_sets(scenario: Scenario, *, seed: int | None = None
+                   ) -> tuple[ParameterSet, ParameterSet]:
     """The designer's nominal set and the simulated plant's set of ``scenario``.
 
     The nominal set is ``scenario.params`` with ``choke_scale`` applied when the
@@ -293,7 +297,7 @@ def parameter_sets(scenario, *, seed=None):
         time_varying=scenario.time_varying)
 
 
-def controller_params(scenario, nominal_set):
+def controller_params(scenario: Scenario, nominal_set: ParameterSet) -> dict[str, Any]:
     """Parameters of every controller block for ``scenario``.
 
     Parameters
@@ -340,7 +344,7 @@ def controller_params(scenario, nominal_set):
     return {"velocity": vel, "altitude": alt, "theta_phi0": theta_phi0}
 
 
-def initial_references(scenario):
+def initial_references(scenario: Scenario) -> tuple[float, float]:
     """Initial states of the command filters: ``(V_des(0), h_ref(0))`` [ft/s, ft].
 
     The plant starts at its trim ``(V0, h0)``; the references start offset by the
@@ -350,7 +354,8 @@ def initial_references(scenario):
     return scenario.V0 - scenario.e_V0, scenario.h0 - scenario.e_h0
 
 
-def _altitude_params(s, sign_g_gamma, sign_g_Q):
+def _altitude_params(s: Scenario, sign_g_gamma: float, sign_g_Q: float
+                     ) -> dict[str, Any]:
     """``alt_*`` parameters of the altitude controller for scenario ``s``."""
     limit = math.radians(s.surface_limit_deg) if s.limit_surfaces else None
     out = {f"alt_{gain}": getattr(s, gain) for gain in ("k_gamma", "k_alpha", "k_Q")}
@@ -365,7 +370,8 @@ def _altitude_params(s, sign_g_gamma, sign_g_Q):
 
 
 
-def _check_projection_box(lo, hi, alpha_min, alpha_max):
+def _check_projection_box(lo: tuple[float, ...], hi: tuple[float, ...], alpha_min: float,
+                          alpha_max: float) -> None:
     """Refuse a box in which ``Theta_Phi_hat^T [a^3, a^2, a, 1]`` can reach zero."""
     alphas = np.linspace(alpha_min, alpha_max, 2001)
     powers = np.stack([alphas ** 3, alphas ** 2, alphas, np.ones_like(alphas)])
@@ -409,7 +415,7 @@ def check_field(name: str, value: Any, annotation: Any) -> Any:
     return check_value(name, value, annotation, FIELD_RULES.get(name))
 
 
-def parse_field(name, text):
+def parse_field(name: str, text: str) -> Any:
     """The value of field ``name`` written as ``text`` (``--set name=text``), checked.
 
     Raises
@@ -451,7 +457,7 @@ def parse_field(name, text):
     return text
 
 
-def check_duration(value, flag="--duration"):
+def check_duration(value: Any, flag: str = "--duration") -> float:
     """``value`` [s] if it is a finite number in ``(0, DURATION_MAX_S]``, else refused."""
     rule = FIELD_RULES["duration"]
     if isinstance(value, bool) or not isinstance(value, (int, float)) \
@@ -462,7 +468,7 @@ def check_duration(value, flag="--duration"):
 
 
 @functools.cache
-def _field_types(cls=None):
+def _field_types(cls: type | None = None) -> dict[str, Any]:
     """Each field's annotation as a type (the module defers annotations to strings)."""
     return typing.get_type_hints(Scenario if cls is None else cls)
 
@@ -472,7 +478,7 @@ def _field_types(cls=None):
 def _validate(s: Scenario) -> None:
     """Each field against its type and rule, then each group's conditions, then the
     scenario's (the AoA band, the initial errors)."""
-    types_ = _field_types(type(s))
+    types_ = _field_types(typing.cast(type, type(s)))
     for field in dataclasses.fields(s):
         value = check_field(field.name, getattr(s, field.name), types_[field.name])
         if value is not getattr(s, field.name):
@@ -487,7 +493,7 @@ def _validate(s: Scenario) -> None:
     _check_initial_errors(s)
 
 
-def _check_initial_errors(s):
+def _check_initial_errors(s: Scenario) -> None:
     """Refuse initial errors outside their bounds at ``t = 0`` (tangent laws (18), (39)).
 
     ``|e_V0| < beta_V(0)``; ``e_h0`` enters through the FPA governor (15),
@@ -522,7 +528,7 @@ def _check_initial_errors(s):
                 f"alpha0_deg = {s.alpha0_deg!r} (the plant starts at its trim, Q = 0)")
 
 
-def _check_alpha_band(s):
+def _check_alpha_band(s: Scenario) -> None:
     """``beta_gamma + beta_alpha <= min(alpha_max - alpha_nom, alpha_nom - alpha_min)``."""
     if s.alpha_min_deg is None and s.alpha_max_deg is None:
         return

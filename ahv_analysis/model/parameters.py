@@ -38,7 +38,8 @@ from importlib import resources
 from pathlib import Path
 
 import numpy as np
-from collections.abc import Mapping
+from collections.abc import KeysView, Mapping
+from typing import Any
 
 from ahv_analysis._types import PathLike
 
@@ -123,20 +124,20 @@ class ParameterSet:
     """
 
     name: str
-    coefficients: types.MappingProxyType
-    variation: types.MappingProxyType = dataclasses.field(
+    coefficients: types.MappingProxyType[str, Coefficient]
+    variation: types.MappingProxyType[str, tuple[float, float, float]] = dataclasses.field(
         default_factory=lambda: types.MappingProxyType({}))
-    nominal: "ParameterSet | None" = None
-    perturbation: types.MappingProxyType = dataclasses.field(
+    nominal: ParameterSet | None = None
+    perturbation: types.MappingProxyType[str, float] = dataclasses.field(
         default_factory=lambda: types.MappingProxyType({}))
 
-    def __getitem__(self, key):
+    def __getitem__(self, key: str) -> float:
         return self.coefficients[key].value
 
-    def __contains__(self, key):
+    def __contains__(self, key: object) -> bool:
         return key in self.coefficients
 
-    def keys(self):
+    def keys(self) -> KeysView[str]:
         """Names of the coefficients of the table.
 
         Returns
@@ -147,11 +148,11 @@ class ParameterSet:
         return self.coefficients.keys()
 
     @property
-    def values(self):
+    def values(self) -> dict[str, float]:
         """Dictionary of name to value [native units]."""
         return {k: c.value for k, c in self.coefficients.items()}
 
-    def provenance(self, key):
+    def provenance(self, key: str) -> str:
         """Provenance tag of coefficient ``key``.
 
         Parameters
@@ -166,7 +167,8 @@ class ParameterSet:
         """
         return self.coefficients[key].provenance
 
-    def with_overrides(self, overrides, *, source="user override", name=None):
+    def with_overrides(self, overrides: Mapping[str, float], *, source: str = "user override",
+                       name: str | None = None) -> ParameterSet:
         """Return a copy with some values replaced (and validated).
 
         Parameters
@@ -203,7 +205,7 @@ class ParameterSet:
         _validate(new.coefficients, origin=f"overrides of {self.name!r}")
         return new
 
-    def to_params(self):
+    def to_params(self) -> dict[str, float]:
         """Flat dictionary for the python-control plant block.
 
         Each aerodynamic coefficient ``k`` brings ``k`` and its time variation
@@ -223,7 +225,7 @@ class ParameterSet:
                 params[f"{key}_tv_phase"] = float(phase)
         return params
 
-    def to_table(self):
+    def to_table(self) -> list[dict[str, Any]]:
         """The table as a list of dictionaries (for reports and ``pandas``).
 
         Returns
@@ -260,7 +262,7 @@ def available_parameter_sets() -> list[str]:
 
 
 @functools.lru_cache(maxsize=None)
-def _shipped_names():
+def _shipped_names() -> tuple[str, ...]:
     # package data: listed once per process
     folder = resources.files("ahv_analysis.model") / "data"
     return tuple(sorted(p.name[:-5] for p in folder.iterdir() if p.name.endswith(".toml")))
@@ -388,12 +390,12 @@ def perturb_parameters(pset: ParameterSet, *,
 
 
 @functools.lru_cache(maxsize=None)
-def _shipped(name):
+def _shipped(name: str) -> ParameterSet:
     """A shipped set, read and validated once per process (see :func:`load_parameters`)."""
     return _load(name, seen=())
 
 
-def _load(name_or_path, *, seen):
+def _load(name_or_path: PathLike, *, seen: tuple[str, ...]) -> ParameterSet:
     text_name = str(name_or_path)
     path = Path(text_name)
     if path.suffix == ".toml" or path.exists():
@@ -460,15 +462,15 @@ def _load(name_or_path, *, seen):
                         coefficients=types.MappingProxyType(table))
 
 
-def _reference_keys():
-    """Keys of the default set, the schema every set must match."""
-    if not hasattr(_reference_keys, "_cache"):
-        resource = resources.files("ahv_analysis.model") / "data" / f"{DEFAULT_SET}.toml"
-        _reference_keys._cache = tuple(tomllib.loads(resource.read_text())["coefficients"])
-    return _reference_keys._cache
+@functools.cache
+def _reference_keys() -> tuple[str, ...]:
+    """Keys of the default set, the schema every set must match (read once)."""
+    resource = resources.files("ahv_analysis.model") / "data" / f"{DEFAULT_SET}.toml"
+    return tuple(tomllib.loads(resource.read_text())["coefficients"])
 
 
-def _parse_entry(key, entry, *, origin, defaults):
+def _parse_entry(key: str, entry: Any, *, origin: str,
+                 defaults: Coefficient | None) -> Coefficient:
     if not isinstance(entry, dict):
         entry = {"value": entry}
     if "value" not in entry:
@@ -499,7 +501,7 @@ def _parse_entry(key, entry, *, origin, defaults):
     return coef
 
 
-def _as_float(value, key, *, origin):
+def _as_float(value: Any, key: str, *, origin: str) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)):
         raise ParameterError(f"{origin}: coefficient {key!r} = {value!r} is not a number")
     value = float(value)
@@ -508,7 +510,7 @@ def _as_float(value, key, *, origin):
     return value
 
 
-def _validate(table, *, origin):
+def _validate(table: Mapping[str, Coefficient], *, origin: str) -> None:
     for key in _POSITIVE:
         if key in table and not table[key].value > 0.0:
             raise ParameterError(f"{origin}: coefficient {key!r} = {table[key].value!r} "

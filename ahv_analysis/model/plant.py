@@ -43,12 +43,13 @@ evaluates on symbols.
 
 from __future__ import annotations
 
-from collections.abc import Callable
-from typing import TYPE_CHECKING
+from collections.abc import Callable, Mapping, Sequence
+from typing import TYPE_CHECKING, Any
 import functools
 import numbers
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ahv_analysis.forms import ControllerForm, attach_form
 from ahv_analysis.model.dynamics import INPUTS, OUTPUTS, STATES, flight_condition, plant_equations
@@ -56,7 +57,8 @@ from ahv_analysis.model.parameters import ParameterSet, load_parameters
 from ahv_analysis.model.propulsion import CONSTANT, RAYLEIGH, ChokingModel
 from ahv_analysis.ops import NUMERIC
 
-from ahv_analysis.model.aliases import ChokingLike, ParamsLike
+from ahv_analysis._types import PathLike
+from ahv_analysis.model.aliases import ChokingLike
 
 if TYPE_CHECKING:
     import control as ct
@@ -64,7 +66,8 @@ if TYPE_CHECKING:
 __all__ = ["ahv_plant", "plant_params", "plant_rhs", "plant_output", "plant_evaluate"]
 
 
-def plant_params(params=None, *, choking="rayleigh"):
+def plant_params(params: ParameterSet | PathLike | None = None, *,
+                 choking: ChokingLike = "rayleigh") -> dict[str, Any]:
     """Parameter dictionary of the plant block.
 
     Parameters
@@ -77,9 +80,15 @@ def plant_params(params=None, *, choking="rayleigh"):
         constant FER, or a :class:`~ahv_analysis.model.propulsion.ChokingModel` (a
         user ``ChokingTable`` ``Phi_choke(M, alpha)``, say).  It becomes the entries
         ``choking`` (the model) and ``choke_const`` (the constant's value, else 0).
+
+    Returns
+    -------
+    dict of str to object
+        The coefficients (:meth:`ParameterSet.to_params`) with ``choking`` and
+        ``choke_const``.
     """
     pset = _as_parameter_set(params)
-    out = pset.to_params()
+    out: dict[str, Any] = dict(pset.to_params())
     if isinstance(choking, str):
         if choking != "rayleigh":
             raise ValueError(f"choking = {choking!r}: use 'rayleigh', a number or a "
@@ -98,7 +107,9 @@ def plant_params(params=None, *, choking="rayleigh"):
     return out
 
 
-def plant_evaluate(t, x, u, p, ops=NUMERIC, *, choking=None):
+def plant_evaluate(t: Any, x: Sequence[Any], u: Sequence[Any], p: Mapping[str, Any],
+                   ops: Any = NUMERIC, *, choking: Any = None
+                   ) -> tuple[Any, dict[str, Any]]:
     """The plant on its block signals: ``(state rates, outputs by name)``.
 
     ``choking`` defaults to ``p["choking"]``; the block's form fixes it, so that the
@@ -110,13 +121,15 @@ def plant_evaluate(t, x, u, p, ops=NUMERIC, *, choking=None):
     return xdot, outputs
 
 
-def plant_rhs(t, x, u, params, *, condition=None):
+def plant_rhs(t: float, x: ArrayLike, u: ArrayLike, params: Mapping[str, Any],
+              *, condition: Any = None) -> np.ndarray:
     """State derivative of the plant block, ``f(t, x, u, params)``."""
     xdot, _ = plant_equations(t, x, u, params, condition=condition)
     return np.array(xdot, dtype=float)
 
 
-def plant_output(t, x, u, params, *, condition=None):
+def plant_output(t: float, x: ArrayLike, u: ArrayLike,
+                 params: Mapping[str, Any], *, condition: Any = None) -> np.ndarray:
     """Outputs of the plant block (:data:`OUTPUTS`), ``g(t, x, u, params)``."""
     _, sig = plant_equations(t, x, u, params, condition=condition)
     return np.concatenate([np.asarray(x, dtype=float),
@@ -133,12 +146,12 @@ class _ConditionCache:
     dictionary can never be mistaken for the old one.
     """
 
-    def __init__(self):
-        self.key = None
-        self.params = None
-        self.value = None
+    def __init__(self) -> None:
+        self.key: tuple[float, bytes] | None = None
+        self.params: object = None
+        self.value: Any = None
 
-    def __call__(self, t, x, params):
+    def __call__(self, t: float, x: ArrayLike, params: Mapping[str, Any]) -> Any:
         key = (float(t), np.asarray(x, dtype=float).tobytes())
         if key != self.key or params is not self.params:
             self.value = flight_condition(t, x, params)
@@ -147,7 +160,7 @@ class _ConditionCache:
         return self.value
 
 
-def ahv_plant(params: ParamsLike = None, *, choking: ChokingLike = "rayleigh",
+def ahv_plant(params: ParameterSet | PathLike | None = None, *, choking: ChokingLike = "rayleigh",
               name: str = "plant",
               observer: Callable[[float], object] | None = None) -> ct.NonlinearIOSystem:
     """Build the flexible AHV plant block.
@@ -182,12 +195,12 @@ def ahv_plant(params: ParamsLike = None, *, choking: ChokingLike = "rayleigh",
 
     cache = _ConditionCache()
 
-    def update(t, x, u, params):
+    def update(t: float, x: np.ndarray, u: np.ndarray, params: dict[str, Any]) -> np.ndarray:
         if observer is not None:
             observer(t)
         return plant_rhs(t, x, u, params, condition=cache(t, x, params))
 
-    def output(t, x, u, params):
+    def output(t: float, x: np.ndarray, u: np.ndarray, params: dict[str, Any]) -> np.ndarray:
         return plant_output(t, x, u, params, condition=cache(t, x, params))
 
     p = plant_params(params, choking=choking)
@@ -199,7 +212,7 @@ def ahv_plant(params: ParamsLike = None, *, choking: ChokingLike = "rayleigh",
     return attach_form(block, form)
 
 
-def _as_parameter_set(params):
+def _as_parameter_set(params: ParameterSet | PathLike | None) -> ParameterSet:
     if params is None:
         return load_parameters()
     if isinstance(params, ParameterSet):
