@@ -61,7 +61,7 @@ with slycot (optional) non-square choices work too.
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 import dataclasses
 import itertools
 
@@ -149,12 +149,18 @@ class Mode:
 
     pole: complex
     name: str
-    participation: dict
+    participation: dict[str, float]
     natural_frequency: float
     damping: float
 
-    def to_dict(self):
-        """JSON-ready form (``pole`` as ``[re, im]``)."""
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready form (``pole`` as ``[re, im]``).
+
+        Returns
+        -------
+        dict
+            ``pole``, ``mode``, ``participation``, ``natural_frequency``, ``damping``.
+        """
         return {"pole": _pair(self.pole), "mode": self.name,
                 "participation": {k: float(v) for k, v in self.participation.items()},
                 "natural_frequency": float(self.natural_frequency),
@@ -183,15 +189,15 @@ class ZeroSet:
         ``zeros`` is empty.
     """
 
-    inputs: tuple
-    outputs: tuple
+    inputs: tuple[str, ...]
+    outputs: tuple[str, ...]
     zeros: np.ndarray
     infinite: int
     decoupling: np.ndarray
     degenerate: bool
 
     @property
-    def rhp(self):
+    def rhp(self) -> np.ndarray:
         """The right-half-plane zeros."""
         return self.zeros[_is_rhp(self.zeros)]
 
@@ -225,57 +231,57 @@ class Linearization:
     sys: ct.StateSpace
     trim: TrimResult
     method: str
-    modes: tuple
-    channels: dict
+    modes: tuple[Mode, ...]
+    channels: dict[str, ZeroSet]
     mimo: ZeroSet
     full_scaled: ct.StateSpace = dataclasses.field(repr=False)
 
     @property
-    def A(self):
+    def A(self) -> np.ndarray:
         """State matrix."""
         return self.sys.A
 
     @property
-    def B(self):
+    def B(self) -> np.ndarray:
         """Input matrix."""
         return self.sys.B
 
     @property
-    def C(self):
+    def C(self) -> np.ndarray:
         """Output matrix."""
         return self.sys.C
 
     @property
-    def D(self):
+    def D(self) -> np.ndarray:
         """Feedthrough matrix."""
         return self.sys.D
 
     @property
-    def poles(self):
+    def poles(self) -> np.ndarray:
         """Eigenvalues of ``A`` in the order of :attr:`modes` [1/s]."""
         return np.array([m.pole for m in self.modes], dtype=complex)
 
     @property
-    def unstable_poles(self):
+    def unstable_poles(self) -> np.ndarray:
         """Poles in the right half-plane [1/s]."""
         return self.poles[_is_rhp(self.poles)]
 
     @property
-    def zeros(self):
+    def zeros(self) -> dict[str, np.ndarray]:
         """Transmission zeros of each channel (dict of str to ndarray) [1/s]."""
         return {name: zs.zeros for name, zs in self.channels.items()}
 
     @property
-    def rhp_zeros(self):
+    def rhp_zeros(self) -> dict[str, np.ndarray]:
         """Right-half-plane zeros of each channel (dict of str to ndarray) [1/s]."""
         return {name: zs.rhp for name, zs in self.channels.items()}
 
     @property
-    def nonminimum_phase(self):
+    def nonminimum_phase(self) -> list[str]:
         """Names of the channels with a right-half-plane zero."""
         return [name for name, zs in self.channels.items() if zs.rhp.size]
 
-    def blended_zeros(self, weights, output):
+    def blended_zeros(self, weights: dict[str, float], output: str) -> ZeroSet:
         """Zeros from a blended input ``sum_i w_i u_i`` to one output.
 
         Parameters
@@ -289,6 +295,7 @@ class Linearization:
         Returns
         -------
         ZeroSet
+            The zeros of the blended channel.
         """
         if not isinstance(weights, dict) or not weights:
             raise TypeError(f"weights must be a non-empty dict of input -> weight, "
@@ -305,7 +312,7 @@ class Linearization:
                       outputs=full.output_labels)
         return transmission_zeros(blend, ["blend"], [output])
 
-    def to_dict(self):
+    def to_dict(self) -> dict[str, Any]:
         """JSON-ready summary with the stable keys of ``ahv-analysis linearize --json``.
 
         Keys: ``states inputs outputs A B C D poles modes zeros rhp_zeros
@@ -426,7 +433,7 @@ def linearize_at_trim(trim: TrimResult, *, method: str = "central",
                          full_scaled=full)
 
 
-def identify_modes(A):
+def identify_modes(A: np.ndarray) -> tuple[Mode, ...]:
     """Poles of ``A`` with the mode each belongs to.
 
     Each pole goes to a mode group of :data:`MODE_GROUPS` so that the total
@@ -471,7 +478,8 @@ def identify_modes(A):
     return tuple(modes)
 
 
-def transmission_zeros(sys, inputs, outputs):
+def transmission_zeros(sys: ct.StateSpace, inputs: Sequence[str],
+                       outputs: Sequence[str]) -> ZeroSet:
     """Transmission zeros of the sub-system ``inputs -> outputs``.
 
     The invariant zeros of the system pencil are computed (python-control's
@@ -519,7 +527,10 @@ def transmission_zeros(sys, inputs, outputs):
                    _sorted(z[decoupled]), False)
 
 
-def plot_pole_zero_map(lin, *, channels=None, blends=None, xlim=None, ylim=None):
+def plot_pole_zero_map(lin: Linearization, *, channels: Sequence[str] | None = None,
+                       blends: Mapping[str, ZeroSet] | None = None,
+                       xlim: tuple[float, float] | None = None,
+                       ylim: tuple[float, float] | None = None) -> matplotlib.figure.Figure:
     """Pole-zero map of a linearisation.
 
     Parameters
@@ -567,7 +578,7 @@ def plot_pole_zero_map(lin, *, channels=None, blends=None, xlim=None, ylim=None)
     return fig
 
 
-def has_slycot():
+def has_slycot() -> bool:
     """True when the optional slycot package (non-square zeros) is importable."""
     try:
         import slycot  # noqa: F401
@@ -576,7 +587,8 @@ def has_slycot():
     return True
 
 
-def _assign_modes(lam, share, capacity):
+def _assign_modes(lam: np.ndarray, share: np.ndarray, capacity: Sequence[int]
+                  ) -> list[int]:
     """Group index per pole: largest total participation under the capacities.
 
     Complex pairs (at most four, each needing a whole group of capacity 2) are
@@ -588,7 +600,8 @@ def _assign_modes(lam, share, capacity):
     mates = {k: int(np.argmin(np.abs(lam - lam[k].conjugate()))) for k in pairs}
     reals = [k for k in range(lam.size) if abs(lam[k].imag) <= tol]
     roomy = [g for g, cap in enumerate(capacity) if cap >= 2]
-    best, best_score = None, -np.inf
+    best: dict[int, int] = {}
+    best_score = -np.inf
     for homes in itertools.permutations(roomy, len(pairs)):
         left_cap = list(capacity)
         choice = {}
@@ -609,7 +622,8 @@ def _assign_modes(lam, share, capacity):
     return [best[k] for k in range(lam.size)]
 
 
-def _model_outputs(trim, x, u, needed, ops):
+def _model_outputs(trim: TrimResult, x: Any, u: Any,
+                   needed: Sequence[str], ops: Any) -> list[Any]:
     c = trim.params
     xdot, sig = plant_equations(0.0, x, u, c, ops)
     named = dict(zip(STATES, x))
@@ -617,7 +631,8 @@ def _model_outputs(trim, x, u, needed, ops):
     return list(xdot) + [named[o] for o in needed]
 
 
-def _central_jacobian(trim, needed, rel_step):
+def _central_jacobian(trim: TrimResult, needed: Sequence[str], rel_step: float
+                      ) -> np.ndarray:
     z0 = np.concatenate([trim.states, trim.inputs])
     names = STATES + INPUTS
     n = len(STATES)
@@ -633,7 +648,7 @@ def _central_jacobian(trim, needed, rel_step):
     return jac
 
 
-def _symbolic_jacobian(trim, needed):
+def _symbolic_jacobian(trim: TrimResult, needed: Sequence[str]) -> np.ndarray:
     if not trim.params["choking"].symbolic:
         raise ValueError("method = 'symbolic' needs an analytic choking limit "
                          "('rayleigh' or a constant); a ChokingTable is numeric only")
@@ -646,7 +661,8 @@ def _symbolic_jacobian(trim, needed):
     return np.array(sp.lambdify([symbols], jac, modules="numpy")(z0), dtype=float)
 
 
-def _scaled_system(A, B, C, D, outputs):
+def _scaled_system(A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray,
+                   outputs: Sequence[str]) -> ct.StateSpace:
     """The realisation in scaled variables (``x = Sx xs``, ``u = Su us``, ``y = Sy ys``)."""
     sx = np.array([SCALES[s] for s in STATES])
     su = np.array([SCALES[s] for s in INPUTS])
@@ -656,7 +672,7 @@ def _scaled_system(A, B, C, D, outputs):
                  states=list(STATES), inputs=list(INPUTS), outputs=list(outputs))
 
 
-def _check_names(names, known, label):
+def _check_names(names: Any, known: Sequence[str], label: str) -> tuple[str, ...]:
     if isinstance(names, str) or not all(isinstance(s, str) for s in names):
         raise TypeError(f"{label} must be a sequence of signal names, got {names!r}")
     names = tuple(names)
@@ -669,7 +685,7 @@ def _check_names(names, known, label):
     return names
 
 
-def _check_channels(channels):
+def _check_channels(channels: Any) -> dict[str, tuple[str, str]]:
     if not isinstance(channels, dict):
         raise TypeError(f"channels must be a dict of name -> (input, output), got "
                         f"{type(channels).__name__}")
@@ -681,13 +697,14 @@ def _check_channels(channels):
     return {label: tuple(pair) for label, pair in channels.items()}
 
 
-def _rank_drops(matrix):
+def _rank_drops(matrix: np.ndarray) -> bool:
     """True when ``matrix`` (wide or tall) has lost full rank, relative to its norm."""
     sv = np.linalg.svd(matrix, compute_uv=False)
     return bool(sv[-1] <= DECOUPLING_TOL * max(1.0, sv[0]))
 
 
-def _pencil_is_singular(a, b, c, d):
+def _pencil_is_singular(a: np.ndarray, b: np.ndarray, c: np.ndarray, d: np.ndarray
+                        ) -> bool:
     """True when the system pencil has deficient normal rank.
 
     Tested at three fixed complex points spread over the frequencies of the model
@@ -701,17 +718,17 @@ def _pencil_is_singular(a, b, c, d):
     return True
 
 
-def _sorted(values):
+def _sorted(values: Any) -> np.ndarray:
     values = np.asarray(values, dtype=complex)
     return values[np.lexsort((-values.imag, -np.round(values.real, 9)))]
 
 
-def _is_rhp(values):
+def _is_rhp(values: Any) -> np.ndarray:
     values = np.asarray(values, dtype=complex)
     return values.real > RHP_TOL * np.maximum(1.0, np.abs(values))
 
 
-def _pair(value):
+def _pair(value: Any) -> list[float]:
     value = complex(value)
     return [float(value.real), float(value.imag)]
 
