@@ -10,17 +10,17 @@ the rule of each ranged field (:data:`RULES`, checked by
 its own fields (``_check``) and what it derives from them (the performance functions,
 the nominal AoA, the uncertainty ranges).
 
-=====================  ==============================================================
-group                  fields
-=====================  ==============================================================
-:class:`Vehicle`       parameter set, choking, trim point, start, initial errors
+=======================  ===========================================================
+group                    fields
+=======================  ===========================================================
+:class:`Vehicle`         parameter set, choking, trim point, start, initial errors
 :class:`CommandFilters`  step commands and the second-order filters
-:class:`VelocityLoop`  velocity bound, gains and the adaptive law's settings
-:class:`AltitudeLoops`  FPA, AoA and pitch-rate gains and bounds, nominal AoA, AoA band
-:class:`Actuators`     surface limits, servos and engine lag
-:class:`Uncertainty`   the coefficient draw and the thrust disturbance
-:class:`RunSettings`   duration, output samples, solver and its budget
-=====================  ==============================================================
+:class:`VelocityLoop`    velocity bound, gains and the adaptive law's settings
+:class:`AltitudeLoops`   FPA, AoA and pitch-rate gains and bounds, nominal AoA, band
+:class:`Actuators`       surface limits, servos and engine lag
+:class:`Uncertainty`     the coefficient draw and the thrust disturbance
+:class:`RunSettings`     duration, output samples, solver and its budget
+=======================  ===========================================================
 """
 
 from __future__ import annotations
