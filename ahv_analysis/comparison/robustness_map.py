@@ -84,22 +84,19 @@ from threadpoolctl import threadpool_limits
 
 from ahv_analysis.outputs import atomic_write_json
 from ahv_analysis.controllers.scenario import ACTUATOR_MODELS, Scenario
-from ahv_analysis.metrics import RATIO_KEYS as _RATIO_BY_LOOP
+from ahv_analysis.metrics import RATIO_KEYS
 from ahv_analysis.simulation.montecarlo import (MonteCarloError, gather_bounded,
                                                 resolve_engine, run_chunk, run_montecarlo,
                                                 run_seeds)
 
 __all__ = ["MapSettings", "run_robustness_map", "summarize_cell", "run_score",
            "worst_corner", "search_worst_corner", "confirm_worst_corner", "cell_id",
-           "MAP_FILE", "DEFAULT_UNCERTAINTY_PCT", "DEFAULT_LIMITS_DEG", "RATIO_KEYS"]
+           "MAP_FILE", "DEFAULT_UNCERTAINTY_PCT", "DEFAULT_LIMITS_DEG"]
 
 MAP_FILE = "map.json"
 TIMING_FILE = "timing.json"
 DEFAULT_UNCERTAINTY_PCT = (5.0, 10.0, 15.0, 20.0, 25.0, 30.0)
 DEFAULT_LIMITS_DEG = (15.0, 20.0, 30.0, 45.0, 60.0)
-#: The four bound ratios of a cell's ``worst_ratio_<loop>`` and of a corner's run
-#: (:data:`ahv_analysis.metrics.RATIO_KEYS`, in loop order V, gamma, alpha, Q).
-RATIO_KEYS = tuple(_RATIO_BY_LOOP.values())
 _FORMAT = 1
 
 
@@ -329,7 +326,7 @@ def summarize_cell(table):
     completed = np.array([s == "completed" for s in table["status"]])
     # a mission that did not complete is a failure whatever the bounds did
     mission = flag("mission_completed") if "mission_completed" in table else completed
-    ratios = np.column_stack([column(k) for k in RATIO_KEYS])
+    ratios = np.column_stack([column(k) for k in RATIO_KEYS.values()])
     from ahv_analysis.reporting.probability import failure_flags, failure_probabilities
 
     out = {"runs": runs,
@@ -339,7 +336,7 @@ def summarize_cell(table):
            "fraction_diverged": float(np.mean(~completed))}
     worst = _nanmax(ratios)
     out["worst_bound_margin"] = None if worst is None else 1.0 - worst
-    for key in RATIO_KEYS:
+    for key in RATIO_KEYS.values():
         out[key.replace("max_ratio", "worst_ratio")] = _nanmax(column(key))
     out["worst_alpha_band_margin_deg"] = _nanmin(column("alpha_band_margin_deg"))
     out["worst_max_abs_delta_c_deg"] = _nanmax(column("max_abs_delta_c_deg"))
@@ -372,7 +369,7 @@ def run_score(summary, *, duration):
     """
     if summary is None:
         return -2.0
-    ratios = [summary[k] for k in RATIO_KEYS if summary.get(k) is not None]
+    ratios = [summary[k] for k in RATIO_KEYS.values() if summary.get(k) is not None]
     margin = 1.0 - max(ratios) if ratios else 0.0
     if not math.isfinite(margin):
         margin = -1.0
@@ -623,14 +620,14 @@ def _fly(fields, controller, deviations, engine):
     summary = _fly_summary(fields, controller, deviations, engine)
     if summary is None:
         return None
-    ratios = [summary[k] for k in RATIO_KEYS if summary.get(k) is not None]
+    ratios = [summary[k] for k in RATIO_KEYS.values() if summary.get(k) is not None]
     out = {"completed": summary["completed"],
            "stop_time_s": None if summary["completed"] else summary["duration_s"],
            "bound_margin": 1.0 - max(ratios) if ratios else None,
            "all_bounds_held": summary["all_bounds_held"],
            "max_abs_delta_c_deg": summary["max_abs_delta_c_deg"],
            "max_abs_delta_e_deg": summary["max_abs_delta_e_deg"]}
-    out.update({k: summary[k] for k in RATIO_KEYS})
+    out.update({k: summary[k] for k in RATIO_KEYS.values()})
     return out
 
 
