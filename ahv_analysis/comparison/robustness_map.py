@@ -75,14 +75,15 @@ agrees with the fast one: same completion and bound margins within 0.01).
 import dataclasses
 import json
 import math
-import os
 import time
 from pathlib import Path
 
 import numpy as np
 
+from ahv_analysis.outputs import atomic_write_json
 from ahv_analysis.controllers.scenario import ACTUATOR_MODELS, Scenario
-from ahv_analysis.comparison.worst_corner import (RATIO_KEYS, cell_scenario,
+from ahv_analysis.metrics import RATIO_KEYS
+from ahv_analysis.comparison.worst_corner import (cell_scenario,
                                                   confirm_worst_corner, run_score,
                                                   search_worst_corner, worst_corner)
 from ahv_analysis.simulation.montecarlo import (MonteCarloError, gather_bounded,
@@ -91,7 +92,7 @@ from ahv_analysis.simulation.montecarlo import (MonteCarloError, gather_bounded,
 
 __all__ = ["MapSettings", "run_robustness_map", "summarize_cell", "run_score",
            "worst_corner", "search_worst_corner", "confirm_worst_corner", "cell_id",
-           "MAP_FILE", "DEFAULT_UNCERTAINTY_PCT", "DEFAULT_LIMITS_DEG", "RATIO_KEYS"]
+           "MAP_FILE", "DEFAULT_UNCERTAINTY_PCT", "DEFAULT_LIMITS_DEG"]
 
 MAP_FILE = "map.json"
 TIMING_FILE = "timing.json"
@@ -315,7 +316,7 @@ def summarize_cell(table):
     completed = np.array([s == "completed" for s in table["status"]])
     # a mission that did not complete is a failure whatever the bounds did
     mission = flag("mission_completed") if "mission_completed" in table else completed
-    ratios = np.column_stack([column(k) for k in RATIO_KEYS])
+    ratios = np.column_stack([column(k) for k in RATIO_KEYS.values()])
     from ahv_analysis.reporting.probability import failure_flags, failure_probabilities
 
     out = {"runs": runs,
@@ -325,7 +326,7 @@ def summarize_cell(table):
            "fraction_diverged": float(np.mean(~completed))}
     worst = _nanmax(ratios)
     out["worst_bound_margin"] = None if worst is None else 1.0 - worst
-    for key in RATIO_KEYS:
+    for key in RATIO_KEYS.values():
         out[key.replace("max_ratio", "worst_ratio")] = _nanmax(column(key))
     out["worst_alpha_band_margin_deg"] = _nanmin(column("alpha_band_margin_deg"))
     out["worst_max_abs_delta_c_deg"] = _nanmax(column("max_abs_delta_c_deg"))
@@ -469,6 +470,4 @@ def _read_json(path):
 def _write_json(path, data):
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_suffix(".json.tmp")
-    tmp.write_text(json.dumps(data, indent=2))
-    os.replace(tmp, path)
+    atomic_write_json(path, data)

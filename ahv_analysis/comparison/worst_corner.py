@@ -16,15 +16,11 @@ import numpy as np
 from threadpoolctl import threadpool_limits
 
 from ahv_analysis.controllers.scenario import Scenario
-from ahv_analysis.metrics import RATIO_KEYS as _RATIO_BY_LOOP
+from ahv_analysis.metrics import RATIO_KEYS
 from ahv_analysis.simulation.errors import MonteCarloError
 
 __all__ = ["worst_corner", "search_worst_corner", "confirm_worst_corner", "run_score",
-           "cell_scenario", "RATIO_KEYS"]
-
-#: The four bound ratios of a cell's ``worst_ratio_<loop>`` and of a corner's run
-#: (:data:`ahv_analysis.metrics.RATIO_KEYS`, in loop order V, gamma, alpha, Q).
-RATIO_KEYS = tuple(_RATIO_BY_LOOP.values())
+           "cell_scenario"]
 
 
 def cell_scenario(base, actuators, uncertainty_pct, limit_deg):
@@ -56,7 +52,7 @@ def run_score(summary, *, duration):
     """
     if summary is None:
         return -2.0
-    ratios = [summary[k] for k in RATIO_KEYS if summary.get(k) is not None]
+    ratios = [summary[k] for k in RATIO_KEYS.values() if summary.get(k) is not None]
     margin = 1.0 - max(ratios) if ratios else 0.0
     if not math.isfinite(margin):
         margin = -1.0
@@ -219,12 +215,12 @@ def _fly(fields, controller, deviations, engine):
     summary = _fly_summary(fields, controller, deviations, engine)
     if summary is None:
         return None
-    ratios = [summary[k] for k in RATIO_KEYS if summary.get(k) is not None]
+    ratios = [summary[k] for k in RATIO_KEYS.values() if summary.get(k) is not None]
     out = {"completed": summary["completed"],
            "stop_time_s": None if summary["completed"] else summary["duration_s"],
            "bound_margin": 1.0 - max(ratios) if ratios else None,
            "all_bounds_held": summary["all_bounds_held"],
            "max_abs_delta_c_deg": summary["max_abs_delta_c_deg"],
            "max_abs_delta_e_deg": summary["max_abs_delta_e_deg"]}
-    out.update({k: summary[k] for k in RATIO_KEYS})
+    out.update({k: summary[k] for k in RATIO_KEYS.values()})
     return out

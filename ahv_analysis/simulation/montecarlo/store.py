@@ -24,7 +24,7 @@ from ahv_analysis._types import PathLike
 from ahv_analysis.controllers.scenario import Scenario
 from ahv_analysis.metrics import metric_columns
 from ahv_analysis.model.parameters import PERTURBABLE_GROUPS, load_parameters
-from ahv_analysis.outputs import atomic_write_text
+from ahv_analysis.outputs import atomic_path, atomic_write_text
 from ahv_analysis.simulation.errors import MonteCarloError
 
 if TYPE_CHECKING:
@@ -280,16 +280,11 @@ def write_chunk(folder: PathLike, table: pa.Table) -> None:
     first, last = runs[0].as_py(), runs[-1].as_py()
     folder = Path(folder)
     final = folder / f"runs-{first:07d}-{last:07d}.parquet"
-    tmp = final.with_suffix(".parquet.tmp")
-    pq.write_table(table, tmp)
-    # The checksum first: a chunk in place always has its own beside it.
-    digest = hashlib.sha256(tmp.read_bytes()).hexdigest()
-    side = _checksum_file(final)
-    side_tmp = side.with_name(side.name + ".tmp")
-    side_tmp.write_text(f"{digest}  {final.name}\n")
-    os.replace(side_tmp, side)
-    os.replace(tmp, final)
-
+    with atomic_path(final) as tmp:
+        pq.write_table(table, tmp)
+        # The checksum first: a chunk in place always has its own beside it.
+        digest = hashlib.sha256(tmp.read_bytes()).hexdigest()
+        atomic_write_text(_checksum_file(final), f"{digest}  {final.name}\n")
 
 
 def _perturbed_keys(params: PathLike) -> list[str]:
