@@ -55,7 +55,7 @@ from ahv_analysis.certify.interval import compile_arb, interval, lower_float, up
 
 if TYPE_CHECKING:
     from ahv_analysis.certify.certificate import Certificate
-    from ahv_analysis.certify.envelope import Envelope
+    from ahv_analysis.certify.hypothesis import Envelope
     from ahv_analysis.symbolic.expressions import BoundExpressions
 
 __all__ = ["oscillator_gains", "damped_cosine_l1", "free_response_bound", "filter_ranges",
@@ -467,8 +467,9 @@ def close(envelope: Envelope, *, surface_limit_deg: float = 30.0, limit_factor: 
         on a stated condition), and ``iterations`` (each iteration's full certificate
         and implied boxes, which ``--recheck`` replays).
     """
-    from ahv_analysis.certify.certificate import Certificate, certify
-    from ahv_analysis.certify.envelope import Envelope
+    from ahv_analysis.certify.certificate import Certificate
+    from ahv_analysis.certify.compute import certify
+    from ahv_analysis.certify.hypothesis import Envelope
 
     limits = dict(limits or default_limits(envelope, surface_limit_deg=surface_limit_deg,
                                            limit_factor=limit_factor))
@@ -547,9 +548,9 @@ def recheck_closure(cert: Certificate, envelope: Envelope,
     recomputed from it and compared; each next envelope must be the widening the
     rule gives; the verdict (``closed``, ``broken_by``) is recomputed.
     """
-    from ahv_analysis.certify.certificate import (Certificate, _first_difference,
-                                                  recheck_certificate)
-    from ahv_analysis.certify.envelope import Envelope
+    from ahv_analysis.certify.certificate import Certificate, _first_difference
+    from ahv_analysis.certify.hypothesis import Envelope
+    from ahv_analysis.certify.recheck import recheck_certificate
 
     closure = cert.closure
     limits = {k: tuple(v) for k, v in closure["limits"].items()}
@@ -617,12 +618,3 @@ def _vanishing(message):
 def _jsonable(value):
     from ahv_analysis.certify.certificate import _jsonable as j
     return j(value)
-
-
-def _register():
-    from ahv_analysis.certify.certificate import register_section_recheck
-
-    register_section_recheck("closure", recheck_closure)
-
-
-_register()
