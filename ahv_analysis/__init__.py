@@ -65,14 +65,14 @@ _EXPORTS: dict[str, tuple[str, str]] = {
     "fast_inputs": ("ahv_analysis.simulation.fast", "fast_inputs"),
     "FastSystem": ("ahv_analysis.simulation.fast", "FastSystem"),
     # certified bounds
-    "certify_envelope": ("ahv_analysis.certify.certificate", "certify"),
+    "certify_envelope": ("ahv_analysis.certify.compute", "certify"),
     "Certificate": ("ahv_analysis.certify.certificate", "Certificate"),
-    "recheck_certificate": ("ahv_analysis.certify.certificate", "recheck_certificate"),
-    "compare_with_run": ("ahv_analysis.certify.certificate", "compare_with_run"),
-    "Envelope": ("ahv_analysis.certify.envelope", "Envelope"),
-    "default_envelope": ("ahv_analysis.certify.envelope", "default_envelope"),
-    "load_envelope": ("ahv_analysis.certify.envelope", "load_envelope"),
-    "check_run": ("ahv_analysis.certify.envelope", "check_run"),
+    "recheck_certificate": ("ahv_analysis.certify.recheck", "recheck_certificate"),
+    "compare_with_run": ("ahv_analysis.certify.flight_check", "compare_with_run"),
+    "Envelope": ("ahv_analysis.certify.hypothesis", "Envelope"),
+    "default_envelope": ("ahv_analysis.certify.hypothesis", "default_envelope"),
+    "load_envelope": ("ahv_analysis.certify.hypothesis", "load_envelope"),
+    "check_run": ("ahv_analysis.certify.flight_check", "check_run"),
     # Monte Carlo
     "run_montecarlo": ("ahv_analysis.simulation.montecarlo", "run_montecarlo"),
     "read_study": ("ahv_analysis.simulation.montecarlo", "read_study"),
@@ -100,11 +100,11 @@ __all__ = [
 if TYPE_CHECKING:  # static checkers and IDEs see the real objects
     from ahv_analysis.analysis.linearize import Linearization, linearize_at_trim
     from ahv_analysis.analysis.trim import TrimResult, find_trim
-    from ahv_analysis.certify.certificate import Certificate, compare_with_run
-    from ahv_analysis.certify.certificate import certify as certify_envelope
-    from ahv_analysis.certify.certificate import recheck_certificate
-    from ahv_analysis.certify.envelope import (Envelope, check_run, default_envelope,
-                                               load_envelope)
+    from ahv_analysis.certify.certificate import Certificate
+    from ahv_analysis.certify.compute import certify as certify_envelope
+    from ahv_analysis.certify.flight_check import check_run, compare_with_run
+    from ahv_analysis.certify.hypothesis import Envelope, default_envelope, load_envelope
+    from ahv_analysis.certify.recheck import recheck_certificate
     from ahv_analysis.comparison.study import (ComparisonResult, run_comparison,
                                                write_comparison)
     from ahv_analysis.controllers.closedloop import (ClosedLoop, RunResult,

@@ -25,8 +25,8 @@ import tempfile
 import time
 from pathlib import Path
 
-from ahv_analysis.certify.certificate import certify, recheck_certificate
-from ahv_analysis.certify.envelope import default_envelope
+from ahv_analysis.certify import certify, recheck_certificate
+from ahv_analysis.certify.hypothesis import default_envelope
 from ahv_analysis.symbolic.expressions import derive_expressions
 
 TARGET_WALL_S = 60.0

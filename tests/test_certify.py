@@ -13,10 +13,12 @@ from flint import arb
 
 from ahv_analysis.certify import chain
 from ahv_analysis.certify.bounds import Objective, bracket, coefficient_worst_case_lp
-from ahv_analysis.certify.certificate import (Certificate, _boxes, certify, compare_with_run,
-                                              recheck_certificate)
-from ahv_analysis.certify.envelope import (Envelope, EnvelopeError, check_run,
-                                           default_envelope, load_envelope)
+from ahv_analysis.certify.certificate import Certificate
+from ahv_analysis.certify.compute import _boxes, certify
+from ahv_analysis.certify.flight_check import check_run, compare_with_run
+from ahv_analysis.certify.hypothesis import (Envelope, EnvelopeError, default_envelope,
+                                             load_envelope)
+from ahv_analysis.certify.recheck import recheck_certificate
 from ahv_analysis.certify.interval import compile_arb, interval, ipow, lower_float, upper_float
 from ahv_analysis.cli import main
 from ahv_analysis.ops import NUMERIC, SYMBOLIC

@@ -16,11 +16,11 @@ import pytest
 import sympy as sp
 from scipy.integrate import quad, solve_ivp
 
-from ahv_analysis.certify.certificate import Certificate, certify, recheck_certificate
+from ahv_analysis.certify import Certificate, certify, recheck_certificate
 from ahv_analysis.certify.closure import (close, damped_cosine_l1, filter_ranges,
                                           fixed_point, free_response_bound, implied_boxes,
                                           initial_elastic_state, oscillator_gains)
-from ahv_analysis.certify.envelope import default_envelope
+from ahv_analysis.certify.hypothesis import default_envelope
 from ahv_analysis.cli import main
 from ahv_analysis.controllers.laws import command_filter_rates
 from ahv_analysis.symbolic.expressions import derive_expressions

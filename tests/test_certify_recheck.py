@@ -15,9 +15,10 @@ import pytest
 import sympy as sp
 
 from ahv_analysis.certify.bounds import Objective, bracket
-from ahv_analysis.certify.certificate import (Certificate, _boxes, certify,
-                                              recheck_certificate)
-from ahv_analysis.certify.envelope import default_envelope
+from ahv_analysis.certify.certificate import Certificate
+from ahv_analysis.certify.compute import _boxes, certify
+from ahv_analysis.certify.hypothesis import default_envelope
+from ahv_analysis.certify.recheck import recheck_certificate
 from ahv_analysis.cli import main
 from ahv_analysis.commands.certify import RECHECK_FAILED
 from ahv_analysis.symbolic.expressions import derive_expressions
@@ -217,7 +218,7 @@ def _no_certify(*args, **kwargs):
 ])
 def test_from_run_is_validated_before_certifying(tmp_path, capsys, monkeypatch, content,
                                                  message):
-    monkeypatch.setattr("ahv_analysis.certify.certificate.certify", _no_certify)
+    monkeypatch.setattr("ahv_analysis.certify.compute.certify", _no_certify)
     (tmp_path / "timeseries.csv").write_text(content)
     assert main(["certify", "--from-run", str(tmp_path), "--no-progress"]) == 2
     err = capsys.readouterr().err
@@ -226,7 +227,7 @@ def test_from_run_is_validated_before_certifying(tmp_path, capsys, monkeypatch, 
 
 
 def test_from_run_bad_summary_and_giant_header(tmp_path, capsys, monkeypatch):
-    monkeypatch.setattr("ahv_analysis.certify.certificate.certify", _no_certify)
+    monkeypatch.setattr("ahv_analysis.certify.compute.certify", _no_certify)
     cols = "time,e_V_nor,e_gamma_nor,e_alpha_nor,e_Q_nor,gamma_ref,v_Q"
     (tmp_path / "timeseries.csv").write_text(cols + "\n0,0,0,0,0,0,0\n")
     (tmp_path / "summary.json").write_text("[1, 2]")
@@ -243,7 +244,7 @@ def test_from_run_bad_summary_and_giant_header(tmp_path, capsys, monkeypatch):
 
 
 def test_from_run_study_without_result_columns(tmp_path, capsys, monkeypatch):
-    monkeypatch.setattr("ahv_analysis.certify.certificate.certify", _no_certify)
+    monkeypatch.setattr("ahv_analysis.certify.compute.certify", _no_certify)
     (tmp_path / "study.json").write_text("not json")
     assert main(["certify", "--from-run", str(tmp_path), "--no-progress"]) == 2
     err = capsys.readouterr().err

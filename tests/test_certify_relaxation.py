@@ -15,8 +15,9 @@ import pytest
 import sympy as sp
 
 from ahv_analysis.certify.bounds import Objective, bracket
-from ahv_analysis.certify.certificate import Certificate, _boxes, certify, recheck_certificate
-from ahv_analysis.certify.envelope import default_envelope
+from ahv_analysis.certify import Certificate, certify, recheck_certificate
+from ahv_analysis.certify.compute import _boxes
+from ahv_analysis.certify.hypothesis import default_envelope
 from ahv_analysis.certify.interval import interval
 from ahv_analysis.certify.relaxation import Relaxation, relaxation_bound
 from ahv_analysis.symbolic.expressions import derive_expressions

@@ -193,7 +193,7 @@ WRITERS = {
     "sensitivity": (["--quick", "--duration", "0.5"], "ahv_analysis.simulation.sensitivity",
                     "run_sensitivity", "folder", ("sensitivity.json",)),
     "certify": (["--no-progress", "--max-boxes", "50", "--tolerance", "0.5"],
-                "ahv_analysis.certify.certificate", "certify", "file", ()),
+                "ahv_analysis.certify.compute", "certify", "file", ()),
     "montecarlo": (["--runs", "1", "--duration", "0.5", "--workers", "1", "--engine",
                     "reference", "--no-progress", "--no-rerun"],
                    "ahv_analysis.simulation.montecarlo", "run_montecarlo", "study",

@@ -13,7 +13,7 @@ g_min`` does not depend on them.
 
 :func:`fly_settings` flies a setting over a small Monte Carlo on the fast path and
 holds the setting's certified bounds against what the runs observed
-(:func:`~ahv_analysis.certify.certificate.compare_with_run`).
+(:func:`~ahv_analysis.certify.flight_check.compare_with_run`).
 """
 
 from __future__ import annotations
@@ -28,7 +28,7 @@ if TYPE_CHECKING:
 
     from ahv_analysis._types import PathLike
     from ahv_analysis.certify.certificate import Certificate
-    from ahv_analysis.certify.envelope import Envelope
+    from ahv_analysis.certify.hypothesis import Envelope
 
 __all__ = ["DEFAULT_GRID", "closure_search", "fly_settings", "plot_closure"]
 
@@ -142,13 +142,13 @@ def fly_settings(certificate: Certificate, out_dir: PathLike, *, runs: int = 8, 
     """Fly a certificate's scenario over a small Monte Carlo (on ``engine``, default the
     compiled fast path; :mod:`ahv_analysis.simulation.engines`).
 
-    Returns :func:`~ahv_analysis.certify.certificate.compare_with_run` of the study:
+    Returns :func:`~ahv_analysis.certify.flight_check.compare_with_run` of the study:
     ``observed_e_nor`` (maxima over the runs), ``bound_e_nor``, ``dominates_observed``.
     """
     import dataclasses
 
-    from ahv_analysis.certify.certificate import compare_with_run
-    from ahv_analysis.certify.envelope import Envelope
+    from ahv_analysis.certify.flight_check import compare_with_run
+    from ahv_analysis.certify.hypothesis import Envelope
     from ahv_analysis.simulation.montecarlo import run_montecarlo
 
     env = Envelope.from_dict(certificate.envelope, origin="certificate")

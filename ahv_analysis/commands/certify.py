@@ -98,10 +98,10 @@ def add_arguments(parser):
 
 
 def run(args):
-    from ahv_analysis.certify.certificate import (
-        certify, compare_with_run, recheck_certificate)
-    from ahv_analysis.certify.envelope import (default_envelope, load_envelope,
-                                               validate_run_source)
+    from ahv_analysis.certify.compute import certify
+    from ahv_analysis.certify.flight_check import compare_with_run, validate_run_source
+    from ahv_analysis.certify.hypothesis import default_envelope, load_envelope
+    from ahv_analysis.certify.recheck import recheck_certificate
 
     start = time.perf_counter()
     if args.recheck:
