@@ -10,9 +10,13 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
+from collections.abc import Mapping
 from pathlib import Path
+from typing import Any
 
 import numpy as np
+
+from ahv_analysis._types import PathLike
 
 __all__ = ["Certificate", "LOOPS"]
 
@@ -57,7 +61,7 @@ class Certificate:
     wall_time_s: float
     closure: dict | None = None
 
-    def to_dict(self):
+    def to_dict(self) -> dict[str, Any]:
         """Every field of the certificate as a dictionary.
 
         Returns
@@ -67,7 +71,7 @@ class Certificate:
         """
         return dataclasses.asdict(self)
 
-    def to_json(self, path=None, *, indent=1):
+    def to_json(self, path: PathLike | None = None, *, indent: int = 1) -> str:
         """The certificate as JSON text; written to ``path`` when given.
 
         Parameters
@@ -88,7 +92,7 @@ class Certificate:
         return text
 
     @classmethod
-    def from_dict(cls, data):
+    def from_dict(cls, data: Mapping[str, Any]) -> Certificate:
         """Build a certificate from :meth:`to_dict` or its JSON.
 
         Parameters
@@ -113,7 +117,7 @@ class Certificate:
         return cls(**{k: data[k] for k in fields if k in data})
 
     @classmethod
-    def load(cls, path):
+    def load(cls, path: PathLike) -> Certificate:
         """Read a certificate written by :meth:`to_json` (errors name the file).
 
         Parameters
@@ -142,7 +146,7 @@ class Certificate:
         except ValueError as exc:
             raise ValueError(f"certificate file {str(path)!r}: {_short(exc)}") from None
 
-    def summary(self):
+    def summary(self) -> dict[str, Any]:
         """The keys of ``ahv-analysis certify --json`` (issue 4, item 6), no others.
 
         ``lambda_gamma``, ``lambda_alpha``, ``lambda_Q``, ``lambda_V`` (certified);
@@ -165,17 +169,17 @@ class Certificate:
         return _jsonable(out)
 
     @property
-    def boxes(self):
+    def boxes(self) -> int:
         """Boxes evaluated in ball arithmetic over every bracket."""
         return sum(b["boxes"] for loop in self.brackets.values() for b in loop.values())
 
     @property
-    def max_gap(self):
+    def max_gap(self) -> float:
         """The largest relative gap of the ``f_max`` and ``g_min`` brackets."""
         return max(self.brackets[x][q]["gap"] for x in LOOPS for q in ("f_max", "g_min"))
 
 
-def _first_difference(saved, derived, path):
+def _first_difference(saved: Any, derived: Any, path: str) -> str | None:
     """Dotted path of the first leaf where ``saved`` differs from ``derived``, or None."""
     if isinstance(derived, dict):
         if not isinstance(saved, dict):
@@ -206,17 +210,17 @@ def _first_difference(saved, derived, path):
 _MISSING = object()
 
 
-def _short(exc, limit=300):
+def _short(exc: object, limit: int = 300) -> str:
     """The message of ``exc``, cut to ``limit`` characters (no giant error texts)."""
     text = str(exc)
     return text if len(text) <= limit else text[:limit] + f"... ({len(text)} characters)"
 
 
-def _pair(b):
+def _pair(b: Mapping[str, Any]) -> dict[str, Any]:
     return {"found": b["found"], "certified": b["certified"]}
 
 
-def _jsonable(value):
+def _jsonable(value: Any) -> Any:
     if isinstance(value, dict):
         return {str(k): _jsonable(v) for k, v in value.items()}
     if isinstance(value, (list, tuple)):

@@ -31,17 +31,23 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Mapping, Sequence
+from typing import TYPE_CHECKING, Any
 
 from flint import arb
 
 from ahv_analysis.certify import chain
 from ahv_analysis.controllers import performance
-from ahv_analysis.certify.bounds import LP_SOLVER, Objective, bracket
+from ahv_analysis.certify.bounds import LP_SOLVER, Bracket, Objective, bracket
 from ahv_analysis.certify.certificate import LOOPS, Certificate, _jsonable
 from ahv_analysis.certify.hypothesis import Envelope
 from ahv_analysis.certify.interval import compile_arb, interval, upper_float
 from ahv_analysis.symbolic.expressions import (THETA_PHI_NAMES, THETA_V_NAMES,
                                                derive_expressions)
+
+if TYPE_CHECKING:
+    from ahv_analysis.controllers.scenario import Scenario
+    from ahv_analysis.symbolic.expressions import BoundExpressions
 
 __all__ = ["certify", "METHOD", "QUANTITIES"]
 
@@ -104,14 +110,14 @@ def certify(envelope: Envelope, *, tolerance: float = 0.01, max_boxes: int = 200
     opts = {"tolerance": tolerance, "max_boxes": max_boxes, "seed": seed,
             "progress": progress}
 
-    def run(loop, quantity, box):
+    def run(loop: str, quantity: str, box: Mapping[str, tuple[float, float]]) -> Bracket:
         e = expr.g(loop) if quantity.startswith("g") else expr.f(loop)
         sense = "min_abs" if quantity == "g_min" else "max_abs"
         obj = Objective(e, sense, box, coefs, fractions,
                         split_coefficients=quantity in SPLIT_COEFFICIENTS, bounding=bounding)
         return bracket(obj, label=f"{quantity} {loop}", **opts)
 
-    br = {loop: {} for loop in LOOPS}
+    br: dict[str, dict[str, Bracket]] = {loop: {} for loop in LOOPS}
     for loop in ("gamma", "alpha"):
         br[loop]["g_min"] = run(loop, "g_min", boxes)
         if br[loop]["g_min"].certified <= 0.0:
@@ -141,7 +147,8 @@ def certify(envelope: Envelope, *, tolerance: float = 0.01, max_boxes: int = 200
                        wall_time_s=time.perf_counter() - start)
 
 
-def _v_Q_dot(expr, envelope, pairs):
+def _v_Q_dot(expr: BoundExpressions, envelope: Envelope,
+             pairs: Mapping[str, Mapping[str, tuple[Any, Any]]]) -> dict[str, Any]:
     """``|v_Q_dot|max`` through (47), (49), (54) (or the envelope's assumption).
 
     ``pairs[loop][quantity] = (found, certified)``; returns ``found`` (a float),
@@ -149,7 +156,7 @@ def _v_Q_dot(expr, envelope, pairs):
     """
     k = expr.constants
     init = envelope.initial.get("e_alpha_nor", 0.0)
-    out = {}
+    out: dict[str, Any] = {}
     for i, side in enumerate(("found", "certified")):
         lam = chain.lambda_loop(chain.tangent_of(init, chain.BALL),
                                 pairs["alpha"]["f_max"][i], pairs["alpha"]["g_min"][i],
@@ -163,7 +170,8 @@ def _v_Q_dot(expr, envelope, pairs):
     return out
 
 
-def _chain(expr, envelope, coefs, pairs):
+def _chain(expr: BoundExpressions, envelope: Envelope, coefs: Mapping[str, Any],
+           pairs: Mapping[str, Mapping[str, tuple[Any, Any]]]) -> dict[str, Any]:
     """Every number of the chain from the brackets' ``(found, certified)`` pairs.
 
     The one computation of the chain, used by :func:`certify` and by
@@ -180,7 +188,7 @@ def _chain(expr, envelope, coefs, pairs):
     velocity = _velocity(expr, envelope, coefs, init["V"])
     lam["V"] = {"found": velocity.pop("_lambda_found"),
                 "certified": velocity.pop("_lambda_certified")}
-    out = {"lambda": {}, "bound_e_nor": {}, "bound_e": {}}
+    out: dict[str, Any] = {"lambda": {}, "bound_e_nor": {}, "bound_e": {}}
     t0 = envelope.time[0]
     for loop, pair in lam.items():
         out["lambda"][loop] = {s: _num(v) for s, v in pair.items()}
@@ -196,7 +204,9 @@ def _chain(expr, envelope, coefs, pairs):
     return _jsonable(out)
 
 
-def _boxes(expr, envelope):
+def _boxes(expr: BoundExpressions, envelope: Envelope) -> tuple[
+        dict[str, tuple[float, float]], dict[str, tuple[float, float, float]],
+        dict[str, float]]:
     """State boxes (with the decay symbols) and the coefficient box of an envelope."""
     boxes = dict(envelope.boxes)
     for name, tau in expr.decay.items():
@@ -211,7 +221,8 @@ def _boxes(expr, envelope):
     return boxes, coefs, fractions
 
 
-def _velocity(expr, envelope, coefs, e_V_nor0):
+def _velocity(expr: BoundExpressions, envelope: Envelope, coefs: Mapping[str, Any],
+              e_V_nor0: float) -> dict[str, Any]:
     """Theta, ||Theta_Phi||, a_V, b_V, L_V(0) and lambda_V of (33) over the box.
 
     ``sup ||Theta||`` over a box is attained at the vertex of largest magnitudes, so
@@ -226,7 +237,7 @@ def _velocity(expr, envelope, coefs, e_V_nor0):
     d_lo, d_hi = envelope.box("thrust_dist")
     scenario = envelope.to_scenario()
 
-    def ball_of(name, disturbed=True):
+    def ball_of(name: str, disturbed: bool = True) -> arb:
         nom, lo, hi = coefs[name]
         frac = arb(float(envelope.uncertainty.get(expr.groups[name], 0.0)))
         b = (arb(nom) * (1 - frac)).union(arb(nom) * (1 + frac))
@@ -234,7 +245,8 @@ def _velocity(expr, envelope, coefs, e_V_nor0):
             b = b * interval(1.0 + d_lo, 1.0 + d_hi)
         return b
 
-    def sup_norm(names, center=None, disturbed=True):
+    def sup_norm(names: Sequence[str], center: Sequence[float] | None = None,
+                 disturbed: bool = True) -> tuple[arb, float]:
         total_ball, total_float = arb(0), 0.0
         for i, n in enumerate(names):
             b = ball_of(n, disturbed)
@@ -259,18 +271,18 @@ def _velocity(expr, envelope, coefs, e_V_nor0):
     gains = (k["vel_k_V"], k["vel_kappa1"], k["vel_rho1"], k["vel_kappa2"], k["vel_rho2"],
              k["vel_eps"])
 
-    def constants(theta, phi, phi0, mu):
+    def constants(theta: Any, phi: Any, phi0: Any, mu: float | None) -> Any:
         if mu is None:
             return chain.velocity_constants(*gains, theta, phi, chain.BALL)
         return chain.velocity_constants_tv(*gains, theta, phi, phi0, d_rate, mu, chain.BALL)
 
-    mu = None
+    mu: float | None = None
     if d_rate != 0:
-        def lam_of(m):
-            return chain.lambda_velocity(L0, *constants(theta_b, phi_b, phi0_b, m),
-                                         chain.BALL).upper()
+        def lam_of(m: float) -> Any:
+            a_m, b_m = constants(theta_b, phi_b, phi0_b, m)
+            return chain.lambda_velocity(L0, a_m, b_m, chain.BALL).upper()
         mu = min(_MU_GRID, key=lam_of)
-    out = {}
+    out: dict[str, Any] = {}
     for side, theta, phi, phi0 in (("found", theta_f, phi_f, phi0_f),
                                    ("certified", theta_b, phi_b, phi0_b)):
         a, b = constants(theta, phi, phi0, mu)
@@ -294,7 +306,7 @@ def _velocity(expr, envelope, coefs, e_V_nor0):
 _MU_GRID = (0.05, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9)
 
 
-def _disturbance_rate(scenario):
+def _disturbance_rate(scenario: Scenario) -> arb:
     """``sup |d_dot|`` of the scenario's thrust disturbance, from its one law.
 
     The law :func:`~ahv_analysis.controllers.laws.thrust_disturbance` is
@@ -310,7 +322,7 @@ def _disturbance_rate(scenario):
     p = {"dist_amp": float(scenario.disturbance_amplitude),
          "dist_freq": float(scenario.disturbance_frequency), "dist_phase": 0.0}
     rate = sp.diff(thrust_disturbance(t, p, SYMBOLIC), t)
-    units = {}
+    units: dict[Any, Any] = {}
     for atom in rate.atoms(sp.sin, sp.cos):
         units[atom] = sp.Symbol(f"_u{len(units)}", real=True)
     rate = rate.xreplace(units)
@@ -322,7 +334,8 @@ def _disturbance_rate(scenario):
     return arb(upper_float(value.abs_upper()))
 
 
-def _assumptions(envelope, expr, ch, br):
+def _assumptions(envelope: Envelope, expr: BoundExpressions, ch: Mapping[str, Any],
+                 br: Mapping[str, Any]) -> dict[str, Any]:
     k = expr.constants
     implied = {
         "delta_c": k["k_gamma"] * ch["lambda"]["gamma"]["certified"],
@@ -364,10 +377,10 @@ def _assumptions(envelope, expr, ch, br):
     }
 
 
-def _versions():
+def _versions() -> dict[str, str | None]:
     from importlib.metadata import PackageNotFoundError, version
 
-    out = {}
+    out: dict[str, str | None] = {}
     for name in ("python-flint", "cvxpy", "clarabel", "sympy", "numpy", "scipy"):
         try:
             out[name] = version(name)
@@ -376,12 +389,12 @@ def _versions():
     return out
 
 
-def _num(x):
+def _num(x: Any) -> float:
     """Upper float of a ball (or a float as is)."""
     if isinstance(x, arb):
         return upper_float(x)
     return float(x)
 
 
-def _up(x):
+def _up(x: float) -> float:
     return math.nextafter(float(x), math.inf)

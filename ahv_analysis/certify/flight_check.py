@@ -13,6 +13,7 @@ import dataclasses
 import json
 import math
 import os
+from collections.abc import Mapping
 from pathlib import Path
 
 import numpy as np
@@ -77,7 +78,7 @@ def validate_run_source(path: PathLike) -> str:
     return "run"
 
 
-def _read_timeseries(csv):
+def _read_timeseries(csv: Path) -> dict[str, np.ndarray]:
     import pandas as pd
 
     try:
@@ -108,7 +109,7 @@ def _read_timeseries(csv):
     return data
 
 
-def _read_summary_scenario(path):
+def _read_summary_scenario(path: Path) -> Scenario | None:
     try:
         summary = json.loads(path.read_text())
     except (OSError, UnicodeDecodeError, ValueError) as exc:
@@ -128,7 +129,7 @@ def _read_summary_scenario(path):
         raise RunInputError(f"{str(path)!r}: scenario: {_short(exc)}") from None
 
 
-def _validate_study(folder):
+def _validate_study(folder: Path) -> tuple[dict[str, Any], Any]:
     from ahv_analysis.simulation.montecarlo import read_results
 
     path = folder / "study.json"
@@ -153,7 +154,7 @@ def _validate_study(folder):
     return study, frame
 
 
-def _short(value, limit=300):
+def _short(value: object, limit: int = 300) -> str:
     text = str(value)
     return text if len(text) <= limit else text[:limit] + f"... ({len(text)} characters)"
 
@@ -183,7 +184,7 @@ class RunCheck:
     observed_e_nor: dict
     observed_v_Q_dot: float
 
-    def to_dict(self):
+    def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
 
 
@@ -209,7 +210,8 @@ def check_run(envelope: Envelope, run: RunResult | PathLike) -> RunCheck:
     """
     data, plant_set, scenario = _run_data(run)
     derived = _derived_signals(data, plant_set, scenario)
-    items, broken = {}, []
+    items: dict[str, dict[str, Any]] = {}
+    broken: list[str] = []
     for name, (lo, hi) in envelope.boxes.items():
         values = derived.get(name, data.get(name))
         if values is None:
@@ -263,7 +265,8 @@ def check_run(envelope: Envelope, run: RunResult | PathLike) -> RunCheck:
                     observed_v_Q_dot=float(np.max(np.abs(derived["v_Q_dot"]))))
 
 
-def _observed_e_nor(run, data):
+def _observed_e_nor(run: RunResult | PathLike,
+                    data: Mapping[str, np.ndarray]) -> dict[str, float]:
     """``max |e_x_nor|`` per loop: the run metrics (located between samples) if known.
 
     A :class:`RunResult` is measured by :func:`ahv_analysis.metrics.run_metrics`; a
@@ -282,16 +285,16 @@ def _observed_e_nor(run, data):
             for loop, key in RATIO_KEYS.items()}
 
 
-def _run_data(run):
+def _run_data(run: RunResult | PathLike) -> tuple[dict[str, np.ndarray], Any, Any]:
     """Signals as a dict of arrays, the plant's parameter set and the scenario."""
     if not isinstance(run, (str, os.PathLike)):
         if not hasattr(run, "response") or not hasattr(run, "closed_loop"):
             raise TypeError(f"run must be a RunResult or a folder path, got "
                             f"{type(run).__name__}")
-        resp = run.response
-        data = {"time": np.asarray(resp.time, dtype=float)}
+        resp: Any = run.response
+        data = {"time": np.asarray(resp.time, dtype=np.float64)}
         for label in resp.output_labels:
-            data[label] = np.asarray(resp.outputs[label], dtype=float)
+            data[label] = np.asarray(resp.outputs[label], dtype=np.float64)
         return data, run.closed_loop.plant_set, run.closed_loop.scenario
     folder = Path(run)
     csv = folder / "timeseries.csv"
@@ -308,14 +311,15 @@ def _run_data(run):
     return data, plant_set, scenario
 
 
-def _plant_set(scenario):
+def _plant_set(scenario: Scenario) -> Any:
     """The simulated plant's parameter set, drawn as the closed loop draws it."""
     from ahv_analysis.controllers.scenario import parameter_sets
 
     return parameter_sets(scenario)[1]
 
 
-def _derived_signals(data, plant_set, scenario):
+def _derived_signals(data: Mapping[str, np.ndarray], plant_set: Any,
+                     scenario: Scenario | None) -> dict[str, np.ndarray]:
     from ahv_analysis.model.dynamics import STATES, plant_equations
     from ahv_analysis.model.plant import plant_params
 
@@ -381,7 +385,8 @@ def compare_with_run(certificate: Certificate,
     })
 
 
-def _compare_with_study(certificate, envelope, folder):
+def _compare_with_study(certificate: Certificate, envelope: Envelope,
+                        folder: Path) -> dict[str, Any]:
     from ahv_analysis.model.parameters import load_parameters
 
     study, frame = _validate_study(folder)
@@ -391,7 +396,8 @@ def _compare_with_study(certificate, envelope, folder):
     observed = {x: float(frame[c].max()) for x, c in RATIO_KEYS.items()}
     bound = {x: certificate.chain["bound_e_nor"][x]["certified"] for x in LOOPS + ("V",)}
     pset = load_parameters(study["scenario"]["params"])
-    items, broken = {}, []
+    items: dict[str, dict[str, Any]] = {}
+    broken: list[str] = []
     for col in frame.columns:
         if not col.startswith("d_"):
             continue

@@ -35,6 +35,8 @@ File format (TOML), every box ``[lower, upper]`` in the unit its key names::
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Mapping
+from typing import Any
 import json
 import math
 import tomllib
@@ -45,7 +47,7 @@ from pathlib import Path
 import numpy as np
 
 from ahv_analysis.model.parameters import PERTURBABLE_GROUPS
-from ahv_analysis.controllers.scenario import paper_scenario
+from ahv_analysis.controllers.scenario import Scenario, paper_scenario
 
 from ahv_analysis._types import PathLike
 
@@ -112,15 +114,15 @@ class Envelope:
 
     name: str
     description: str
-    boxes: types.MappingProxyType
-    uncertainty: types.MappingProxyType
+    boxes: Mapping[str, tuple[float, float]]
+    uncertainty: Mapping[str, float]
     time: tuple
-    initial: types.MappingProxyType
-    scenario: types.MappingProxyType = dataclasses.field(
+    initial: Mapping[str, float]
+    scenario: Mapping[str, Any] = dataclasses.field(
         default_factory=lambda: types.MappingProxyType({}))
     v_Q_dot_max: float | None = None
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         object.__setattr__(self, "boxes", types.MappingProxyType(
             {k: _box(k, v) for k, v in dict(self.boxes).items()}))
         object.__setattr__(self, "uncertainty", types.MappingProxyType(
@@ -129,7 +131,7 @@ class Envelope:
         object.__setattr__(self, "scenario", types.MappingProxyType(dict(self.scenario)))
         _validate(self)
 
-    def to_scenario(self):
+    def to_scenario(self) -> Scenario:
         """The :class:`Scenario` (gains, bounds) this envelope certifies.
 
         Returns
@@ -142,7 +144,7 @@ class Envelope:
         except ValueError as exc:
             raise EnvelopeError(f"envelope {self.name!r}: scenario: {exc}") from exc
 
-    def box(self, name):
+    def box(self, name: str) -> tuple[float, float]:
         """``(lower, upper)`` of variable ``name`` [native units].
 
         Parameters
@@ -159,7 +161,7 @@ class Envelope:
             raise EnvelopeError(f"envelope {self.name!r} has no box for {name!r}")
         return self.boxes[name]
 
-    def decay_box(self, tau):
+    def decay_box(self, tau: float) -> tuple[float, float]:
         """Range of ``exp(-tau t)`` over the time interval, rounded outward.
 
         Parameters
@@ -182,7 +184,7 @@ class Envelope:
             (-arb(float(tau)) * arb(t1)).exp()))
         return lower, min(upper, 1.0)
 
-    def replace(self, **changes):
+    def replace(self, **changes: Any) -> Envelope:
         """A validated copy with some fields changed; ``boxes`` are merged by name.
 
         Returns
@@ -196,7 +198,7 @@ class Envelope:
             changes["uncertainty"] = {**self.uncertainty, **changes["uncertainty"]}
         return dataclasses.replace(self, **changes)
 
-    def to_dict(self):
+    def to_dict(self) -> dict[str, Any]:
         """JSON-ready dictionary in the file's units (inverse of :meth:`from_dict`).
 
         Returns
@@ -216,7 +218,7 @@ class Envelope:
                 "v_Q_dot_max": self.v_Q_dot_max}
 
     @classmethod
-    def from_dict(cls, data, *, origin="envelope"):
+    def from_dict(cls, data: Mapping[str, Any], *, origin: str = "envelope") -> Envelope:
         """Build from the dictionary of a file's ``[envelope]`` table or :meth:`to_dict`.
 
         Parameters
@@ -323,7 +325,7 @@ def load_envelope(path: PathLike) -> Envelope:
     return _from_text(text, origin=str(path))
 
 
-def _from_text(text, *, origin):
+def _from_text(text: str, *, origin: str) -> Envelope:
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
@@ -333,7 +335,7 @@ def _from_text(text, *, origin):
     return Envelope.from_dict(data["envelope"], origin=origin)
 
 
-def _box(name, value, *, allow_inf=False):
+def _box(name: str, value: Any, *, allow_inf: bool = False) -> tuple[float, float]:
     if isinstance(value, (list, tuple)) and len(value) == 0:
         raise EnvelopeError(f"box {name} = [] is empty: give it as [lower, upper]")
     try:
@@ -353,7 +355,7 @@ def _box(name, value, *, allow_inf=False):
     return float(lo), float(hi)
 
 
-def _validate(env):
+def _validate(env: Envelope) -> None:
     missing = sorted(set(VARIABLES) - set(env.boxes))
     if missing:
         raise EnvelopeError(f"envelope {env.name!r}: no box for {', '.join(missing)} "
@@ -401,7 +403,7 @@ def _validate(env):
     env.to_scenario()
 
 
-def _file_value(native, factor):
+def _file_value(native: float, factor: float) -> float:
     """The file-unit float that :meth:`Envelope.from_dict` turns back into ``native``.
 
     ``native / factor`` can come back one unit in the last place off; the nearest
@@ -420,10 +422,10 @@ def _file_value(native, factor):
     return value
 
 
-def _json_float(value):
+def _json_float(value: float) -> float | str:
     return "inf" if math.isinf(value) else value
 
 
-def _from_json_float(value):
+def _from_json_float(value: Any) -> Any:
     return math.inf if value in ("inf", "Infinity") else value
 

@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Mapping
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -22,6 +24,9 @@ from ahv_analysis.certify.hypothesis import Envelope
 from ahv_analysis.symbolic.expressions import derive_expressions
 
 from ahv_analysis._types import PathLike
+
+if TYPE_CHECKING:
+    from ahv_analysis.symbolic.expressions import BoundExpressions
 
 __all__ = ["recheck_certificate", "RecheckResult"]
 
@@ -81,8 +86,10 @@ def recheck_certificate(certificate: Certificate | PathLike) -> RecheckResult:
     envelope = Envelope.from_dict(cert.envelope, origin="certificate")
     expr = derive_expressions(envelope.to_scenario())
     boxes, coefs, fractions = _boxes(expr, envelope)
-    checks, diffs = {}, []
-    derived, pairs = {}, {}
+    checks: dict[str, dict[str, Any]] = {}
+    diffs: list[str] = []
+    derived: dict[tuple[str, str], dict[str, Any]] = {}
+    pairs: dict[str, dict[str, tuple[Any, Any]]] = {}
     for loop in LOOPS:
         for quantity in _QUANTITIES[loop]:
             name = f"{quantity} {loop}"
@@ -153,8 +160,8 @@ def recheck_certificate(certificate: Certificate | PathLike) -> RecheckResult:
 
 
 
-def _saved_pairs(brackets):
-    out = {}
+def _saved_pairs(brackets: Mapping[str, Any]) -> dict[str, dict[str, tuple[Any, Any]]]:
+    out: dict[str, dict[str, tuple[Any, Any]]] = {}
     for loop, quantities in brackets.items():
         for q, b in quantities.items():
             try:
@@ -164,7 +171,10 @@ def _saved_pairs(brackets):
     return out
 
 
-def _recheck_bracket(expr, loop, quantity, b, box, coefs, fractions):
+def _recheck_bracket(expr: BoundExpressions, loop: str, quantity: str, b: Mapping[str, Any],
+                     box: Mapping[str, tuple[float, float]], coefs: Mapping[str, Any],
+                     fractions: Mapping[str, float]
+                     ) -> tuple[dict[str, Any], dict[str, Any] | None]:
     """One bracket re-derived: ``(check, values)`` (``values`` None if it cannot be)."""
     e = expr.g(loop) if quantity.startswith("g") else expr.f(loop)
     sense = "min_abs" if quantity == "g_min" else "max_abs"
