@@ -130,10 +130,12 @@ class Relaxation:
         #            w <= uh v + vl u - uh vl, w <= ul v + vh u - ul vh
         for (cu, cv, c0), sign in (((vl, ul, ul * vl), -1), ((vh, uh, uh * vh), -1),
                                    ((vl, uh, uh * vl), 1), ((vh, ul, ul * vh), 1)):
+            row = {u: cu}
+            row[v] = row.get(v, arb(0)) + cv    # x * x (u is v): the two terms add up
             if sign < 0:        # cu u + cv v - w <= c0
-                self.rows.append(({u: cu, v: cv, w: arb(-1)}, c0))
+                self.rows.append(({**row, w: arb(-1)}, c0))
             else:               # w - cu u - cv v <= -c0
-                self.rows.append(({u: -cu, v: -cv, w: arb(1)}, -c0))
+                self.rows.append(({**{k: -c for k, c in row.items()}, w: arb(1)}, -c0))
         return w, ball
 
     def _unary(self, e, arg, kind, n):
