@@ -586,10 +586,11 @@ def recheck_closure(cert: Certificate, envelope: Envelope,
             return (f"closure.iterations[{i}].certificate.{result.first_difference}",
                     f"iteration {i}: its certificate does not re-check")
     for i, it in enumerate(fp.iterations):
-        diff = _first_difference(saved_iterations[i].get("implied"), _jsonable(it["implied"]),
-                                 f"closure.iterations[{i}].implied")
-        if diff:
-            return diff, f"iteration {i}: implied boxes differ"
+        for key in ("implied", "extra"):
+            diff = _first_difference(saved_iterations[i].get(key), _jsonable(it[key]),
+                                     f"closure.iterations[{i}].{key}")
+            if diff:
+                return diff, f"iteration {i}: {key} differs from the replay"
     for key, value in (("closed", fp.closed), ("broken_by", fp.broken_by)):
         diff = _first_difference(closure.get(key), _jsonable(value), f"closure.{key}")
         if diff:
