@@ -21,9 +21,6 @@ from ahv_analysis._types import PathLike
 __all__ = ["Certificate", "LOOPS"]
 
 LOOPS = ("gamma", "alpha", "Q")
-# relative tolerance of a re-derived number against the saved one: the re-check
-# repeats the same ball computations, so anything but rounding noise is a difference
-_REL = 1e-12
 
 @dataclasses.dataclass(frozen=True)
 class Certificate:
@@ -180,7 +177,11 @@ class Certificate:
 
 
 def _first_difference(saved: Any, derived: Any, path: str) -> str | None:
-    """Dotted path of the first leaf where ``saved`` differs from ``derived``, or None."""
+    """Dotted path of the first leaf where ``saved`` differs from ``derived``, or None.
+
+    Numbers are compared exactly: the re-check repeats the same deterministic ball
+    computations, so a difference of one unit in the last place is a difference.
+    """
     if isinstance(derived, dict):
         if not isinstance(saved, dict):
             return path
@@ -203,7 +204,7 @@ def _first_difference(saved: Any, derived: Any, path: str) -> str | None:
     if isinstance(derived, (int, float)) and isinstance(saved, (int, float)):
         if math.isnan(derived) and math.isnan(saved):
             return None
-        return None if math.isclose(saved, derived, rel_tol=_REL, abs_tol=1e-300) else path
+        return None if saved == derived else path
     return None if saved == derived else path
 
 
