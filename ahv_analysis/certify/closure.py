@@ -540,17 +540,17 @@ def initial_elastic_state(envelope: Envelope) -> dict[str, float]:
     return {k: x[k] for k in ("eta1", "eta1_dot", "eta2", "eta2_dot")}
 
 
-def recheck_closure(cert: Certificate, envelope: Envelope,
-                    expr: BoundExpressions) -> tuple[str | None, str]:
+def recheck_closure(cert: Certificate, envelope: Envelope, expr: BoundExpressions,
+                    recheck: Callable[[Certificate], Any]) -> tuple[str | None, str]:
     """Replay a certificate's closure: ``(first differing field or None, detail)``.
 
-    Each iteration's certificate is re-checked in full; its implied boxes are
+    Each iteration's certificate is re-checked in full (``recheck``, the caller's
+    :func:`~ahv_analysis.certify.recheck.recheck_certificate`); its implied boxes are
     recomputed from it and compared; each next envelope must be the widening the
     rule gives; the verdict (``closed``, ``broken_by``) is recomputed.
     """
     from ahv_analysis.certify.certificate import Certificate, _first_difference
     from ahv_analysis.certify.hypothesis import Envelope
-    from ahv_analysis.certify.recheck import recheck_certificate
 
     closure = cert.closure
     limits = {k: tuple(v) for k, v in closure["limits"].items()}
@@ -569,7 +569,7 @@ def recheck_closure(cert: Certificate, envelope: Envelope,
         sub_env = Envelope.from_dict(sub.envelope, origin="closure iteration")
         expected = envelope.replace(boxes={k: tuple(v) for k, v in env_boxes.items()})
         diff = _first_difference(sub.envelope, expected.to_dict(), f"iterations[{i}].envelope")
-        result = recheck_certificate(sub)
+        result = recheck(sub)
         replay.append((diff, result))
         boxes, extra = implied_boxes(sub_env, sub, expr, eta0)
         return _only(boxes, closure.get("quantities")), extra
