@@ -134,6 +134,14 @@ _SCHEMA_KEY = b"ahv_analysis.chunk_schema"
 # Run metrics kept per run, with the names of their Arrow types (None -> null): every
 # metric of the metrics module with a column type (see its table).
 METRIC_COLUMNS = metric_columns()
+# A certificate's hypothesis checked on each run's trajectory, when the study is given a
+# check (``run_check``: ahv_analysis.certify.hypothesis_trace.StudyCheck); else null.
+HYPOTHESIS_COLUMNS = {"hypothesis_envelope": "string", "hypothesis_held": "bool_",
+                      "hypothesis_broken": "string", "hypothesis_first_exit_s": "float64",
+                      "hypothesis_first_exit_box": "string",
+                      "hypothesis_first_exit_value": "float64",
+                      "hypothesis_first_exit_limit": "float64",
+                      "hypothesis_observed": "string"}
 TIMING_COLUMNS = ("wall_time_s", "worker_rss_mb")
 
 # Runs per chunk when not given: a few chunks per worker balance the load, and a
@@ -287,6 +295,7 @@ def result_columns(params="an2020-substitute"):
     for prefix in ("tv_amp_", "tv_freq_", "tv_phase_"):
         fields += [(f"{prefix}{k}", pa.float64()) for k in keys]
     fields += [(k, getattr(pa, t)()) for k, t in METRIC_COLUMNS.items()]
+    fields += [(k, getattr(pa, t)()) for k, t in HYPOTHESIS_COLUMNS.items()]
     fields += [("engine", pa.string()), ("wall_time_s", pa.float64()),
                ("worker_rss_mb", pa.float64())]
     return pa.schema(fields)
@@ -296,7 +305,7 @@ def run_montecarlo(scenario: Scenario, *, runs: int, seed: int, out_dir: PathLik
                    workers: int = 2, scheduler: str | None = None, resume: bool = False,
                    engine: str = "auto", chunk_size: int | None = None,
                    progress: bool = True, connect_timeout: float = 5.0,
-                   controller: str = "tangent") -> StudyResult:
+                   controller: str = "tangent", run_check=None) -> StudyResult:
     """Run (or finish) a Monte Carlo study of ``scenario`` on dask.distributed.
 
     Parameters
@@ -334,6 +343,9 @@ def run_montecarlo(scenario: Scenario, *, runs: int, seed: int, out_dir: PathLik
         The controller every run flies (a name of
         :data:`~ahv_analysis.comparison.controllers.CONTROLLERS`; default the paper's
         ``tangent``); recorded in ``study.json``, and a resume must name the same.
+    run_check : callable, optional
+        ``run_check(result) -> dict`` of the :data:`HYPOTHESIS_COLUMNS`, called by the
+        worker on each run it flew (picklable).
 
     Returns
     -------
@@ -383,8 +395,8 @@ def run_montecarlo(scenario: Scenario, *, runs: int, seed: int, out_dir: PathLik
     start = time.perf_counter()
     try:
         if missing:
-            _execute(missing, seeds, scenario.to_dict(), (engine, controller), out, study,
-                     session, workers=workers, scheduler=scheduler, chunk_size=chunk_size,
+            _execute(missing, seeds, scenario.to_dict(), (engine, controller, run_check), out,
+                     study, session, workers=workers, scheduler=scheduler, chunk_size=chunk_size,
                      connect_timeout=connect_timeout, progress=progress, total=runs,
                      initial=len(done))
     finally:
@@ -666,7 +678,8 @@ def plan_study(scenario_fields, controller="tangent"):
     return plan, fast
 
 
-def run_chunk(scenario_fields, runs, seeds, engine, plan=None, controller="tangent"):
+def run_chunk(scenario_fields, runs, seeds, engine, plan=None, controller="tangent",
+              run_check=None):
     """Simulate runs of a study in one process (the task each worker executes).
 
     On the fast path the runs are flown on plain arrays: per run, the coefficient draw
@@ -703,10 +716,10 @@ def run_chunk(scenario_fields, runs, seeds, engine, plan=None, controller="tange
     with threadpool_limits(limits=1):
         if engine == "fast":
             plan, fast = _fast_plan(scenario_fields, plan, controller)
-            return [_fly_one(base, fast, plan, keys, process, run, seed)
+            return [_fly_one(base, fast, plan, keys, process, run, seed, run_check)
                     for run, seed in zip(runs, seeds)]
         simulate = simulator(engine, controller)
-        return [_run_one(base, simulate, keys, process, run, seed, engine)
+        return [_run_one(base, simulate, keys, process, run, seed, engine, run_check)
                 for run, seed in zip(runs, seeds)]
 
 
@@ -732,7 +745,7 @@ def _fast_plan(scenario_fields, plan, controller="tangent"):
     return plan or made, fast
 
 
-def _fly_one(base, fast, plan, keys, process, run, seed):
+def _fly_one(base, fast, plan, keys, process, run, seed, run_check=None):
     """One fast-path run of a chunk as a result row, on plain arrays."""
     row = {"run": int(run), "seed": int(seed), "engine": "fast"}
     # Drawn as the closed loop draws it (every group of the scenario, its choke_scale).
@@ -750,12 +763,13 @@ def _fly_one(base, fast, plan, keys, process, run, seed):
         # output), its scenario and the plant's Phi_cool: no python-control object.
         row.update(_outcome_columns(result.completed, result.diagnostic,
                                     result.wall_time_s, run_metrics(result, METRIC_COLUMNS)))
+        row.update(run_check(result) if run_check else {})
     row.update(_perturbation_columns(pset, keys))
     row["worker_rss_mb"] = process.memory_info().rss / 2 ** 20
     return row
 
 
-def _run_one(base, simulate, keys, process, run, seed, engine):
+def _run_one(base, simulate, keys, process, run, seed, engine, run_check=None):
     """One run of a chunk as a result row (a run that cannot start is a row too)."""
     scenario = base.replace(seed=int(seed))
     row = {"run": int(run), "seed": int(seed), "engine": engine}
@@ -769,6 +783,7 @@ def _run_one(base, simulate, keys, process, run, seed, engine):
         row.update(_draw_columns(base, seed, keys))
     else:
         row.update(_result_row(result, keys))
+        row.update(run_check(result) if run_check else {})
     row["worker_rss_mb"] = process.memory_info().rss / 2 ** 20
     return row
 
@@ -820,7 +835,7 @@ def _execute(missing, seeds, payload, flown, out, study, session, *, workers,
     ``flown`` is ``(engine, controller)``; ``session["runs_computed"]`` counts the runs
     written, as they are written.
     """
-    engine, controller = flown
+    engine, controller, run_check = flown
     schema = result_columns(payload["params"])
     started = time.perf_counter()
     cluster = plan = plugin = None
@@ -873,7 +888,7 @@ def _execute(missing, seeds, payload, flown, out, study, session, *, workers,
             slots = sum(client.nthreads().values()) or workers
             chunks = _chunks(missing, chunk_size, slots)
             futures = {client.submit(run_chunk, payload, c, [int(seeds[i]) for i in c],
-                                     engine, plan, controller,
+                                     engine, plan, controller, run_check,
                                      key=f"ahv-montecarlo-{c[0]}-{c[-1]}-"
                                      f"{os.getpid()}-{time.time_ns()}", pure=False): c
                        for c in chunks}
