@@ -63,6 +63,9 @@ def add_arguments(parser):
     study.add_argument("--quick", action="store_true",
                        help=f"a small study: {QUICK_RUNS} runs of {QUICK_DURATION_S:g} s "
                             "(unless --runs / --duration say otherwise)")
+    study.add_argument("--envelope", metavar="FILE",
+                       help="certificate hypothesis (envelope TOML/JSON) each run is checked "
+                            "against on its trajectory (default: the paper's)")
     study.add_argument("--engine", choices=ENGINES, default="auto",
                        help=f"simulator (default auto; {ENGINE_HELP})")
     study.add_argument("--out", default="out/montecarlo", metavar="DIR",
@@ -116,6 +119,11 @@ def run(args):
     target = getattr(args, "target_p", None)
     if target is not None and not (math.isfinite(target) and 0.0 < target < 1.0):
         raise ValueError(f"--target-p {target!r}: must be a probability in (0, 1)")
+    from ahv_analysis.certify.hypothesis import default_envelope, load_envelope
+    from ahv_analysis.certify.hypothesis_trace import StudyCheck
+
+    args.run_check = StudyCheck.of(load_envelope(args.envelope) if args.envelope
+                                   else default_envelope())
     with hold_study_folder(args.out, "montecarlo", resume=args.resume, force=args.force):
         return _run_locked(args)
 
@@ -141,7 +149,8 @@ def _run_locked(args):
                                 workers=args.workers, scheduler=args.scheduler,
                                 resume=args.resume, engine=args.engine,
                                 chunk_size=args.chunk_size, progress=not args.no_progress,
-                                connect_timeout=args.connect_timeout)
+                                connect_timeout=args.connect_timeout,
+                                run_check=getattr(args, "run_check", None))
     except KeyboardInterrupt as exc:
         what = "terminated (SIGTERM)" if isinstance(exc, status.Terminated) \
             else "interrupted"
