@@ -317,6 +317,11 @@ def test_check_run_reports_broken_assumptions(tmp_path):
     pd.DataFrame(frame).to_csv(tmp_path / "timeseries.csv", index=False)
     result = check_run(env, tmp_path)
     assert result.broken == ["alpha"]
+    # the first sample above 0.0681 rad: 0.03 + 0.0005 k > 0.0681 at k = 77, t = 7.7 s
+    assert result.first_exit["box"] == "alpha"
+    assert result.first_exit["time_s"] == pytest.approx(7.7, abs=1e-9)
+    assert result.first_exit["value"] == pytest.approx(0.08, abs=1e-12)
+    assert result.first_exit["limit"] == env.boxes["alpha"][1]
     assert not result.respected
     assert result.observed_e_nor["gamma"] == pytest.approx(0.5, rel=1e-12)
     assert result.items["eta1_ddot"]["observed"] is None     # no summary.json: no plant set
@@ -355,25 +360,42 @@ def test_cli_refuses_a_folder_without_a_run(tmp_path, capsys):
 
 @pytest.mark.slow
 def test_against_a_simulation(certificate, tmp_path):
-    """A 30 s run of the paper's scenario: inside the envelope, every bound dominates."""
+    """30 s runs of the paper's scenario: the bounds dominate; the hypothesis is left.
+
+    Checked on each run's trajectory (located between the solver steps).  Expected
+    (measured on the fast path, 2026-12-24, the same on the reference path): from the
+    zero-error start the law commands Phi_com(0) = 0 below the FER's lower limit 0.01
+    (saturated at t = 0) and the climb chokes from about 8.8 s; the surfaces' jump at
+    t = 0 drives eta1_ddot to -42.6 against [-10, 80], eta2_ddot to 22.1 against
+    [-40, 10] and delta_e to 26.5 deg against 25 deg within 5 ms.  From the
+    consistent start: e_gamma_nor(0) = 0.1208 against the stated 0, eta1_ddot -22.1 at
+    5.8 ms, eta1_dot -0.240 against +-0.2, choked from 8.83 s.
+    """
     from ahv_analysis.controllers.closedloop import run_scenario
     from ahv_analysis.controllers.scenario import paper_scenario
 
-    # The default envelope states zero initial errors: the zero-error start.
     run = run_scenario(paper_scenario(duration=30.0, n_points=301, start="zero-error"))
     cmp = compare_with_run(certificate, run)
-    assert cmp["assumptions_respected"], cmp["broken"]
     assert all(cmp["dominates_observed"].values())
     assert all(r >= 1.0 for r in cmp["ratio"].values())
-    # The consistent start (the default run) begins with e_gamma_nor(0) = 0.12 and
-    # moves eta1_dot to -0.228 against the box +-0.2: the check names what it breaks.
+    assert not cmp["assumptions_respected"]
+    assert set(cmp["broken"]) == {"fer_not_saturated", "eta1_ddot", "eta2_ddot", "delta_e"}
+    assert cmp["first_exit"]["box"] == "fer_not_saturated"
+    assert cmp["first_exit"]["time_s"] == 0.0
+    assert cmp["items"]["eta1_ddot"]["first_exit_s"] < 0.01
+    assert cmp["items"]["eta1_ddot"]["observed"][0] == pytest.approx(-42.6, abs=0.5)
     run = run_scenario(paper_scenario(duration=30.0, n_points=301))
     cmp = compare_with_run(certificate, run)
     assert not cmp["assumptions_respected"]
-    assert set(cmp["broken"]) == {"eta1_dot", "initial_e_gamma_nor", "initial_e_alpha_nor",
+    assert set(cmp["broken"]) == {"eta1_dot", "eta1_ddot", "fer_not_saturated",
+                                  "initial_e_gamma_nor", "initial_e_alpha_nor",
                                   "initial_e_Q_nor"}
     assert cmp["items"]["initial_e_gamma_nor"]["observed"][0] == pytest.approx(0.1208,
                                                                                abs=1e-4)
+    assert cmp["first_exit"] == {"time_s": 0.0, "box": "initial_e_gamma_nor",
+                                 "value": cmp["items"]["initial_e_gamma_nor"]["observed"][0],
+                                 "limit": 0.0}
+    assert cmp["items"]["fer_not_saturated"]["first_exit_s"] == pytest.approx(8.83, abs=0.05)
 
 
 def _fake_study(tmp_path):

@@ -27,7 +27,7 @@ from ahv_analysis._types import PathLike
 if TYPE_CHECKING:
     from ahv_analysis.controllers.closedloop import RunResult
 
-__all__ = ["RunInputError", "RunCheck", "check_run", "compare_with_run",
+__all__ = ["RunInputError", "RunCheck", "check_run", "compare_with_run", "restate_envelope",
            "validate_run_source", "RUN_COLUMNS", "PLANT_COLUMNS", "STUDY_COLUMNS"]
 
 class RunInputError(ValueError):
@@ -176,6 +176,11 @@ class RunCheck:
         ``max |e_x_nor|`` over the run per loop (``V``, ``gamma``, ``alpha``, ``Q``).
     observed_v_Q_dot : float
         ``max |v_Q_dot|`` by finite differences [rad/s^2] (diagnostic).
+    first_exit : dict or None
+        The earliest leaving of the hypothesis: ``time_s``, ``box``, ``value`` (the
+        extreme reached beyond the limit on that side), ``limit``; ``None`` inside.
+    conditions : list of str
+        The conditions checked (:data:`~ahv_analysis.certify.hypothesis_trace.CONDITIONS`).
     """
 
     items: dict
@@ -183,6 +188,8 @@ class RunCheck:
     broken: list
     observed_e_nor: dict
     observed_v_Q_dot: float
+    first_exit: dict | None = None
+    conditions: list = dataclasses.field(default_factory=list)
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
@@ -204,10 +211,16 @@ def check_run(envelope: Envelope, run: RunResult | PathLike) -> RunCheck:
 
     Notes
     -----
-    ``eta_i_ddot`` are recomputed from the plant at every sample (the run's
-    perturbed parameter set); ``gamma_ref_dot`` and ``v_Q_dot`` are central finite
-    differences of the sampled signals, so they can miss peaks between samples.
+    A run is checked on its trajectory (every solver step and the dense output,
+    :func:`~ahv_analysis.certify.hypothesis_trace.trace`): every box's extremes are
+    located between the steps and the first exit is a located crossing.  A
+    ``reproduce`` folder keeps only its samples: there ``eta_i_ddot`` are recomputed
+    from the plant at every sample, ``gamma_ref_dot`` and ``v_Q_dot`` are central
+    finite differences, and the first exit is the first sample outside, so peaks
+    between samples can be missed.
     """
+    if not isinstance(run, (str, os.PathLike)):
+        return _check_trajectory(envelope, run)
     data, plant_set, scenario = _run_data(run)
     derived = _derived_signals(data, plant_set, scenario)
     items: dict[str, dict[str, Any]] = {}
@@ -260,9 +273,44 @@ def check_run(envelope: Envelope, run: RunResult | PathLike) -> RunCheck:
         if not ok:
             broken.append("v_Q_dot_max")
     observed = _observed_e_nor(run, data)
-    return RunCheck(items=items, respected=not broken, broken=broken,
-                    observed_e_nor=observed,
-                    observed_v_Q_dot=float(np.max(np.abs(derived["v_Q_dot"]))))
+    exits = []
+    for name in broken:
+        values = derived.get(name, data.get(name))
+        if name not in envelope.boxes or values is None:
+            exits.append({"time_s": float(t[0]), "box": name,
+                          "value": items[name]["observed"][1], "limit": items[name]["box"][1]})
+            continue
+        lo, hi = envelope.boxes[name]
+        k = int(np.argmax((values < lo) | (values > hi)))
+        above = values[k] > hi
+        exits.append({"time_s": float(t[k]), "box": name,
+                      "value": float(np.max(values) if above else np.min(values)),
+                      "limit": hi if above else lo})
+    exits.sort(key=lambda e: e["time_s"])
+    return RunCheck(items=items, respected=not broken,
+                    broken=[e["box"] for e in exits], observed_e_nor=observed,
+                    observed_v_Q_dot=float(np.max(np.abs(derived["v_Q_dot"]))),
+                    first_exit=exits[0] if exits else None)
+
+
+def _check_trajectory(envelope: Envelope, run: RunResult) -> RunCheck:
+    """:func:`check_run` of a :class:`RunResult`, on its trajectory."""
+    from ahv_analysis.certify.hypothesis_trace import _rate, trace
+    from ahv_analysis.metrics import RunView
+
+    if not hasattr(run, "response") or not hasattr(run, "closed_loop"):
+        raise TypeError(f"run must be a RunResult or a folder path, got "
+                        f"{type(run).__name__}")
+    out = trace(envelope, run)
+    view = RunView(run)
+    vq = 0.0
+    if view.has("v_Q"):
+        fn = _rate(view, "v_Q")
+        vq = max(view.peak(fn)[0], view.peak(lambda t, y: -fn(t, y))[0])
+    data = _run_data(run)[0]
+    return RunCheck(items=out["items"], respected=out["respected"], broken=out["broken"],
+                    observed_e_nor=_observed_e_nor(run, data), observed_v_Q_dot=float(vq),
+                    first_exit=out["first_exit"], conditions=out["conditions"])
 
 
 def _observed_e_nor(run: RunResult | PathLike,
@@ -380,6 +428,7 @@ def compare_with_run(certificate: Certificate,
         "ratio": {x: (bound[x] / observed[x] if observed[x] > 0 else math.inf)
                   for x in bound},
         "assumptions_respected": checked.respected, "broken": checked.broken,
+        "first_exit": checked.first_exit,
         "observed_v_Q_dot": checked.observed_v_Q_dot,
         "items": checked.items,
     })
@@ -410,12 +459,132 @@ def _compare_with_study(certificate: Certificate, envelope: Envelope,
                                        "respected": ok, "unit": "relative"}
         if not ok:
             broken.append(f"coefficient_{key}")
-    return _jsonable({
+    out: dict[str, Any] = {
         "observed_e_nor": observed, "bound_e_nor": bound,
         "dominates_observed": {x: bool(bound[x] >= observed[x]) for x in bound},
         "ratio": {x: (bound[x] / observed[x] if observed[x] > 0 else math.inf)
                   for x in bound},
         "assumptions_respected": not broken, "broken": broken,
         "unchecked": sorted(envelope.boxes) + ["time"], "runs": int(len(frame)),
-        "items": items,
-    })
+        "items": items, "fraction_hypothesis_held": None,
+    }
+    if "hypothesis_held" in frame and frame["hypothesis_held"].notna().any():
+        out.update(_study_hypothesis(envelope, frame[frame["hypothesis_held"].notna()]))
+        out["broken"] = sorted(set(broken) | set(out["broken_in_runs"]))
+        out["assumptions_respected"] = not out["broken"]
+        out["unchecked"] = []
+    return _jsonable(out)
+
+
+def _study_hypothesis(envelope: Envelope, frame: Any) -> dict[str, Any]:
+    """The hypothesis columns of a study's runs (checked in the workers) summed up.
+
+    ``fraction_hypothesis_held`` (runs inside the hypothesis at every time / runs
+    checked), ``fraction_boxes_held`` (the same for every condition but
+    ``fer_not_saturated``), ``fraction_held_by_condition`` (per condition a run broke, the fraction
+    of runs that kept it), ``first_exit`` (the earliest over the runs, with its
+    ``run``), ``first_exit_boxes`` (how many runs left first through each box),
+    ``hypothesis_envelope`` (the names of the envelopes the runs were checked against;
+    ``hypothesis_matches_certificate`` whether that is the certificate's) and
+    ``items`` per box (the range over every run's located extremes).
+    """
+    n = int(len(frame))
+    held = frame["hypothesis_held"].astype(bool)
+    runs_broken = [str(b).split(",") if isinstance(b, str) and b else []
+                   for b in frame["hypothesis_broken"]]
+    counts: dict[str, int] = {}
+    for names in runs_broken:
+        for name in names:
+            counts[name] = counts.get(name, 0) + 1
+    exits = frame[frame["hypothesis_first_exit_s"].notna()]
+    first = None
+    if len(exits):
+        row = exits.loc[exits["hypothesis_first_exit_s"].idxmin()]
+        first = {"run": int(row["run"]), "time_s": float(row["hypothesis_first_exit_s"]),
+                 "box": row["hypothesis_first_exit_box"],
+                 "value": float(row["hypothesis_first_exit_value"]),
+                 "limit": float(row["hypothesis_first_exit_limit"])}
+    items: dict[str, dict[str, Any]] = {}
+    for text in frame["hypothesis_observed"]:
+        for name, (lo, hi) in json.loads(text).items():
+            if name.startswith(("coefficient_", "initial_")):
+                continue
+            item = items.setdefault(name, {"observed": [lo, hi]})
+            item["observed"] = [min(item["observed"][0], lo), max(item["observed"][1], hi)]
+    for name, item in items.items():
+        if name in envelope.boxes:
+            box = list(envelope.boxes[name])
+            item.update(box=box, unit=VARIABLES[name][2])
+        item["respected"] = counts.get(name, 0) == 0
+    names = sorted(set(frame["hypothesis_envelope"].dropna()))
+    boxes_held = sum(1 for names in runs_broken if set(names) <= {"fer_not_saturated"})
+    return {"fraction_hypothesis_held": float(held.sum()) / n, "runs_checked": n,
+            "fraction_boxes_held": boxes_held / n,
+            "fraction_held_by_condition": {k: 1.0 - v / n for k, v in
+                                           sorted(counts.items(), key=lambda kv: -kv[1])},
+            "first_exit": first,
+            "first_exit_boxes": {str(k): int(v) for k, v in
+                                 exits["hypothesis_first_exit_box"].value_counts().items()},
+            "hypothesis_envelope": names,
+            "hypothesis_matches_certificate": names == [envelope.name],
+            "broken_in_runs": sorted(counts), "hypothesis_items": items}
+
+
+def restate_envelope(envelope: Envelope, study: PathLike, *, margin: float,
+                     name: str, description: str) -> Envelope:
+    """An envelope restated from the flights of a Monte Carlo study, with a margin.
+
+    Every box becomes the range its runs reached (located on each run's trajectory by
+    the workers' hypothesis check) widened by ``margin`` times that range's width on
+    each side; the normalized-error boxes stay within ``[-1, 1]``; each initial
+    normalized error becomes ``(1 + margin)`` times the largest ``|e_x_nor(0)|``.  The
+    coefficient box, the time interval and the scenario are kept.  Restate from other
+    draws (another ``--seed``) than those the envelope is then checked on.
+
+    Parameters
+    ----------
+    envelope : Envelope
+        The envelope the study was checked against (its other fields are kept).
+    study : str or path-like
+        A ``montecarlo`` folder whose runs carry the hypothesis columns.
+    margin : float
+        Relative widening, ``>= 0``.
+    name, description : str
+        Of the restated envelope.
+
+    Returns
+    -------
+    Envelope
+    """
+    if isinstance(margin, bool) or not isinstance(margin, (int, float)) \
+            or not math.isfinite(margin) or margin < 0.0:
+        raise ValueError(f"margin = {margin!r} must be a finite number >= 0")
+    _, frame = _validate_study(Path(study))
+    frame = frame[frame["status"] != "error"]
+    if "hypothesis_observed" not in frame or frame["hypothesis_observed"].isna().all():
+        raise RunInputError(f"Monte Carlo study {str(study)!r}: its runs carry no "
+                            "hypothesis check (run it with `montecarlo --envelope`)")
+    ranges: dict[str, list[float]] = {}
+    for text in frame["hypothesis_observed"].dropna():
+        for key, (lo, hi) in json.loads(text).items():
+            r = ranges.setdefault(key, [lo, hi])
+            r[0], r[1] = min(r[0], lo), max(r[1], hi)
+    boxes = {}
+    for key in envelope.boxes:
+        if key not in ranges:
+            continue
+        lo, hi = ranges[key]
+        pad = margin * (hi - lo)
+        lo, hi = lo - pad, hi + pad
+        if key.endswith("_nor"):
+            lo, hi = max(lo, -1.0), min(hi, 1.0)
+        boxes[key] = (lo, hi)
+    initial = {}
+    for key in envelope.initial:
+        seen = ranges.get(f"initial_{key}")
+        if seen is not None:
+            value = (1.0 + margin) * max(abs(seen[0]), abs(seen[1]))
+            hi = boxes.get(key, envelope.boxes[key])[1]
+            initial[key] = min(value, hi, math.nextafter(1.0, 0.0))
+    return envelope.replace(name=name, description=description, boxes=boxes,
+                            initial=initial)

@@ -193,7 +193,8 @@ def recheck_certificate(certificate: Certificate | Mapping[str, Any] | PathLike
         if diff:
             diffs.append(diff)
         if cert.closure is not None:
-            diff, detail = _closure.recheck_closure(cert, envelope, expr)
+            diff, detail = _closure.recheck_closure(cert, envelope, expr,
+                                                    recheck_certificate)
             if diff is None:
                 diff, detail = _closure_fields(cert, detail)
             checks["closure"] = {"ok": diff is None, "detail": detail}

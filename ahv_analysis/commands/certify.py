@@ -13,8 +13,14 @@ JSON output (``--json``), stable keys (issue 4, item 6; nothing else):
     the certified bound is at or above it.
 ``assumptions``
     Conditions of validity and self-consistency checks; with ``--from-run`` also
-    ``run``: ``{"respected": bool, "broken": [...], "ratio": {...}}`` (which envelope
-    assumptions the run broke, and bound / observed per loop).
+    ``run``: ``{"respected": bool, "broken": [...], "ratio": {...}, "first_exit":
+    {...}}`` (which envelope assumptions the run broke, earliest first, bound /
+    observed per loop, and the earliest leaving of the hypothesis: ``time_s``, ``box``,
+    ``value``, ``limit``, located on the run's trajectory); of a Monte Carlo study
+    also ``fraction_hypothesis_held`` (runs that stayed inside at every time, as their
+    workers checked them), ``fraction_boxes_held`` (every condition but the FER's),
+    ``runs_checked``, ``fraction_held_by_condition``,
+    ``first_exit_boxes`` and ``hypothesis_matches_certificate``.
 ``wall_time_s``
     Wall time of the command [s].
 
@@ -169,7 +175,14 @@ def run(args):
         summary["dominates_observed"] = comparison["dominates_observed"]
         summary["assumptions"]["run"] = {"respected": comparison["assumptions_respected"],
                                          "broken": comparison["broken"],
-                                         "ratio": comparison["ratio"]}
+                                         "ratio": comparison["ratio"],
+                                         "first_exit": comparison.get("first_exit")}
+        if "fraction_hypothesis_held" in comparison:
+            summary["assumptions"]["run"].update(
+                {k: comparison.get(k) for k in (
+                    "fraction_hypothesis_held", "fraction_boxes_held", "runs_checked",
+                    "fraction_held_by_condition",
+                    "first_exit_boxes", "hypothesis_matches_certificate")})
         if not all(comparison["dominates_observed"].values()):
             code = status.NOT_DOMINATED
     if args.close:
@@ -288,6 +301,13 @@ def _print_human(summary, cert, out):
         run_ok = summary["assumptions"]["run"]
         print(f"run inside the envelope: {run_ok['respected']}"
               + (f" (broken: {', '.join(run_ok['broken'])})" if run_ok["broken"] else ""))
+        if run_ok.get("first_exit"):
+            e = run_ok["first_exit"]
+            print(f"first exit: {e['box']} at t = {e['time_s']:.6g} s ({e['value']:.6g} "
+                  f"against {e['limit']:.6g})")
+        if run_ok.get("fraction_hypothesis_held") is not None:
+            print(f"hypothesis held in {run_ok['fraction_hypothesis_held']:.1%} of "
+                  f"{run_ok['runs_checked']} runs")
     if "closed" in summary:
         if summary["closed"]:
             print(f"closed after {summary['iterations']} iteration(s): the envelope is "
