@@ -76,8 +76,13 @@ def _results(table):
 @pytest.fixture(scope="module")
 def uninterrupted():
     """The study's rows flown here without any fault (the independent expectation)."""
+    from ahv_analysis.certify.hypothesis import default_envelope
+    from ahv_analysis.certify.hypothesis_trace import StudyCheck
+
     seeds = [int(s) for s in run_seeds(SEED, RUNS)]
-    rows = run_chunk(CLI_SCENARIO.to_dict(), list(range(RUNS)), seeds, "reference")
+    # the command checks each run against the default envelope (montecarlo --envelope)
+    rows = run_chunk(CLI_SCENARIO.to_dict(), list(range(RUNS)), seeds, "reference",
+                     run_check=StudyCheck.of(default_envelope()))
     table = pa.Table.from_pylist(rows, schema=result_columns(CLI_SCENARIO.params))
     return _results(table.to_pandas())
 
@@ -193,7 +198,7 @@ WRITERS = {
     "sensitivity": (["--quick", "--duration", "0.5"], "ahv_analysis.simulation.sensitivity",
                     "run_sensitivity", "folder", ("sensitivity.json",)),
     "certify": (["--no-progress", "--max-boxes", "50", "--tolerance", "0.5"],
-                "ahv_analysis.certify.certificate", "certify", "file", ()),
+                "ahv_analysis.certify.compute", "certify", "file", ()),
     "montecarlo": (["--runs", "1", "--duration", "0.5", "--workers", "1", "--engine",
                     "reference", "--no-progress", "--no-rerun"],
                    "ahv_analysis.simulation.montecarlo", "run_montecarlo", "study",

@@ -55,7 +55,7 @@ from ahv_analysis.certify.interval import compile_arb, interval, lower_float, up
 
 if TYPE_CHECKING:
     from ahv_analysis.certify.certificate import Certificate
-    from ahv_analysis.certify.envelope import Envelope
+    from ahv_analysis.certify.hypothesis import Envelope
     from ahv_analysis.symbolic.expressions import BoundExpressions
 
 __all__ = ["oscillator_gains", "damped_cosine_l1", "free_response_bound", "filter_ranges",
@@ -467,8 +467,9 @@ def close(envelope: Envelope, *, surface_limit_deg: float = 30.0, limit_factor: 
         on a stated condition), and ``iterations`` (each iteration's full certificate
         and implied boxes, which ``--recheck`` replays).
     """
-    from ahv_analysis.certify.certificate import Certificate, certify
-    from ahv_analysis.certify.envelope import Envelope
+    from ahv_analysis.certify.certificate import Certificate
+    from ahv_analysis.certify.compute import certify
+    from ahv_analysis.certify.hypothesis import Envelope
 
     limits = dict(limits or default_limits(envelope, surface_limit_deg=surface_limit_deg,
                                            limit_factor=limit_factor))
@@ -539,17 +540,17 @@ def initial_elastic_state(envelope: Envelope) -> dict[str, float]:
     return {k: x[k] for k in ("eta1", "eta1_dot", "eta2", "eta2_dot")}
 
 
-def recheck_closure(cert: Certificate, envelope: Envelope,
-                    expr: BoundExpressions) -> tuple[str | None, str]:
+def recheck_closure(cert: Certificate, envelope: Envelope, expr: BoundExpressions,
+                    recheck: Callable[[Certificate], Any]) -> tuple[str | None, str]:
     """Replay a certificate's closure: ``(first differing field or None, detail)``.
 
-    Each iteration's certificate is re-checked in full; its implied boxes are
+    Each iteration's certificate is re-checked in full (``recheck``, the caller's
+    :func:`~ahv_analysis.certify.recheck.recheck_certificate`); its implied boxes are
     recomputed from it and compared; each next envelope must be the widening the
     rule gives; the verdict (``closed``, ``broken_by``) is recomputed.
     """
-    from ahv_analysis.certify.certificate import (Certificate, _first_difference,
-                                                  recheck_certificate)
-    from ahv_analysis.certify.envelope import Envelope
+    from ahv_analysis.certify.certificate import Certificate, _first_difference
+    from ahv_analysis.certify.hypothesis import Envelope
 
     closure = cert.closure
     limits = {k: tuple(v) for k, v in closure["limits"].items()}
@@ -568,7 +569,7 @@ def recheck_closure(cert: Certificate, envelope: Envelope,
         sub_env = Envelope.from_dict(sub.envelope, origin="closure iteration")
         expected = envelope.replace(boxes={k: tuple(v) for k, v in env_boxes.items()})
         diff = _first_difference(sub.envelope, expected.to_dict(), f"iterations[{i}].envelope")
-        result = recheck_certificate(sub)
+        result = recheck(sub)
         replay.append((diff, result))
         boxes, extra = implied_boxes(sub_env, sub, expr, eta0)
         return _only(boxes, closure.get("quantities")), extra
@@ -585,10 +586,11 @@ def recheck_closure(cert: Certificate, envelope: Envelope,
             return (f"closure.iterations[{i}].certificate.{result.first_difference}",
                     f"iteration {i}: its certificate does not re-check")
     for i, it in enumerate(fp.iterations):
-        diff = _first_difference(saved_iterations[i].get("implied"), _jsonable(it["implied"]),
-                                 f"closure.iterations[{i}].implied")
-        if diff:
-            return diff, f"iteration {i}: implied boxes differ"
+        for key in ("implied", "extra"):
+            diff = _first_difference(saved_iterations[i].get(key), _jsonable(it[key]),
+                                     f"closure.iterations[{i}].{key}")
+            if diff:
+                return diff, f"iteration {i}: {key} differs from the replay"
     for key, value in (("closed", fp.closed), ("broken_by", fp.broken_by)):
         diff = _first_difference(closure.get(key), _jsonable(value), f"closure.{key}")
         if diff:
@@ -617,12 +619,3 @@ def _vanishing(message):
 def _jsonable(value):
     from ahv_analysis.certify.certificate import _jsonable as j
     return j(value)
-
-
-def _register():
-    from ahv_analysis.certify.certificate import register_section_recheck
-
-    register_section_recheck("closure", recheck_closure)
-
-
-_register()

@@ -56,10 +56,10 @@ def _execute(missing, seeds, payload, flown, out, study, session, *, workers,
              scheduler, chunk_size, connect_timeout, progress, total, initial):
     """Connect, write ``study.json``, submit the chunks and write each as it finishes.
 
-    ``flown`` is ``(engine, controller)``; ``session["runs_computed"]`` counts the runs
+    ``flown`` is ``(engine, controller, run_check)``; ``session["runs_computed"]`` counts the runs
     written, as they are written.
     """
-    engine, controller = flown
+    engine, controller, run_check = flown
     schema = result_columns(payload["params"])
     started = time.perf_counter()
     cluster = plan = plugin = None
@@ -112,7 +112,7 @@ def _execute(missing, seeds, payload, flown, out, study, session, *, workers,
             slots = sum(client.nthreads().values()) or workers
             chunks = _chunks(missing, chunk_size, slots)
             futures = {client.submit(run_chunk, payload, c, [int(seeds[i]) for i in c],
-                                     engine, plan, controller,
+                                     engine, plan, controller, run_check,
                                      key=f"ahv-montecarlo-{c[0]}-{c[-1]}-"
                                      f"{os.getpid()}-{time.time_ns()}", pure=False): c
                        for c in chunks}

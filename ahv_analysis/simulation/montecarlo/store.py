@@ -45,6 +45,14 @@ _SCHEMA_KEY = b"ahv_analysis.chunk_schema"
 # Run metrics kept per run, with the names of their Arrow types (None -> null): every
 # metric of the metrics module with a column type (see its table).
 METRIC_COLUMNS = metric_columns()
+# A certificate's hypothesis checked on each run's trajectory, when the study is given a
+# check (``run_check``: ahv_analysis.certify.hypothesis_trace.StudyCheck); else null.
+HYPOTHESIS_COLUMNS = {"hypothesis_envelope": "string", "hypothesis_held": "bool_",
+                      "hypothesis_broken": "string", "hypothesis_first_exit_s": "float64",
+                      "hypothesis_first_exit_box": "string",
+                      "hypothesis_first_exit_value": "float64",
+                      "hypothesis_first_exit_limit": "float64",
+                      "hypothesis_observed": "string"}
 TIMING_COLUMNS = ("wall_time_s", "worker_rss_mb")
 
 
@@ -74,6 +82,7 @@ def result_columns(params: PathLike = "an2020-substitute") -> pa.Schema:
     for prefix in ("tv_amp_", "tv_freq_", "tv_phase_"):
         fields += [(f"{prefix}{k}", pa.float64()) for k in keys]
     fields += [(k, getattr(pa, t)()) for k, t in METRIC_COLUMNS.items()]
+    fields += [(k, getattr(pa, t)()) for k, t in HYPOTHESIS_COLUMNS.items()]
     fields += [("engine", pa.string()), ("wall_time_s", pa.float64()),
                ("worker_rss_mb", pa.float64())]
     return pa.schema(fields)

@@ -13,6 +13,7 @@ import dataclasses
 import datetime
 import functools
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -104,7 +105,8 @@ def run_montecarlo(scenario: Scenario, *, runs: int, seed: int, out_dir: PathLik
                    workers: int = 2, scheduler: str | None = None, resume: bool = False,
                    engine: str = "auto", chunk_size: int | None = None,
                    progress: bool = True, connect_timeout: float = 5.0,
-                   controller: str = "tangent") -> StudyResult:
+                   controller: str = "tangent",
+                   run_check: Callable[[Any], dict[str, Any]] | None = None) -> StudyResult:
     """Run (or finish) a Monte Carlo study of ``scenario`` on dask.distributed.
 
     Parameters
@@ -142,6 +144,10 @@ def run_montecarlo(scenario: Scenario, *, runs: int, seed: int, out_dir: PathLik
         The controller every run flies (a name of
         :data:`~ahv_analysis.comparison.controllers.CONTROLLERS`; default the paper's
         ``tangent``); recorded in ``study.json``, and a resume must name the same.
+    run_check : callable, optional
+        ``run_check(result) -> dict`` of the
+        :data:`~ahv_analysis.simulation.montecarlo.store.HYPOTHESIS_COLUMNS`, called by
+        the worker on each run it flew (picklable).
 
     Returns
     -------
@@ -191,7 +197,7 @@ def run_montecarlo(scenario: Scenario, *, runs: int, seed: int, out_dir: PathLik
     start = time.perf_counter()
     try:
         if missing:
-            _cluster._execute(missing, seeds, scenario.to_dict(), (engine, controller),
+            _cluster._execute(missing, seeds, scenario.to_dict(), (engine, controller, run_check),
                               out, study, session, workers=workers, scheduler=scheduler,
                               chunk_size=chunk_size, connect_timeout=connect_timeout,
                               progress=progress, total=runs, initial=len(done))

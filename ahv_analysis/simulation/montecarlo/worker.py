@@ -157,7 +157,8 @@ def plan_study(scenario_fields, controller="tangent"):
     return plan, fast
 
 
-def run_chunk(scenario_fields, runs, seeds, engine, plan=None, controller="tangent"):
+def run_chunk(scenario_fields, runs, seeds, engine, plan=None, controller="tangent",
+              run_check=None):
     """Simulate runs of a study in one process (the task each worker executes).
 
     On the fast path the runs are flown on plain arrays: per run, the coefficient draw
@@ -179,6 +180,8 @@ def run_chunk(scenario_fields, runs, seeds, engine, plan=None, controller="tange
         is the one installed under ``plan.key`` in this process, if any.
     controller : str, optional
         Controller of the runs (see :func:`simulator`).
+    run_check : callable, optional
+        ``run_check(result) -> dict`` of the hypothesis columns, called on each run flown.
 
     Returns
     -------
@@ -194,10 +197,10 @@ def run_chunk(scenario_fields, runs, seeds, engine, plan=None, controller="tange
     with threadpool_limits(limits=1):
         if engine == "fast":
             plan, fast = _fast_plan(scenario_fields, plan, controller)
-            return [_fly_one(base, fast, plan, keys, process, run, seed)
+            return [_fly_one(base, fast, plan, keys, process, run, seed, run_check)
                     for run, seed in zip(runs, seeds)]
         simulate = simulator(engine, controller)
-        return [_run_one(base, simulate, keys, process, run, seed, engine)
+        return [_run_one(base, simulate, keys, process, run, seed, engine, run_check)
                 for run, seed in zip(runs, seeds)]
 
 
@@ -223,7 +226,7 @@ def _fast_plan(scenario_fields, plan, controller="tangent"):
     return plan or made, fast
 
 
-def _fly_one(base, fast, plan, keys, process, run, seed):
+def _fly_one(base, fast, plan, keys, process, run, seed, run_check=None):
     """One fast-path run of a chunk as a result row, on plain arrays."""
     row = {"run": int(run), "seed": int(seed), "engine": "fast"}
     # Drawn as the closed loop draws it (every group of the scenario, its choke_scale).
@@ -241,12 +244,13 @@ def _fly_one(base, fast, plan, keys, process, run, seed):
         # output), its scenario and the plant's Phi_cool: no python-control object.
         row.update(_outcome_columns(result.completed, result.diagnostic,
                                     result.wall_time_s, run_metrics(result, METRIC_COLUMNS)))
+        row.update(run_check(result) if run_check else {})
     row.update(_perturbation_columns(pset, keys))
     row["worker_rss_mb"] = process.memory_info().rss / 2 ** 20
     return row
 
 
-def _run_one(base, simulate, keys, process, run, seed, engine):
+def _run_one(base, simulate, keys, process, run, seed, engine, run_check=None):
     """One run of a chunk as a result row (a run that cannot start is a row too)."""
     scenario = base.replace(seed=int(seed))
     row = {"run": int(run), "seed": int(seed), "engine": engine}
@@ -260,6 +264,7 @@ def _run_one(base, simulate, keys, process, run, seed, engine):
         row.update(_draw_columns(base, seed, keys))
     else:
         row.update(_result_row(result, keys))
+        row.update(run_check(result) if run_check else {})
     row["worker_rss_mb"] = process.memory_info().rss / 2 ** 20
     return row
 
