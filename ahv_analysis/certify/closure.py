@@ -60,11 +60,13 @@ if TYPE_CHECKING:
 
 __all__ = ["oscillator_gains", "damped_cosine_l1", "free_response_bound", "filter_ranges",
            "fixed_point", "FixedPoint", "implied_boxes", "close", "recheck_closure",
-           "default_limits", "STATED"]
+           "default_limits", "STATED", "SURFACE_BOUNDS"]
 
 _DEG = math.pi / 180.0
 # quantities the closure does not imply (see the module docstring)
 STATED = ("Phi", "thrust_dist", "gamma_ref_dot")
+# how the implied surface boxes are bounded: the chain's |f|max / |g|min, or sup |f/g|
+SURFACE_BOUNDS = ("quotient", "ratio")
 
 
 # --- damped oscillators -------------------------------------------------------------------
@@ -315,8 +317,17 @@ def default_limits(envelope: Envelope, *, surface_limit_deg: float = 30.0,
 
 
 def implied_boxes(envelope: Envelope, certificate: Certificate, expr: BoundExpressions,
-                  initial_eta: Mapping[str, float]) -> tuple[dict, dict]:
+                  initial_eta: Mapping[str, float], *, surface_bound: str = "quotient",
+                  ratio_tolerance: float = 0.01,
+                  ratio_max_boxes: int = 20000) -> tuple[dict, dict]:
     """The boxes a certificate of ``envelope`` implies (see the module docstring).
+
+    ``extra["surface_ratio"]`` reports, beside the chain's quotient
+    ``k |f|max / (k |g|min)`` (two corners), the certified ``sup |f/g|`` at one point
+    that the paper's (43) needs (:func:`~ahv_analysis.certify.ratio.surface_ratios`).
+    With ``surface_bound="ratio"`` the implied ``delta_c`` and ``delta_e`` boxes are
+    the smaller of the two (both are sound under the envelope's hypothesis); with
+    ``"quotient"`` (the default) they stay the chain's.
 
     Parameters
     ----------
@@ -326,14 +337,21 @@ def implied_boxes(envelope: Envelope, certificate: Certificate, expr: BoundExpre
     expr : BoundExpressions
     initial_eta : mapping
         ``eta1``, ``eta1_dot``, ``eta2``, ``eta2_dot`` at ``t = 0`` (the trim).
+    surface_bound : {"quotient", "ratio"}, optional
+    ratio_tolerance, ratio_max_boxes : optional
+        Settings of the ratio's branch-and-bound.
 
     Returns
     -------
     dict
         Name to ``{"box": [lo, hi], "term": str, "conditional": str or None}``.
     """
+    from ahv_analysis.certify.ratio import surface_ratios
     from ahv_analysis.model.parameters import load_parameters
 
+    if surface_bound not in SURFACE_BOUNDS:
+        raise ValueError(f"surface_bound = {surface_bound!r} must be one of "
+                         f"{', '.join(SURFACE_BOUNDS)}")
     scenario = envelope.to_scenario()
     k = expr.constants
     ch = certificate.chain
@@ -377,8 +395,23 @@ def implied_boxes(envelope: Envelope, certificate: Certificate, expr: BoundExpre
                      "conditional": conditional}
 
     dc, de = over("delta_c"), over("delta_e")
-    put("delta_c", dc, "k_gamma tan(pi b_gamma / 2), law (41)")
-    put("delta_e", de, "k_Q tan(pi b_Q / 2), law (56)")
+    ratios = surface_ratios(envelope, certificate, expr, tolerance=ratio_tolerance,
+                            max_boxes=ratio_max_boxes)
+    terms = {"delta_c": "k_gamma tan(pi b_gamma / 2), law (41)",
+             "delta_e": "k_Q tan(pi b_Q / 2), law (56)"}
+    if surface_bound == "ratio":
+        for name, ball in (("delta_c", dc), ("delta_e", de)):
+            r = arb(ratios[name]["surface_bound"])
+            if r.upper() < ball.abs_upper().upper():
+                terms[name] = (f"max(k |e_tan(0)|, sup |f/g|) (43) at one point, law "
+                               f"{ratios[name]['law']}")
+                ball = interval(-ratios[name]["surface_bound"], ratios[name]["surface_bound"])
+            if name == "delta_c":
+                dc = ball
+            else:
+                de = ball
+    put("delta_c", dc, terms["delta_c"])
+    put("delta_e", de, terms["delta_e"])
     put("alpha", over("alpha"), "alpha_nom - beta_gamma e_gamma_nor + beta_alpha e_alpha_nor")
     put("Q", over("Q"), "v_Q + beta_Q e_Q_nor, v_Q = -k_alpha tan(pi e_alpha_nor / 2) (48)")
 
@@ -414,7 +447,8 @@ def implied_boxes(envelope: Envelope, certificate: Certificate, expr: BoundExpre
     q_dot = (vq + over("beta_Q_dot_e").abs_upper()
              + over("beta_Q").abs_upper() * (f_q + g_q * de_max))
     extra = {"Q_dot": {"box": [-upper_float(q_dot), upper_float(q_dot)],
-                       "term": "v_Q_dot + beta_Q_dot e_Q_nor + beta_Q (f_Q + g_Q delta_e)"}}
+                       "term": "v_Q_dot + beta_Q_dot e_Q_nor + beta_Q (f_Q + g_Q delta_e)"},
+             "surface_ratio": ratios}
     surf = {"alpha": interval(*boxes["alpha"]), "delta_c": interval(*boxes["delta_c"]),
             "delta_e": interval(*boxes["delta_e"])}
     for i in (1, 2):
@@ -448,7 +482,8 @@ def close(envelope: Envelope, *, surface_limit_deg: float = 30.0, limit_factor: 
           max_iterations: int = 8, tolerance: float = 0.01, max_boxes: int = 20000,
           progress: bool = False, limits: Mapping[str, Sequence[float]] | None = None,
           quantities: Sequence[str] | None = None,
-          bounding: str = "interval") -> Certificate:
+          bounding: str = "interval", surface_bound: str = "quotient",
+          initial_eta: Mapping[str, float] | None = None) -> Certificate:
     """Iterate the vehicle's envelope to an invariant one, or find what breaks it.
 
     Every iteration certifies the current envelope (the branch-and-bound of
@@ -457,6 +492,9 @@ def close(envelope: Envelope, *, surface_limit_deg: float = 30.0, limit_factor: 
 
     ``quantities`` restricts the closure to some implied boxes (default: all); the
     others are then stated, and listed so in ``closure["stated"]``.
+    ``surface_bound`` is :func:`implied_boxes`'s (recorded in the closure);
+    ``initial_eta`` replaces the trim's elastic state at the envelope's start (a
+    later time slice starts where the flight is, see :mod:`ahv_analysis.certify.tube`).
 
     Returns
     -------
@@ -464,15 +502,21 @@ def close(envelope: Envelope, *, surface_limit_deg: float = 30.0, limit_factor: 
         The certificate of the last envelope, with ``closure``: ``closed``,
         ``invariant_envelope`` (file units, when closed), ``broken_by``, ``limits``,
         ``stated`` (quantities not implied), ``conditional`` (implied boxes that rest
-        on a stated condition), and ``iterations`` (each iteration's full certificate
-        and implied boxes, which ``--recheck`` replays).
+        on a stated condition), ``iterations`` (each iteration's full certificate
+        and implied boxes, which ``--recheck`` replays), ``surface_bound`` and
+        ``surface_ratio`` (the last iteration's :func:`implied_boxes` ``extra``
+        entry: ``sup |f/g|`` beside the quotient, per surface).
     """
     from ahv_analysis.certify.certificate import Certificate, certify
     from ahv_analysis.certify.envelope import Envelope
 
+    if surface_bound not in SURFACE_BOUNDS:
+        raise ValueError(f"surface_bound = {surface_bound!r} must be one of "
+                         f"{', '.join(SURFACE_BOUNDS)}")
     limits = dict(limits or default_limits(envelope, surface_limit_deg=surface_limit_deg,
                                            limit_factor=limit_factor))
-    eta0 = initial_elastic_state(envelope)
+    eta0 = (initial_elastic_state(envelope) if initial_eta is None
+            else {k: float(initial_eta[k]) for k in ("eta1", "eta1_dot", "eta2", "eta2_dot")})
     certs = []
 
     def implied(env_boxes):
@@ -487,7 +531,8 @@ def close(envelope: Envelope, *, surface_limit_deg: float = 30.0, limit_factor: 
         certs.append(cert)
         from ahv_analysis.symbolic.expressions import derive_expressions
 
-        boxes, extra = implied_boxes(env, cert, derive_expressions(env.to_scenario()), eta0)
+        boxes, extra = implied_boxes(env, cert, derive_expressions(env.to_scenario()), eta0,
+                                     surface_bound=surface_bound)
         return _only(boxes, quantities), extra
 
     fp = fixed_point(dict(envelope.boxes), implied, limits, max_iterations=max_iterations)
@@ -518,6 +563,9 @@ def close(envelope: Envelope, *, surface_limit_deg: float = 30.0, limit_factor: 
         "conditional": sorted({b["conditional"] for it in fp.iterations
                                for b in it["implied"].values() if b.get("conditional")}),
         "iterations": iterations,
+        "surface_bound": surface_bound,
+        "surface_ratio": next((it["extra"]["surface_ratio"] for it in reversed(fp.iterations)
+                               if it.get("extra") and "surface_ratio" in it["extra"]), None),
     }
     data = last.to_dict()
     data["closure"] = closure
@@ -570,7 +618,8 @@ def recheck_closure(cert: Certificate, envelope: Envelope,
         diff = _first_difference(sub.envelope, expected.to_dict(), f"iterations[{i}].envelope")
         result = recheck_certificate(sub)
         replay.append((diff, result))
-        boxes, extra = implied_boxes(sub_env, sub, expr, eta0)
+        boxes, extra = implied_boxes(sub_env, sub, expr, eta0,
+                                     surface_bound=closure.get("surface_bound", "quotient"))
         return _only(boxes, closure.get("quantities")), extra
 
     start = Envelope.from_dict(saved_iterations[0]["certificate"]["envelope"],
