@@ -62,3 +62,51 @@ def test_canard_ratio_holds_samples_on_the_default_box():
     values = ratio(*cols)
     assert np.all(values <= br["certified"])
     assert values.max() <= br["found"]   # sampling does not beat the search either
+
+
+def test_zonotope_reach_of_a_linear_system_contains_the_exact_set():
+    import scipy.linalg
+
+    from ahv_analysis.certify.reach import Zonotope, reach_linear
+
+    # x' = A x from the zonotope x0: the exact reach set at T is exp(A T) x0, a
+    # zonotope with centre exp(A T) c and generators exp(A T) G (scipy.linalg.expm)
+    a = np.array([[0.0, 1.0], [-4.0, -0.4]])
+    x0 = Zonotope(np.array([1.0, 0.0]), np.array([[0.1, 0.02], [0.0, 0.1]]))
+    exact = scipy.linalg.expm(a * 2.0)
+    centre, radius = exact @ x0.center, np.abs(exact @ x0.generators).sum(axis=1)
+    coarse = reach_linear(a, x0, 2.0, 200)
+    fine = reach_linear(a, x0, 2.0, 1000)
+    for r in (coarse, fine):
+        assert np.all(r.lo <= centre - radius) and np.all(centre + radius <= r.hi)
+    # first order: the overestimate shrinks with the step (measured 1.86/2.24 at 200
+    # steps, 1.16/1.23 at 1000)
+    ratio_fine = (fine.hi - fine.lo) / (2 * radius)
+    ratio_coarse = (coarse.hi - coarse.lo) / (2 * radius)
+    assert np.all(ratio_fine < ratio_coarse)
+    assert np.all(ratio_fine < 1.3)
+    # every generator direction is kept: the end zonotope holds the exact image of
+    # each vertex of x0 (its support in the direction of each exact generator)
+    z = fine.zonotope
+    for signs in ((1, 1), (1, -1), (-1, 1), (-1, -1)):
+        point = exact @ (x0.center + x0.generators @ np.array(signs, dtype=float))
+        for d in (np.array([1.0, 0.0]), np.array([0.0, 1.0]), np.array([1.0, 1.0])):
+            support = d @ z.center + np.abs(d @ z.generators).sum()
+            assert d @ point <= support
+            assert -d @ point <= -d @ z.center + np.abs(d @ z.generators).sum()
+
+
+def test_zonotope_reduction_keeps_the_set_inside():
+    from ahv_analysis.certify.reach import Zonotope
+
+    rng = np.random.default_rng(3)
+    z = Zonotope(np.zeros(3), rng.normal(size=(3, 40)), keep=2)
+    r = z.reduce(10)
+    assert r.generators.shape[1] <= 10
+    assert np.allclose(r.generators[:, :2], z.generators[:, :2])   # kept generators
+    # Girard's reduction over-approximates: the hull can only grow
+    assert np.all(r.radius >= z.radius * (1 - 1e-12))
+    # random points of z lie in r: check by the support function in random directions
+    pts = z.generators @ rng.uniform(-1, 1, size=(40, 200))
+    for d in rng.normal(size=(20, 3)):
+        assert np.all(d @ pts <= np.abs(d @ r.generators).sum() + 1e-12)

@@ -319,7 +319,7 @@ def default_limits(envelope: Envelope, *, surface_limit_deg: float = 30.0,
 def implied_boxes(envelope: Envelope, certificate: Certificate, expr: BoundExpressions,
                   initial_eta: Mapping[str, float], *, surface_bound: str = "quotient",
                   ratio_tolerance: float = 0.01,
-                  ratio_max_boxes: int = 20000) -> tuple[dict, dict]:
+                  ratio_max_boxes: int = 100000) -> tuple[dict, dict]:
     """The boxes a certificate of ``envelope`` implies (see the module docstring).
 
     ``extra["surface_ratio"]`` reports, beside the chain's quotient

@@ -7,6 +7,7 @@ arguments inside the argument balls.  Constants are exact: sympy floats are the
 binary numbers of the model data, rationals are divided in ``arb``, ``pi`` is
 ``arb.pi()``.
 
+Other rational powers are ``exp(r log x)`` (non-finite for a ball reaching ``x <= 0``).
 Integer powers are not sent to ``arb.__pow__``, which returns NaN for a ball that
 contains zero (python-flint 0.9); :func:`ipow` computes them from the endpoints
 (monotone for odd powers, through zero for even ones), which is also tighter than
@@ -159,6 +160,10 @@ class _ArbPrinter:
                 return f"{self.code(base)}.sqrt()"
             if ex == sp.Rational(-1, 2):
                 return f"{self.code(base)}.rsqrt()"
+            if ex.is_Rational:
+                # x ** (p/q) = exp((p/q) log x): a ball reaching x <= 0 has a non-finite
+                # log, so the result is non-finite there (never a wrong finite ball)
+                return f"({self.code(ex)} * {self.code(base)}.log()).exp()"
             raise ValueError(f"compile_arb: power {e} has no rigorous ball form here")
         if e.func in self._FUNCTIONS and len(e.args) == 1:
             return f"{self.code(e.args[0])}.{self._FUNCTIONS[e.func]}()"

@@ -1,0 +1,637 @@
+"""A relational reach set of the closed loop's first seconds: zonotopes with coefficients.
+
+The closure's boxes lose the correlation that makes the pitch loop work: (49)/(54)
+bound ``|v_Q_dot|`` by a sum of absolute values, while in flight the terms nearly
+cancel.  Here the set of states is a **zonotope** ``{c + G e : e in [-1, 1]^m}`` whose
+first generators are the uncertain coefficients themselves (``p = p_c + diag(r) e_p``,
+constant in time), so every state keeps its dependence on every coefficient, and on
+the other states, along the flight.
+
+The state is the plant's nine (:data:`ahv_analysis.model.dynamics.STATES`) and the
+altitude command filter's two; the laws close the loop symbolically:
+``gamma_ref`` is the governor (15) (:func:`~ahv_analysis.controllers.laws.fpa_reference`),
+``delta_c``, ``delta_e`` and ``v_Q`` the laws (41), (48), (56)
+(:func:`~ahv_analysis.controllers.laws.altitude_law`), the rates are
+:func:`~ahv_analysis.model.dynamics.plant_equations` and
+:func:`~ahv_analysis.controllers.laws.command_filter_rates` -- the one formulation,
+evaluated on sympy symbols (:data:`ahv_analysis.ops.SYMBOLIC`), nothing written again.
+The surfaces are the laws' commands (no actuator lag, as in the paper's analysis and
+the certificate).  The FER ``Phi`` and the thrust disturbance are inputs held in
+their envelope boxes (stated, not implied).
+
+One step ``[t, t + h]`` (a first-order validated integrator in the style of CORA's
+linearisation approach, written out here):
+
+1. an a-priori box ``B`` of the states over the step, by Picard iteration in ``arb``
+   balls: ``B' = hull(Z) + [0, h] F(B)`` until ``B'`` lies inside ``B``;
+2. ``x(t + h) = x(t) + h f(x(t), p, T) + h J_x(B) [0, h] F(B)`` (mean value over the
+   step, ``T = [t, t + h]``), and over the zonotope ``f(z, T) in f(c, T) + J_m (z - c) +
+   (J(Z) - J_m)(z - c)`` with ``J_m`` the midpoint of the ball Jacobian over the
+   zonotope's box;
+3. so ``c' = c + h mid f(c, T)``, ``G' = G + h J_m G``, and every other term -- the
+   radius of ``f(c, T)``, ``h |J(Z) - J_m| |G| 1``, the Picard remainder and a bound
+   on the floating-point error of the products -- is an interval vector, added as
+   new axis-aligned generators; beyond ``max_generators`` the smallest non-coefficient
+   generators are boxed (Girard's reduction), the coefficient generators never.
+
+Outputs (``delta_e``, ``v_Q_dot``, ...) over the step are bounded the same way (mean
+value form on ``Z + [0, h] F(B)``, intersected with the direct ball evaluation on
+``B``).  Every bound is sound for every coefficient in the box and every input in its
+box, from the stated initial set.  ``docs/certificate-tube.md`` states the method,
+the soundness argument and the measured bounds.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+from collections.abc import Mapping, Sequence
+
+import numpy as np
+import sympy as sp
+from flint import arb
+
+from ahv_analysis.certify.interval import compile_arb, interval, lower_float, upper_float
+
+__all__ = ["Zonotope", "LinearReach", "reach_linear", "PitchReach", "pitch_system",
+           "pitch_reach", "ReachSystem", "reach"]
+
+_EPS = np.finfo(float).eps
+
+
+# --- zonotopes ----------------------------------------------------------------------------
+@dataclasses.dataclass
+class Zonotope:
+    """``{center + generators @ e : e in [-1, 1]^m}``.
+
+    ``keep`` leading generators are never reduced (the coefficient generators).
+    """
+
+    center: np.ndarray
+    generators: np.ndarray
+    keep: int = 0
+
+    @property
+    def radius(self) -> np.ndarray:
+        """Half-widths of the interval hull."""
+        return np.abs(self.generators).sum(axis=1)
+
+    def hull(self) -> tuple[np.ndarray, np.ndarray]:
+        """The interval hull, rounded outward (``lo``, ``hi``)."""
+        r = self.radius * (1 + 4 * _EPS * self.generators.shape[1]) + _tiny(self.center)
+        return self.center - r, self.center + r
+
+    def add_box(self, radius: np.ndarray) -> Zonotope:
+        """Minkowski sum with the box ``[-radius, radius]`` (axis-aligned generators)."""
+        radius = np.asarray(radius, dtype=float)
+        idx = np.nonzero(radius > 0)[0]
+        extra = np.zeros((len(self.center), len(idx)))
+        extra[idx, np.arange(len(idx))] = radius[idx]
+        return Zonotope(self.center.copy(), np.hstack([self.generators, extra]), self.keep)
+
+    def reduce(self, max_generators: int) -> Zonotope:
+        """Girard's reduction: box the smallest free generators beyond ``max_generators``."""
+        g = self.generators
+        if g.shape[1] <= max_generators:
+            return self
+        n = len(self.center)
+        head, tail = g[:, :self.keep], g[:, self.keep:]
+        stay = max(max_generators - self.keep - n, 0)
+        score = np.abs(tail).sum(axis=0) - np.abs(tail).max(axis=0)
+        order = np.argsort(score)[::-1]
+        kept, boxed = tail[:, order[:stay]], tail[:, order[stay:]]
+        box = np.abs(boxed).sum(axis=1) * (1 + 4 * _EPS * boxed.shape[1])
+        return Zonotope(self.center.copy(), np.hstack([head, kept]), self.keep).add_box(box)
+
+
+def _tiny(x):
+    return 4 * _EPS * np.abs(x) + 1e-300
+
+
+# --- a linear system: the exact reach set is known ---------------------------------------
+@dataclasses.dataclass(frozen=True)
+class LinearReach:
+    """Outcome of :func:`reach_linear`: the zonotope at the end and the hull per step."""
+
+    zonotope: Zonotope
+    lo: np.ndarray
+    hi: np.ndarray
+
+
+def reach_linear(a: np.ndarray, x0: Zonotope, horizon: float, steps: int) -> LinearReach:
+    """Reach set of ``x' = A x`` from ``x0`` at ``t = horizon`` by the step of :func:`reach`.
+
+    The same validated step as the vehicle's (a-priori box, mean-value remainder,
+    rounding terms), for a system whose exact reach set ``exp(A T) x0`` is known; the
+    tests check containment and tightness against it.
+    """
+    a = np.asarray(a, dtype=float)
+    n = a.shape[0]
+    syms = sp.symbols(f"x0:{n}")
+    rates = [sum(sp.Float(a[i, j]) * syms[j] for j in range(n)) for i in range(n)]
+    system = ReachSystem(rates=rates, states=list(syms), parameters=[], inputs={},
+                         outputs={})
+    res = reach(system, x0, 0.0, horizon, steps)
+    return LinearReach(res["zonotope"], res["lo"], res["hi"])
+
+
+# --- the generic validated step ----------------------------------------------------------
+@dataclasses.dataclass
+class ReachSystem:
+    """``x' = rates(x, p, u, t)`` with named outputs, compiled for balls.
+
+    ``states`` and ``parameters`` are sympy symbols (the zonotope's rows: states, then
+    parameters, which have rate 0); ``inputs`` maps a symbol to its ``(lo, hi)`` box
+    (held whole); ``t`` (the symbol ``t``, if it appears) is the time.
+    """
+
+    rates: Sequence
+    states: Sequence
+    parameters: Sequence
+    inputs: Mapping
+    outputs: Mapping
+
+    def __post_init__(self):
+        self.t = sp.Symbol("t", real=True)
+        self.rows = list(self.states) + list(self.parameters)
+        self.input_syms = list(self.inputs)
+        args = self.rows + self.input_syms + [self.t]
+        n = len(self.states)
+        jac = [[sp.diff(r, v) for v in self.rows] for r in self.rates]
+        self._f = compile_arb(list(self.rates), args)
+        self._jac = compile_arb([e for row in jac for e in row], args)
+        self._shape = (n, len(self.rows))
+        names = list(self.outputs)
+        self.output_names = names
+        outs = [sp.sympify(self.outputs[k]) for k in names]
+        self._out = compile_arb(outs, args) if outs else None
+        self._out_jac = compile_arb([sp.diff(e, v) for e in outs for v in self.rows],
+                                    args) if outs else None
+        self._input_balls = [interval(*self.inputs[s]) for s in self.input_syms]
+
+    def _args(self, balls, t_ball):
+        return list(balls) + self._input_balls + [t_ball]
+
+    def f(self, balls, t_ball):
+        return self._f(*self._args(balls, t_ball))
+
+    def jac(self, balls, t_ball):
+        return self._jac(*self._args(balls, t_ball))
+
+    def out(self, balls, t_ball):
+        return self._out(*self._args(balls, t_ball))
+
+    def out_jac(self, balls, t_ball):
+        return self._out_jac(*self._args(balls, t_ball))
+
+
+def _balls(lo, hi):
+    return [interval(a, b) for a, b in zip(lo, hi)]
+
+
+def _mid_rad(values):
+    """Midpoints and radii (rounded up) of a sequence of balls, as float arrays."""
+    mid = np.array([float(v.mid()) for v in values])
+    rad = np.array([upper_float(abs(v - arb(float(v.mid())))) for v in values])
+    return mid, rad
+
+
+def _apriori(system, lo, hi, t_ball, h, n):
+    """A box ``B`` of the states over the step (Picard iteration); ``(B_lo, B_hi, F(B))``.
+
+    ``B_{k+1} = hull(Z) + [0, h] F(B_k)``; when ``B_{k+1}`` lies inside ``B_k`` every
+    solution from ``hull(Z)`` stays in ``B_k`` over the step (the Picard operator maps
+    ``B_k`` into itself).  Otherwise ``B_{k+1}`` is widened by 10 % and tried again.
+    """
+    step = interval(0.0, h)
+    b_lo, b_hi = lo.copy(), hi.copy()
+    pad = 1e-12 * (1.0 + np.maximum(np.abs(lo[:n]), np.abs(hi[:n])))
+    for _ in range(40):
+        fb = system.f(_balls(b_lo, b_hi), t_ball)
+        if not all(v.is_finite() for v in fb):
+            raise ArithmeticError("the a-priori enclosure is not finite (a law leaves its "
+                                  "domain within the step, or the step is too long)")
+        move = [step * v for v in fb]
+        new_lo = lo[:n] + np.array([lower_float(m) for m in move])
+        new_hi = hi[:n] + np.array([upper_float(m) for m in move])
+        if np.all(new_lo >= b_lo[:n]) and np.all(new_hi <= b_hi[:n]):
+            return b_lo, b_hi, fb
+        width = new_hi - new_lo
+        b_lo[:n] = np.minimum(b_lo[:n], new_lo - 0.1 * width - pad)
+        b_hi[:n] = np.maximum(b_hi[:n], new_hi + 0.1 * width + pad)
+    raise ArithmeticError("no a-priori enclosure of the step (take a smaller step)")
+
+
+def _mean_value(center_vals, jac_vals, z, n_rows_out, rows):
+    """Mean-value form over ``z``: midpoint, generator rows and interval radius."""
+    mid, rad = _mid_rad(center_vals)
+    jac_mid, jac_rad = _mid_rad(jac_vals)
+    jm = jac_mid.reshape(n_rows_out, rows)
+    jr = jac_rad.reshape(n_rows_out, rows)
+    g = z.generators
+    lin = jm @ g
+    absg = np.abs(g).sum(axis=1)
+    rem = rad + jr @ absg
+    # rounding of jm @ g (gamma_k bound of a dot product of length rows)
+    rem += rows * 2 * _EPS * (np.abs(jm) @ np.abs(g)).sum(axis=1) + 1e-300
+    return mid, lin, rem
+
+
+def reach(system: ReachSystem, x0: Zonotope, t0: float, horizon: float, steps: int, *,
+          max_generators: int = 60, record_every: int = 1) -> dict:
+    """Propagate the zonotope ``x0`` (states and parameters) over ``[t0, t0 + horizon]``.
+
+    Returns
+    -------
+    dict
+        ``zonotope`` (at the end), ``lo``, ``hi`` (state hull at the end), ``times``
+        (step starts), ``outputs`` (name -> array ``(steps, 2)`` of ``[lo, hi]`` over
+        each step), ``states`` (array ``(steps, n, 2)`` of the a-priori boxes) and
+        ``wall_time_s``.
+
+    Raises
+    ------
+    ArithmeticError
+        When no enclosure of a step exists at this step size (a law left its domain):
+        the reach set cannot be continued.
+    """
+    start = time.perf_counter()
+    n, rows = len(system.states), len(system.rows)
+    h = float(horizon) / int(steps)
+    z = x0
+    outs = {k: [] for k in system.output_names}
+    boxes, times = [], []
+    for k in range(int(steps)):
+        t = t0 + k * h
+        t_ball = interval(t, t + h) if k + 1 < steps else interval(t, t0 + horizon)
+        lo, hi = z.hull()
+        b_lo, b_hi, fb = _apriori(system, lo, hi, t_ball, h, n)
+        b_balls = _balls(b_lo, b_hi)
+        # Picard remainder: h J_x(B) [0, h] F(B)
+        jb = system.jac(b_balls, t_ball)
+        drift = [interval(0.0, h) * v for v in fb]
+        pic = []
+        for i in range(n):
+            acc = arb(0)
+            for j in range(n):
+                acc += jb[i * rows + j] * drift[j]
+            pic.append(upper_float((arb(h) * acc).abs_upper()))
+        # mean value over the zonotope
+        c_balls = [arb(float(v)) for v in z.center]
+        mid, lin, rem = _mean_value(system.f(c_balls, t_ball), system.jac(_balls(lo, hi),
+                                    t_ball), z, n, rows)
+        if not (np.all(np.isfinite(rem)) and np.all(np.isfinite(mid))):
+            raise ArithmeticError(f"the step at t = {t:.6g} s has no finite enclosure")
+        # outputs over the step: Z + [0, h] F(B), mean value, and directly on B
+        if system._out is not None:
+            wide = z.add_box(np.array([max(abs(lower_float(v)), abs(upper_float(v))) * h
+                                       for v in fb] + [0.0] * (rows - n)))
+            wlo, whi = wide.hull()
+            omid, olin, orem = _mean_value(system.out([arb(float(v)) for v in wide.center],
+                                                      t_ball),
+                                           system.out_jac(_balls(wlo, whi), t_ball), wide,
+                                           len(system.output_names), rows)
+            direct = system.out(b_balls, t_ball)
+            spread = np.abs(olin).sum(axis=1) + orem
+            for i, name in enumerate(system.output_names):
+                lo_o = omid[i] - spread[i] * (1 + 1e-12)
+                hi_o = omid[i] + spread[i] * (1 + 1e-12)
+                d = direct[i]
+                if d.is_finite():
+                    lo_o, hi_o = max(lo_o, lower_float(d)), min(hi_o, upper_float(d))
+                outs[name].append((lo_o, hi_o))
+        if k % record_every == 0:
+            boxes.append(np.stack([b_lo[:n], b_hi[:n]], axis=1))
+            times.append(t)
+        g = z.generators.copy()
+        center = z.center.copy()
+        step_lin = h * lin
+        g[:n] = g[:n] + step_lin
+        new_center = center.copy()
+        new_center[:n] = center[:n] + h * mid
+        err = (h * rem + np.array(pic) + 4 * _EPS * (np.abs(center[:n]) + h * np.abs(mid))
+               + 2 * _EPS * np.abs(step_lin).sum(axis=1) + 2 * _EPS * np.abs(g[:n]).sum(axis=1))
+        z = Zonotope(new_center, g, z.keep).add_box(np.concatenate([err, np.zeros(rows - n)]))
+        z = z.reduce(max_generators)
+    lo, hi = z.hull()
+    return {"zonotope": z, "lo": lo[:n], "hi": hi[:n], "times": np.array(times),
+            "outputs": {k: np.array(v) for k, v in outs.items()},
+            "states": np.array(boxes), "wall_time_s": time.perf_counter() - start}
+
+
+# --- the vehicle's closed loop -----------------------------------------------------------
+FILTER_STATES = ("h_ref", "h_ref_dot")
+
+
+def pitch_system(envelope, *, horizon: float, inputs: Mapping[str, Sequence[float]] | None
+                 = None, coordinates: str = "errors") -> tuple[ReachSystem, dict]:
+    """The closed loop of :mod:`this module <ahv_analysis.certify.reach>` for ``envelope``.
+
+    Returns ``(system, info)``: the :class:`ReachSystem` (states: the plant's and the
+    altitude filter's; parameters: the coefficients the envelope perturbs; inputs:
+    ``Phi`` and ``thrust_dist`` in their envelope boxes unless ``inputs`` gives them)
+    and ``info`` with the nominal coefficient values, their half-widths and the laws'
+    outputs.  With ``coordinates="errors"`` (the default) ``alpha`` and ``Q`` are
+    replaced by the laws' normalized errors ``e_alpha_nor``, ``e_Q_nor`` (a change of
+    coordinates by the chain rule: the high-gain cascade (48), (56) is then a
+    contraction of each error, where in ``(alpha, Q)`` it multiplies ``dalpha`` by
+    ``d delta_e / d alpha`` of order 1e5); ``"plant"`` keeps the plant's states.  The
+    outputs: ``delta_e``, ``delta_c``, ``v_Q``, ``v_Q_dot`` (``v_Q`` differentiated along
+    the closed loop), ``e_Q_nor``, ``e_alpha_nor``, ``e_gamma_nor``, ``Q_dot``,
+    ``eta1_ddot``, ``eta2_ddot``.
+    """
+    from ahv_analysis.controllers.laws import (altitude_law, command_filter_rates,
+                                               fpa_reference)
+    from ahv_analysis.controllers.scenario import controller_params
+    from ahv_analysis.model.dynamics import STATES, flight_condition, plant_equations
+    from ahv_analysis.model.parameters import PERTURBABLE_GROUPS, load_parameters
+    from ahv_analysis.model.propulsion import CONSTANT, fer_saturation
+    from ahv_analysis.ops import SYMBOLIC
+
+    s = envelope.to_scenario()
+    if s.limit_surfaces:
+        raise ValueError("scenario.limit_surfaces = True: the reach set follows the laws "
+                         "(41), (56) unlimited, as the certificate does")
+    nominal_set = load_parameters(s.params)
+    c = nominal_set.to_params()
+    t = sp.Symbol("t", real=True)
+    x = [sp.Symbol(n, real=True) for n in STATES]
+    fs = [sp.Symbol(n, real=True) for n in FILTER_STATES]
+    params, nominal, halfwidth = [], {}, {}
+    for key, coef in nominal_set.coefficients.items():
+        frac = float(envelope.uncertainty.get(coef.group, 0.0))
+        if coef.group in PERTURBABLE_GROUPS and frac > 0.0 and coef.value != 0.0:
+            sym = sp.Symbol(key, real=True)
+            c[key] = sym
+            params.append(sym)
+            nominal[key] = float(coef.value)
+            halfwidth[key] = abs(float(coef.value)) * frac
+    phi, dist = sp.Symbol("Phi", real=True), sp.Symbol("thrust_dist", real=True)
+    phi_choke = sp.Symbol("Phi_choke", positive=True)
+    cond = flight_condition(t, x, dict(c, choke_const=phi_choke), SYMBOLIC, choking=CONSTANT)
+    ctl = controller_params(s, nominal_set)
+    p_alt = ctl["altitude"]
+    gamma_ref = fpa_reference(x[1], fs[0], fs[1], x[0], s.k_h, SYMBOLIC)
+    alt = altitude_law(t, x[2], gamma_ref, x[3], x[4], p_alt, SYMBOLIC)
+    u = (phi, alt["delta_c"], alt["delta_e"], dist)
+    xdot, signals = plant_equations(t, x, u, c, SYMBOLIC, condition=cond)
+    sat = {fer_saturation(phi, c["Phi_cool"], phi_choke, SYMBOLIC): phi}
+    xdot = [sp.sympify(e).xreplace(sat) for e in xdot]
+    fdot = command_filter_rates(fs[0], fs[1], s.h_cmd, s.filter_zeta, s.filter_omega_n)
+    rates = xdot + [sp.sympify(e) for e in fdot]
+    states = x + fs
+    v_q = sp.sympify(alt["v_Q"])
+    v_q_dot = sp.diff(v_q, t) + sum(sp.diff(v_q, v) * r for v, r in zip(states, rates))
+    outputs = {"delta_e": alt["delta_e"], "delta_c": alt["delta_c"], "v_Q": v_q,
+               "v_Q_dot": v_q_dot, "e_Q_nor": alt["e_Q_nor"],
+               "e_alpha_nor": alt["e_alpha_nor"], "e_gamma_nor": alt["e_gamma_nor"],
+               "alpha": x[3], "Q": x[4],
+               "Q_dot": xdot[4], "eta1_ddot": xdot[6], "eta2_ddot": xdot[8]}
+    outputs = {k: sp.sympify(v).xreplace(sat) for k, v in outputs.items()}
+    if coordinates == "errors":
+        # (alpha, Q) -> (e_alpha_nor, e_Q_nor): the laws' own error coordinates (34)-(38)
+        # as states; the rates by the chain rule along the plant (d phi/dx f + d phi/dt),
+        # then alpha, Q replaced by the inverse map alpha = v_alpha + beta_alpha e_alpha,
+        # Q = v_Q + beta_Q e_Q
+        ea, eq = sp.Symbol("e_alpha_nor", real=True), sp.Symbol("e_Q_nor", real=True)
+        alpha_of = sp.sympify(alt["v_alpha"]) + sp.sympify(alt["beta_alpha"]) * ea
+        q_of = sp.sympify(v_q).subs(x[3], alpha_of) + sp.sympify(alt["beta_Q"]) * eq
+        inverse = {x[3]: alpha_of}
+        new_rates = []
+        for phi_k in (alt["e_alpha_nor"], alt["e_Q_nor"]):
+            phi_k = sp.sympify(phi_k)
+            new_rates.append(sp.diff(phi_k, t) + sum(sp.diff(phi_k, v) * r
+                                                     for v, r in zip(states, rates)))
+
+        def change(e):
+            return sp.sympify(e).xreplace(sat).subs(x[4], q_of).subs(inverse)
+
+        rates = [change(r) for r in rates]
+        rates[3], rates[4] = change(new_rates[0]), change(new_rates[1])
+        states = x[:3] + [ea, eq] + x[5:] + fs
+        outputs = {k: change(v) for k, v in outputs.items()}
+    elif coordinates != "plant":
+        raise ValueError(f"coordinates = {coordinates!r} must be 'errors' or 'plant'")
+    boxes = {"Phi": envelope.box("Phi"), "thrust_dist": envelope.box("thrust_dist")}
+    boxes.update({k: tuple(map(float, v)) for k, v in (inputs or {}).items()})
+    unknown = sorted(set(boxes) - {"Phi", "thrust_dist"})
+    if unknown:
+        raise ValueError(f"inputs: {', '.join(unknown)} are not inputs of the reach set "
+                         "(Phi, thrust_dist)")
+    system = ReachSystem(rates=rates, states=states, parameters=params,
+                         inputs={phi: boxes["Phi"], dist: boxes["thrust_dist"]},
+                         outputs=outputs)
+    return system, {"nominal": nominal, "halfwidth": halfwidth, "inputs": boxes,
+                    "horizon": float(horizon)}
+
+
+def consistent_start(envelope) -> dict[str, float]:
+    """The nominal plant's consistent start (``docs/certificate-tube.md``): state by name.
+
+    The nominal trim at ``(V0, h0, gamma0)`` holding ``alpha0``, with ``gamma(0)`` and
+    ``alpha(0)`` moved so that the laws (41), (56) command the trim's deflections at
+    ``t = 0`` (the rule of :mod:`ahv_analysis.controllers.start`, solved here on the
+    laws alone: no actuator), and the altitude filter at ``h_ref(0) = h0 - e_h0``, at
+    rest.
+    """
+    import scipy.optimize
+
+    from ahv_analysis.analysis.trim import find_trim
+    from ahv_analysis.controllers.laws import altitude_law, fpa_reference
+    from ahv_analysis.controllers.scenario import controller_params, initial_references
+    from ahv_analysis.model.dynamics import STATES
+    from ahv_analysis.model.parameters import load_parameters
+    from ahv_analysis.model.plant import plant_params
+
+    s = envelope.to_scenario()
+    nominal_set = load_parameters(s.params)
+    trim = find_trim(s.V0, s.h0, math.radians(s.gamma0_deg), alpha=math.radians(s.alpha0_deg),
+                     params=plant_params(nominal_set, choking=s.choking_model))
+    x = dict(zip(STATES, map(float, trim.states)))
+    dc, de = float(trim.inputs[1]), float(trim.inputs[2])
+    p_alt = controller_params(s, nominal_set)["altitude"]
+    _, h_ref0 = initial_references(s)
+    g_ref = fpa_reference(x["h"], h_ref0, 0.0, x["V"], s.k_h)
+
+    def law(gamma, alpha):
+        return altitude_law(0.0, gamma, g_ref, alpha, x["Q"], p_alt)
+
+    b_g = law(g_ref, x["alpha"])["beta_gamma"]
+    x["gamma"] = scipy.optimize.brentq(lambda g: law(g, x["alpha"])["delta_c"] - dc,
+                                       g_ref - 0.999 * b_g, g_ref + 0.999 * b_g, xtol=1e-15)
+    # alpha within the branch |e_alpha_nor|, |e_Q_nor| < 1 of the tangent errors
+    first = law(x["gamma"], x["alpha"])
+    v_a, b_a = first["v_alpha"], first["beta_alpha"]
+    grid = np.linspace(v_a - 0.999 * b_a, v_a + 0.999 * b_a, 4001)
+
+    def miss(a):
+        out = law(x["gamma"], a)
+        return out["delta_e"] - de if abs(out["e_Q_nor"]) < 1 else math.nan
+
+    vals = np.array([miss(a) for a in grid])
+    ok = np.nonzero(np.isfinite(vals[:-1]) & np.isfinite(vals[1:])
+                    & (np.sign(vals[:-1]) != np.sign(vals[1:])))[0]
+    if not len(ok):
+        raise ValueError("consistent start: no alpha(0) within the error bounds makes the "
+                         "law (56) command the trim's elevator")
+    i = ok[np.argmin(np.abs(grid[ok] - x["alpha"]))]
+    x["alpha"] = scipy.optimize.brentq(miss, grid[i], grid[i + 1], xtol=1e-15)
+    final = law(x["gamma"], x["alpha"])
+    x["e_alpha_nor"], x["e_Q_nor"] = float(final["e_alpha_nor"]), float(final["e_Q_nor"])
+    x["h_ref"], x["h_ref_dot"] = h_ref0, 0.0
+    return x
+
+
+@dataclasses.dataclass(frozen=True)
+class PitchReach:
+    """Outcome of :func:`pitch_reach` (``to_dict`` is JSON-ready).
+
+    Attributes
+    ----------
+    horizon : float
+        Seconds from the start.
+    reached : float
+        Seconds the reach set was continued (``< horizon`` when a step failed).
+    bounds : dict
+        Output name -> ``[lo, hi]`` over ``[0, reached]``.
+    delta_e_max_deg : float
+        ``sup |delta_e|`` over ``[0, reached]`` [deg].
+    within_limit : bool
+        ``delta_e_max_deg <= limit_deg`` over the whole horizon.
+    first_over : float or None
+        Start of the first step whose ``|delta_e|`` bound passes the limit.
+    series : dict
+        ``t`` and per output ``lo``, ``hi`` every ``record_every`` steps.
+    settings : dict
+        Steps, step size, generators, the inputs' boxes, the initial set.
+    error : str or None
+        Why the reach set stopped early.
+    wall_time_s : float
+    """
+
+    horizon: float
+    reached: float
+    bounds: dict
+    delta_e_max_deg: float
+    within_limit: bool
+    first_over: float | None
+    series: dict
+    settings: dict
+    error: str | None
+    wall_time_s: float
+
+    def to_dict(self):
+        return dataclasses.asdict(self)
+
+
+def pitch_reach(envelope, *, horizon: float = 1.0, steps: int = 2000,
+                max_generators: int = 60, limit_deg: float = 30.0,
+                initial_radius: Mapping[str, float] | None = None,
+                inputs: Mapping[str, Sequence[float]] | None = None,
+                record_every: int = 10, coordinates: str = "errors") -> PitchReach:
+    """The relational reach set of the closed loop from the consistent start.
+
+    Parameters
+    ----------
+    envelope : Envelope
+        Its scenario (gains, start, filter), uncertainty (the coefficient generators)
+        and the boxes of ``Phi`` and ``thrust_dist`` (inputs).
+    horizon : float, optional
+        Seconds (> 0).
+    steps : int, optional
+        Steps of the validated integrator (>= 1).
+    max_generators : int, optional
+        Generators kept (the coefficients' always).
+    limit_deg : float, optional
+        The elevator's limit the bound is compared with.
+    initial_radius : mapping, optional
+        Half-widths of an initial box about the start, by state name (the start of a
+        drawn plant is its own trim; zero by default: the nominal consistent start).
+    inputs : mapping, optional
+        Boxes of ``Phi``, ``thrust_dist`` replacing the envelope's.
+    record_every : int, optional
+    coordinates : {"errors", "plant"}, optional
+        :func:`pitch_system`'s.
+
+    Raises
+    ------
+    ValueError
+        For a non-positive ``horizon``, ``steps`` or ``max_generators``, or an unknown
+        state in ``initial_radius``.
+    """
+    if not (isinstance(horizon, (int, float)) and math.isfinite(horizon) and horizon > 0):
+        raise ValueError(f"horizon = {horizon!r} must be a positive number of seconds")
+    for name, value in (("steps", steps), ("max_generators", max_generators),
+                        ("record_every", record_every)):
+        if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+            raise ValueError(f"{name} = {value!r} must be a positive integer")
+    start_time = time.perf_counter()
+    system, info = pitch_system(envelope, horizon=horizon, inputs=inputs,
+                                coordinates=coordinates)
+    x0 = consistent_start(envelope)
+    names = [s.name for s in system.states]
+    radius = dict(initial_radius or {})
+    unknown = sorted(set(radius) - set(names))
+    if unknown:
+        raise ValueError(f"initial_radius: {', '.join(unknown)} are not states "
+                         f"({', '.join(names)})")
+    n, npar = len(names), len(system.parameters)
+    center = np.array([x0[k] for k in names] + [info["nominal"][p.name]
+                                                  for p in system.parameters])
+    gens = np.zeros((n + npar, npar))
+    for j, p in enumerate(system.parameters):
+        # the coefficient's float box contains its rigorous ball (rounded outward)
+        gens[n + j, j] = info["halfwidth"][p.name] * (1 + 4 * _EPS)
+    z0 = Zonotope(center, gens, keep=npar)
+    z0 = z0.add_box(np.array([float(radius.get(k, 0.0)) for k in names] + [0.0] * npar))
+    error, reached = None, float(horizon)
+    try:
+        res = reach(system, z0, 0.0, horizon, steps, max_generators=max_generators,
+                    record_every=1)
+    except ArithmeticError as exc:
+        error, res = str(exc), None
+    if res is None:
+        # continue as far as the steps go: halve the horizon until it runs
+        h = horizon / steps
+        k = steps
+        while res is None and k > 1:
+            k //= 2
+            try:
+                res = reach(system, z0, 0.0, k * h, k, max_generators=max_generators,
+                            record_every=1)
+                reached = k * h
+            except ArithmeticError:
+                res = None
+        if res is None:
+            reached = 0.0
+    bounds, series = {}, {"t": []}
+    delta_max, first_over = math.inf, None
+    if res is not None:
+        outs = res["outputs"]
+        for name, arr in outs.items():
+            bounds[name] = [float(arr[:, 0].min()), float(arr[:, 1].max())]
+        de = outs["delta_e"]
+        mags = np.maximum(np.abs(de[:, 0]), np.abs(de[:, 1]))
+        delta_max = math.degrees(float(mags.max()))
+        over = np.nonzero(np.degrees(mags) > limit_deg)[0]
+        first_over = float(res["times"][over[0]]) if len(over) else None
+        idx = np.arange(0, len(res["times"]), record_every)
+        series["t"] = res["times"][idx].tolist()
+        for name, arr in outs.items():
+            series[name] = {"lo": arr[idx, 0].tolist(), "hi": arr[idx, 1].tolist()}
+        for i, name in enumerate(names):
+            bounds[name] = [float(res["states"][:, i, 0].min()),
+                            float(res["states"][:, i, 1].max())]
+    settings = {"steps": int(steps), "step_s": horizon / steps,
+                "max_generators": int(max_generators), "limit_deg": float(limit_deg),
+                "inputs": {k: list(v) for k, v in info["inputs"].items()},
+                "initial": {k: float(x0[k]) for k in names},
+                "initial_radius": {k: float(v) for k, v in radius.items()},
+                "coefficients": {k: [info["nominal"][k], info["halfwidth"][k]]
+                                 for k in info["nominal"]}}
+    return PitchReach(horizon=float(horizon), reached=float(reached), bounds=bounds,
+                      delta_e_max_deg=delta_max,
+                      within_limit=bool(error is None and delta_max <= limit_deg),
+                      first_over=first_over, series=series, settings=settings, error=error,
+                      wall_time_s=time.perf_counter() - start_time)
