@@ -173,14 +173,20 @@ def free_response_bound(zeta: float, omega: float, x0: float | arb,
     return tuple(out)
 
 
-def filter_ranges(x0: float, command: float, zeta: float,
-                  omega: float) -> tuple[tuple[float, float], tuple[float, float]]:
+def filter_ranges(x0: float, command: float, zeta: float, omega: float,
+                  window: Sequence[float] | None = None
+                  ) -> tuple[tuple[float, float], tuple[float, float]]:
     """Range of ``x`` and ``x'`` of the command filter's step response from rest at ``x0``.
 
     ``x = r - D exp(-sigma t)(cos(wd t) + sigma/wd sin(wd t))``, ``D = r - x0``: ``x``
     overshoots once by ``D q`` (``q = exp(-sigma pi / wd)``); ``x' = D omega^2/wd
     exp(-sigma t) sin(wd t)`` peaks at ``wd t = atan(wd / sigma)`` and swings back by
     ``q`` of that.  Returns ``((lo, hi), (rate_lo, rate_hi))``, floats rounded outward.
+
+    With ``window = (t0, t1)`` the ranges over ``t0 <= t <= t1`` only (a time slice of
+    :mod:`ahv_analysis.certify.tube`): both closed forms at the ends and at every
+    stationary point inside (``wd t = k pi`` for ``x``, ``wd t = atan(wd / sigma) + k
+    pi`` for ``x'``), in ``arb`` balls; ``t1`` may be ``inf``.
     """
     if not (0.0 < zeta < 1.0) or not omega > 0.0:
         raise ValueError(f"filter zeta = {zeta!r}, omega = {omega!r}: needs 0 < zeta < 1 "
@@ -188,6 +194,8 @@ def filter_ranges(x0: float, command: float, zeta: float,
     z, w = arb(zeta), arb(omega)
     sigma, wd = z * w, w * (1 - z * z).sqrt()
     d = arb(command) - arb(x0)
+    if window is not None:
+        return _window_ranges(arb(x0), arb(command), d, sigma, wd, w, window)
     q = (-sigma * arb.pi() / wd).exp()
     ends = [arb(x0), arb(command) + d * q]
     ts = arb.atan2(wd, sigma) / wd
@@ -195,6 +203,50 @@ def filter_ranges(x0: float, command: float, zeta: float,
     rates = [peak, -peak * q, arb(0)]
     return ((min(lower_float(e) for e in ends), max(upper_float(e) for e in ends)),
             (min(lower_float(e) for e in rates), max(upper_float(e) for e in rates)))
+
+
+def _window_ranges(x0, r, d, sigma, wd, w, window):
+    t0, t1 = (float(v) for v in window)
+    if not (0.0 <= t0 <= t1):
+        raise ValueError(f"window = {window!r} must have 0 <= t0 <= t1")
+
+    def x(t):
+        if t is None:
+            return r
+        t = t if isinstance(t, arb) else arb(t)
+        e = (-sigma * t).exp()
+        return r - d * e * ((wd * t).cos() + sigma / wd * (wd * t).sin())
+
+    def rate(t):
+        if t is None:
+            return arb(0)
+        t = t if isinstance(t, arb) else arb(t)
+        return d * w * w / wd * (-sigma * t).exp() * (wd * t).sin()
+
+    end = None if math.isinf(t1) else t1
+    pi = arb.pi()
+    pos, vel = [x(t0), x(end)], [rate(t0), rate(end)]
+    for phase, values, fn in ((arb(0), pos, x), (arb.atan2(wd, sigma), vel, rate)):
+        k = max(0, math.floor(float(((wd * t0 - phase) / pi).mid())) - 1)
+        while True:
+            tk = (phase + k * pi) / wd
+            if tk.lower() > t1:
+                break
+            if tk.upper() >= t0:
+                # a stationary point that rounding leaves straddling an end counts too
+                values.append(fn(tk))
+            k += 1
+            if k > 10000:
+                break
+    return ((min(lower_float(v) for v in pos), max(upper_float(v) for v in pos)),
+            (min(lower_float(v) for v in vel), max(upper_float(v) for v in vel)))
+
+
+def _ball(value):
+    """An ``arb`` ball of a number or of a ``[lo, hi]`` pair."""
+    if isinstance(value, (list, tuple)):
+        return interval(*value)
+    return arb(float(value))
 
 
 # --- the fixed point ----------------------------------------------------------------------
@@ -317,9 +369,10 @@ def default_limits(envelope: Envelope, *, surface_limit_deg: float = 30.0,
 
 
 def implied_boxes(envelope: Envelope, certificate: Certificate, expr: BoundExpressions,
-                  initial_eta: Mapping[str, float], *, surface_bound: str = "quotient",
+                  initial_eta: Mapping[str, Any], *, surface_bound: str = "quotient",
+                  initial_e_h: float | None = None,
                   ratio_tolerance: float = 0.01,
-                  ratio_max_boxes: int = 100000) -> tuple[dict, dict]:
+                  ratio_max_boxes: int = 20000) -> tuple[dict, dict]:
     """The boxes a certificate of ``envelope`` implies (see the module docstring).
 
     ``extra["surface_ratio"]`` reports, beside the chain's quotient
@@ -336,7 +389,13 @@ def implied_boxes(envelope: Envelope, certificate: Certificate, expr: BoundExpre
         Of ``envelope``.
     expr : BoundExpressions
     initial_eta : mapping
-        ``eta1``, ``eta1_dot``, ``eta2``, ``eta2_dot`` at ``t = 0`` (the trim).
+        ``eta1``, ``eta1_dot``, ``eta2``, ``eta2_dot`` at the envelope's first time
+        (the trim at ``t = 0``): numbers or ``[lo, hi]`` pairs.
+    initial_e_h : float, optional
+        ``|h - h_ref|`` at the envelope's first time (default ``|e_h0|`` of the
+        scenario); the comparison lemma bounds ``|e_h|`` by the larger of it and the
+        governor's term.  The command filters' ranges are taken over the envelope's
+        time interval (``filter_ranges(window=...)``).
     surface_bound : {"quotient", "ratio"}, optional
     ratio_tolerance, ratio_max_boxes : optional
         Settings of the ratio's branch-and-bound.
@@ -417,14 +476,26 @@ def implied_boxes(envelope: Envelope, certificate: Certificate, expr: BoundExpre
 
     # altitude and flight-path angle: command filter, governor (15), comparison lemma
     s = scenario
-    (h_lo, h_hi), (hd_lo, hd_hi) = filter_ranges(s.h0, s.h_cmd, s.filter_zeta,
-                                                 s.filter_omega_n)
-    (v_lo, v_hi), _ = filter_ranges(s.V0, s.V_cmd, s.filter_zeta, s.filter_omega_n)
+    from ahv_analysis.controllers.scenario import initial_references
+
+    v_des0, h_ref0 = initial_references(s)
+    window = tuple(envelope.time)
+    (h_lo, h_hi), (hd_lo, hd_hi) = filter_ranges(h_ref0, s.h_cmd, s.filter_zeta,
+                                                 s.filter_omega_n, window=window)
+    (v_lo, v_hi), _ = filter_ranges(v_des0, s.V_cmd, s.filter_zeta, s.filter_omega_n,
+                                    window=window)
     V = interval(*boxes["V"])
-    sup_beta_g = arb(k["beta_gamma_w0"]).max(arb(k["beta_gamma_winf"]))
-    e_h = V.abs_upper() * sup_beta_g * arb(b["gamma"]) / arb(s.k_h)
+    # sup of beta_gamma over the window: it decays from beta(t0) (or rises to winf)
+    # beta (16) = (w0 - winf) decay + winf with decay over the envelope's time interval
+    sup_beta_g = interval(*envelope.decay_box(k["beta_gamma_tau"])).abs_upper() * \
+        (arb(k["beta_gamma_w0"]) - arb(k["beta_gamma_winf"])).abs_upper() + \
+        arb(k["beta_gamma_winf"])
+    sup_beta_g = sup_beta_g.min(arb(k["beta_gamma_w0"]).max(arb(k["beta_gamma_winf"])))
+    e_h0 = arb(abs(float(s.e_h0 if initial_e_h is None else initial_e_h)))
+    e_h = (V.abs_upper() * sup_beta_g * arb(b["gamma"]) / arb(s.k_h)).max(e_h0)
     put("h", interval(h_lo, h_hi) + interval(-upper_float(e_h), upper_float(e_h)),
-        "h_ref +- V beta_gamma b_gamma / k_h (governor (15), comparison lemma)")
+        "h_ref +- max(|e_h(t0)|, V beta_gamma b_gamma / k_h) (governor (15), comparison "
+        "lemma)")
     e_h_box = interval(-upper_float(e_h), upper_float(e_h))
     arg = (-arb(s.k_h) * e_h_box + interval(hd_lo, hd_hi)) / V
     if not (arg.upper() < 1 and arg.lower() > -1):
@@ -460,8 +531,8 @@ def implied_boxes(envelope: Envelope, certificate: Certificate, expr: BoundExpre
         # about the equilibrium of the forcing's centre, x~ = x - wc / omega^2
         eq = wc / (arb(omega) * arb(omega))
         gains = oscillator_gains(zeta, omega)
-        x0 = arb(float(initial_eta[f"eta{i}"])) - eq
-        p0, r0, a0 = free_response_bound(zeta, omega, x0, float(initial_eta[f"eta{i}_dot"]))
+        x0 = _ball(initial_eta[f"eta{i}"]) - eq
+        p0, r0, a0 = free_response_bound(zeta, omega, x0, _ball(initial_eta[f"eta{i}_dot"]))
         pos = p0 + gains["position"] * wr
         rate = r0 + gains["rate"] * wr
         acc = a0 + gains["acceleration"] * wr
@@ -483,7 +554,8 @@ def close(envelope: Envelope, *, surface_limit_deg: float = 30.0, limit_factor: 
           progress: bool = False, limits: Mapping[str, Sequence[float]] | None = None,
           quantities: Sequence[str] | None = None,
           bounding: str = "interval", surface_bound: str = "quotient",
-          initial_eta: Mapping[str, float] | None = None) -> Certificate:
+          initial_eta: Mapping[str, Any] | None = None,
+          initial_e_h: float | None = None) -> Certificate:
     """Iterate the vehicle's envelope to an invariant one, or find what breaks it.
 
     Every iteration certifies the current envelope (the branch-and-bound of
@@ -493,8 +565,9 @@ def close(envelope: Envelope, *, surface_limit_deg: float = 30.0, limit_factor: 
     ``quantities`` restricts the closure to some implied boxes (default: all); the
     others are then stated, and listed so in ``closure["stated"]``.
     ``surface_bound`` is :func:`implied_boxes`'s (recorded in the closure);
-    ``initial_eta`` replaces the trim's elastic state at the envelope's start (a
-    later time slice starts where the flight is, see :mod:`ahv_analysis.certify.tube`).
+    ``initial_eta`` (numbers or ``[lo, hi]`` pairs) and ``initial_e_h`` replace the
+    trim's elastic state and ``|e_h0|`` at the envelope's first time (a later time
+    slice starts where the flight is, see :mod:`ahv_analysis.certify.tube`).
 
     Returns
     -------
@@ -516,7 +589,10 @@ def close(envelope: Envelope, *, surface_limit_deg: float = 30.0, limit_factor: 
     limits = dict(limits or default_limits(envelope, surface_limit_deg=surface_limit_deg,
                                            limit_factor=limit_factor))
     eta0 = (initial_elastic_state(envelope) if initial_eta is None
-            else {k: float(initial_eta[k]) for k in ("eta1", "eta1_dot", "eta2", "eta2_dot")})
+            else {k: (list(map(float, initial_eta[k])) if isinstance(initial_eta[k],
+                                                                     (list, tuple))
+                      else float(initial_eta[k]))
+                  for k in ("eta1", "eta1_dot", "eta2", "eta2_dot")})
     certs = []
 
     def implied(env_boxes):
@@ -532,7 +608,7 @@ def close(envelope: Envelope, *, surface_limit_deg: float = 30.0, limit_factor: 
         from ahv_analysis.symbolic.expressions import derive_expressions
 
         boxes, extra = implied_boxes(env, cert, derive_expressions(env.to_scenario()), eta0,
-                                     surface_bound=surface_bound)
+                                     surface_bound=surface_bound, initial_e_h=initial_e_h)
         return _only(boxes, quantities), extra
 
     fp = fixed_point(dict(envelope.boxes), implied, limits, max_iterations=max_iterations)
@@ -564,6 +640,7 @@ def close(envelope: Envelope, *, surface_limit_deg: float = 30.0, limit_factor: 
                                for b in it["implied"].values() if b.get("conditional")}),
         "iterations": iterations,
         "surface_bound": surface_bound,
+        "initial_e_h": None if initial_e_h is None else float(initial_e_h),
         "surface_ratio": next((it["extra"]["surface_ratio"] for it in reversed(fp.iterations)
                                if it.get("extra") and "surface_ratio" in it["extra"]), None),
     }
@@ -619,7 +696,8 @@ def recheck_closure(cert: Certificate, envelope: Envelope,
         result = recheck_certificate(sub)
         replay.append((diff, result))
         boxes, extra = implied_boxes(sub_env, sub, expr, eta0,
-                                     surface_bound=closure.get("surface_bound", "quotient"))
+                                     surface_bound=closure.get("surface_bound", "quotient"),
+                                     initial_e_h=closure.get("initial_e_h"))
         return _only(boxes, closure.get("quantities")), extra
 
     start = Envelope.from_dict(saved_iterations[0]["certificate"]["envelope"],
