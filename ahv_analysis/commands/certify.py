@@ -26,6 +26,13 @@ envelope in file units when closed, else ``null``), ``broken_by`` (``quantity``,
 ``stated`` and ``conditional`` (what the closure does not imply, and the implied
 boxes that rest on a stated condition) and ``iterations`` (their count).
 
+With ``--close --tube`` (issue 24) the flight is cut into time slices, each closed on
+its own (:mod:`ahv_analysis.certify.tube`): ``--json`` prints ``slices`` (per slice
+``t0``, ``t1``, ``closed``, ``broken_by``, ``closed_loops``, ``canard_within_limit``,
+``delta_c_implied_deg``, ``hands_off``, ``wall_time_s``), ``closed_loops_all``,
+``canard_closes`` and ``wall_time_s``; ``--out DIR`` writes ``tube.json`` and one
+certificate per slice (``slice-<k>.json``).
+
 Exit status: 0 certified (and, with ``--from-run``, every bound dominates the run);
 1 a bound does not dominate what the run observed; 2 refused input (a bad envelope,
 option, run folder or certificate file, named in the message, before any work);
@@ -82,6 +89,11 @@ def add_arguments(parser):
                         help="with --close: search k_alpha, the performance functions' "
                              "scale and the uncertainty level for settings that close; "
                              "--out FILE gets the search (JSON) and FILE's .png figure")
+    parser.add_argument("--tube", action="store_true",
+                        help="with --close: close time slices of the flight one by one "
+                             "(envelopes from the command filters' range over each slice "
+                             "and the governors); --out DIR gets tube.json and one "
+                             "certificate per slice")
     parser.add_argument("--fly-runs", type=int, default=4, metavar="N",
                         help="with --search: Monte Carlo runs (fast path) of the best "
                              "setting at the largest uncertainty level, held against its "
@@ -137,7 +149,14 @@ def run(args):
             raise ValueError(f"--fly-runs {args.fly_runs!r}: must be >= 0")
         if args.from_run or args.recheck:
             raise ValueError("--search does not combine with --from-run or --recheck")
+    if args.tube:
+        if not args.close:
+            raise ValueError("--tube needs --close")
+        if args.search or args.from_run:
+            raise ValueError("--tube does not combine with --search or --from-run")
     envelope = load_envelope(args.envelope) if args.envelope else default_envelope()
+    if args.tube:
+        return _tube(args, envelope, start)
     if args.search:
         return _search(args, envelope, start)
 
@@ -220,6 +239,57 @@ def _is_certificate(path):
     except (OSError, ValueError):
         return False
     return isinstance(data, dict) and all(k in data for k in _CERTIFICATE_KEYS)
+
+
+def _tube(args, envelope, start):
+    """``--close --tube``: :func:`ahv_analysis.certify.tube.tube`, per slice verdicts.
+
+    ``--out DIR`` (a folder, written atomically) gets ``tube.json`` (the summary below
+    with every slice's attempts, envelope and surface ratios) and ``slice-<k>.json``,
+    each slice's certificate (``--recheck`` replays it).  ``--json`` prints
+    ``slices`` (per slice ``t0``, ``t1``, ``closed``, ``broken_by``, ``closed_loops``,
+    ``canard_within_limit``, ``delta_c_implied_deg``, ``hands_off``, ``wall_time_s``),
+    ``closed_loops_all``, ``canard_closes`` and ``wall_time_s``.
+    """
+    from ahv_analysis.certify.certificate import _jsonable
+    from ahv_analysis.certify.tube import tube
+    from ahv_analysis.outputs import owned_output
+
+    def compute():
+        return tube(envelope, tolerance=args.tolerance, max_boxes=args.max_boxes,
+                    max_iterations=args.max_iterations,
+                    surface_limit_deg=args.surface_limit_deg, bounding=args.bounding,
+                    progress=not args.no_progress)
+
+    keys = ("t0", "t1", "closed", "broken_by", "closed_loops", "canard_within_limit",
+            "delta_c_implied_deg", "hands_off", "wall_time_s")
+    if args.out:
+        with owned_output(args.out, "certify", force=args.force) as staging:
+            result = compute()
+            for index, cert in result["certificates"].items():
+                cert.to_json(staging / f"slice-{index}.json")
+            result["wall_time_s"] = time.perf_counter() - start
+            body = {k: v for k, v in result.items() if k != "certificates"}
+            (staging / "tube.json").write_text(json.dumps(_jsonable(body), indent=1))
+    else:
+        result = compute()
+        result["wall_time_s"] = time.perf_counter() - start
+    summary = {"slices": [{k: s[k] for k in keys} for s in result["slices"]],
+               "closed_loops_all": result["closed_loops_all"],
+               "canard_closes": result["canard_closes"], "wall_time_s": result["wall_time_s"]}
+    if args.json:
+        print(json.dumps(_jsonable(summary), indent=2))
+    else:
+        for s in summary["slices"]:
+            b = s["broken_by"]
+            print(f"[{s['t0']:g}, {s['t1']:g}] s: "
+                  + ("closed" if s["closed"] else f"broken by {b['quantity']}")
+                  + f"; loops that close: {', '.join(s['closed_loops']) or 'none'}; "
+                  f"delta_c implied +-{max(map(abs, s['delta_c_implied_deg'] or [0])):.1f} deg")
+        print(f"closed in every slice: {', '.join(summary['closed_loops_all']) or 'none'}; "
+              f"canard within its limit everywhere: {summary['canard_closes']}; "
+              f"{summary['wall_time_s']:.0f} s")
+    return status.OK
 
 
 def _search(args, envelope, start):

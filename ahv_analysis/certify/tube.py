@@ -1,0 +1,297 @@
+"""Envelopes that follow the flight: a tube of time slices, each certified and closed.
+
+One envelope for the whole flight must hold the climb's start and its end at once
+(``V`` from 6,000 to 8,000 ft/s, ``h`` over 10,000 ft), and the performance functions
+at ``t = 0``, their widest.  :func:`tube` cuts the flight into time slices
+``[t_k, t_{k+1}]`` (:data:`DEFAULT_SLICES`) and builds each slice's envelope from what
+the controller commands over it:
+
+* ``V``: the velocity filter's exact range over the slice
+  (:func:`~ahv_analysis.certify.closure.filter_ranges` with ``window``) ``+- beta_V(t_k)``;
+* ``h``: the altitude filter's range ``+- V_max beta_gamma(t_k) / k_h`` (the governor
+  (15) with ``|e_gamma_nor| < 1``, the closure's comparison lemma);
+* ``gamma``: the governor (15) over those boxes, ``asin((-k_h e_h + h_ref_dot) / V)``,
+  ``+- beta_gamma(t_k)``;
+* ``alpha``: ``alpha_nom - beta_gamma e_gamma_nor + beta_alpha e_alpha_nor`` (34)-(38)
+  over the slice with ``|e_nor| <= 1``;
+* every other box as the base envelope states it; the time interval is the slice (so
+  every performance function and the nominal AoA are taken over it).
+
+Each slice is then closed on its own (:func:`~ahv_analysis.certify.closure.close`,
+with the ratio bound (43) for the surfaces, ``surface_bound="ratio"``): its initial
+normalized errors are the previous slice's certified bounds, its initial elastic
+state and ``|e_h|`` the previous slice's implied boxes (the trim and ``|e_h0|`` for the
+first).  When the whole closure breaks, the loop of the quantity that broke it is
+set aside and the others are closed over their own quantities (the set-aside loop's
+boxes then stated): ``closed_loops`` lists the loops whose quantities close
+(``LOOP_QUANTITIES``).  The method, its soundness argument and the measured slices
+are in ``docs/certificate-tube.md``.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Sequence
+
+from flint import arb
+
+from ahv_analysis.certify.interval import compile_arb, interval, lower_float, upper_float
+
+__all__ = ["DEFAULT_SLICES", "LOOP_QUANTITIES", "slice_envelope", "tube"]
+
+# slice boundaries [s]: short where the transient and the performance functions change
+# fast, long later; the last slice ends at the scenario's duration
+DEFAULT_SLICES = (0.0, 1.0, 5.0, 20.0, 60.0, 120.0)
+# the implied boxes that belong to each loop
+LOOP_QUANTITIES = {
+    "V": ("V", "e_V_nor"),
+    "gamma": ("h", "gamma", "e_gamma_nor", "delta_c"),
+    "alpha": ("alpha", "e_alpha_nor"),
+    "Q": ("Q", "e_Q_nor", "delta_e", "eta1", "eta1_dot", "eta1_ddot", "eta2", "eta2_dot",
+          "eta2_ddot"),
+}
+
+
+def _beta(k, loop, envelope):
+    """``sup beta_x`` over the envelope's time interval (16), an ``arb`` ball."""
+    lo, hi = envelope.decay_box(k[f"beta_{loop}_tau"])
+    w0, winf = arb(k[f"beta_{loop}_w0"]), arb(k[f"beta_{loop}_winf"])
+    return ((w0 - winf) * interval(lo, hi) + winf).abs_upper()
+
+
+# the slice's first normalized-error boxes +- rho (the closure widens them to what the
+# certificate implies; the limits are those of rho = 1)
+DEFAULT_RHO = {"V": 0.5, "gamma": 0.5, "alpha": 0.1}
+
+
+def slice_envelope(base, t0: float, t1: float, *, initial=None, rho=None):
+    """The envelope of the slice ``[t0, t1]`` (module docstring).
+
+    Parameters
+    ----------
+    base : Envelope
+        Scenario, uncertainty and the boxes the slice does not derive.
+    t0, t1 : float
+        The slice [s], ``0 <= t0 < t1`` (``t1`` may be ``inf``).
+    initial : mapping, optional
+        Initial normalized errors at ``t0`` (the base's when ``None``).
+    rho : mapping, optional
+        ``|e_x_nor| <= rho_x`` for ``x`` in V, gamma, alpha: the error boxes and the
+        state boxes derived from them (default 1: the widest, ``|e_nor| < 1``).
+    """
+    from ahv_analysis.certify.closure import filter_ranges
+    from ahv_analysis.controllers.scenario import initial_references
+    from ahv_analysis.symbolic.expressions import derive_expressions
+
+    if not (0.0 <= t0 < t1):
+        raise ValueError(f"slice [{t0!r}, {t1!r}] must satisfy 0 <= t0 < t1")
+    env = base.replace(time=(float(t0), float(t1)), name=f"{base.name} [{t0:g}, {t1:g}] s",
+                       initial=dict(initial if initial is not None else base.initial))
+    rho = {x: float((rho or {}).get(x, 1.0)) for x in ("V", "gamma", "alpha")}
+    for x, r in rho.items():
+        if not 0.0 < r <= 1.0:
+            raise ValueError(f"rho[{x!r}] = {r!r} must lie in (0, 1]")
+    start = {f"e_{x}_nor": (-r, r) for x, r in rho.items()}
+    for key, value in env.initial.items():
+        if key in start and abs(value) > start[key][1]:
+            r = min(abs(value) * 1.05, 1.0)
+            start[key] = (-r, r)
+            rho[key[2:-4]] = r
+    env = env.replace(boxes=start)
+    s = env.to_scenario()
+    expr = derive_expressions(s)
+    k = expr.constants
+    v_des0, h_ref0 = initial_references(s)
+    (v_lo, v_hi), _ = filter_ranges(v_des0, s.V_cmd, s.filter_zeta, s.filter_omega_n,
+                                    window=(t0, t1))
+    (h_lo, h_hi), (hd_lo, hd_hi) = filter_ranges(h_ref0, s.h_cmd, s.filter_zeta,
+                                                 s.filter_omega_n, window=(t0, t1))
+    b_v = _beta(k, "V", env)
+    V = interval(v_lo, v_hi) + interval(-1, 1) * b_v * arb(rho["V"])
+    b_g = _beta(k, "gamma", env) * arb(rho["gamma"])
+    e_h = (V.abs_upper() * b_g / arb(s.k_h)).max(arb(abs(float(s.e_h0))))
+    h = interval(h_lo, h_hi) + interval(-1, 1) * e_h
+    arg = (-arb(s.k_h) * interval(-1, 1) * e_h + interval(hd_lo, hd_hi)) / V
+    if not (arg.upper() < 1 and arg.lower() > -1):
+        raise ValueError(f"slice [{t0:g}, {t1:g}] s: the governor (15) argument can leave "
+                         "[-1, 1]")
+    gamma = arg.asin() + interval(-1, 1) * b_g
+    a_expr = expr.implied["alpha"]
+    syms = sorted(a_expr.free_symbols, key=lambda x: x.name)
+    fn = compile_arb([a_expr], syms)
+    args = []
+    for sym in syms:
+        if sym.name in expr.decay:
+            args.append(interval(*env.decay_box(expr.decay[sym.name])))
+        else:
+            args.append(interval(*env.box(sym.name)))
+    (alpha,) = fn(*args)
+    boxes = {"V": (lower_float(V), upper_float(V)), "h": (lower_float(h), upper_float(h)),
+             "gamma": (lower_float(gamma), upper_float(gamma)),
+             "alpha": (lower_float(alpha), upper_float(alpha))}
+    return env.replace(boxes=boxes)
+
+
+def _e_h_bound(env, h_box):
+    """``sup |h - h_ref|`` over a slice from an ``h`` box about the filter's range."""
+    from ahv_analysis.certify.closure import filter_ranges
+    from ahv_analysis.controllers.scenario import initial_references
+
+    s = env.to_scenario()
+    _, h_ref0 = initial_references(s)
+    (r_lo, r_hi), _ = filter_ranges(h_ref0, s.h_cmd, s.filter_zeta, s.filter_omega_n,
+                                    window=env.time)
+    # the slice's boxes are h_ref's range +- e (implied and stated alike), so e is the
+    # overhang of the h box beyond the range on either side
+    return float(max(h_box[1] - r_hi, r_lo - h_box[0], 0.0))
+
+
+def _loop_of(quantity):
+    for loop, names in LOOP_QUANTITIES.items():
+        if quantity in names or quantity == f"g_{loop}":
+            return loop
+    return None
+
+
+def _verdict(cert):
+    c = cert.closure
+    b = c["broken_by"]
+    return {"closed": bool(c["closed"]),
+            "broken_by": None if b is None else {k: b[k] for k in ("quantity", "term",
+                                                                   "iteration", "box",
+                                                                   "limit", "also")},
+            "iterations": len(c["iterations"])}
+
+
+def tube(base, *, slices: Sequence[float] | None = None, end: float | None = None,
+         tolerance: float = 0.01, max_boxes: int = 20000, max_iterations: int = 8,
+         surface_limit_deg: float = 30.0, limit_factor: float = 4.0,
+         bounding: str = "interval", progress: bool = False,
+         rho: dict | None = None) -> dict:
+    """Close every time slice of the flight on its own (module docstring).
+
+    Parameters
+    ----------
+    base : Envelope
+    slices : sequence of float, optional
+        Increasing slice starts [s], the first 0 (default :data:`DEFAULT_SLICES`).
+    end : float, optional
+        End of the last slice [s] (default: the scenario's duration).
+    tolerance, max_boxes, max_iterations, surface_limit_deg, limit_factor, bounding
+        As for :func:`~ahv_analysis.certify.closure.close`.
+    rho : mapping, optional
+        Each slice's first error boxes (:func:`slice_envelope`; default
+        :data:`DEFAULT_RHO`); its limits are the ``rho = 1`` slice's
+        (:func:`~ahv_analysis.certify.closure.default_limits`).
+
+    Returns
+    -------
+    dict
+        ``slices``: per slice ``t0``, ``t1``, ``closed``, ``broken_by``, ``closed_loops``
+        (loops whose quantities close), ``attempts`` (each closure tried: its
+        ``quantities`` and verdict), ``envelope`` (the slice's first envelope, file
+        units), ``surface_ratio`` (``sup |f/g|`` beside the quotient, of the last
+        iteration), ``bound_e_nor`` (certified, per loop), ``hands_off`` (whether the
+        slice's implied states at its end lie in the next slice's boxes) and
+        ``wall_time_s``; ``certificates`` (slice index to the full certificate of the
+        slice's last closure, re-checkable); ``closed_loops_all`` (loops that close in
+        every slice); ``canard_closes`` (``delta_c`` implied inside its limit in every
+        slice); ``wall_time_s``.
+
+    Raises
+    ------
+    ValueError
+        For slice starts that are not increasing from 0 or lie beyond ``end``.
+    """
+    from ahv_analysis.certify.closure import close, default_limits, initial_elastic_state
+
+    start = time.perf_counter()
+    cuts = [float(v) for v in (DEFAULT_SLICES if slices is None else slices)]
+    stop = float(base.to_scenario().duration if end is None else end)
+    if not cuts or cuts[0] != 0.0 or any(b <= a for a, b in zip(cuts, cuts[1:])):
+        raise ValueError(f"slices = {cuts!r} must increase strictly from 0")
+    if not stop > cuts[-1]:
+        raise ValueError(f"end = {stop!r} must lie after the last slice start {cuts[-1]!r}")
+    bounds = list(zip(cuts, cuts[1:] + [stop]))
+    initial = dict(base.initial)
+    eta0 = initial_elastic_state(base)
+    e_h0 = None
+    out, certs = [], {}
+    for index, (t0, t1) in enumerate(bounds):
+        t_slice = time.perf_counter()
+        env = slice_envelope(base, t0, t1, initial=initial,
+                             rho=DEFAULT_RHO if rho is None else rho)
+        widest = slice_envelope(base, t0, t1, initial=initial)
+        limits = default_limits(widest, surface_limit_deg=surface_limit_deg,
+                                limit_factor=limit_factor)
+        opts = {"limits": limits, "surface_limit_deg": surface_limit_deg,
+                "limit_factor": limit_factor,
+                "max_iterations": max_iterations, "tolerance": tolerance,
+                "max_boxes": max_boxes, "bounding": bounding, "progress": progress,
+                "surface_bound": "ratio", "initial_eta": eta0, "initial_e_h": e_h0}
+        attempts, loops = [], list(LOOP_QUANTITIES)
+        cert = close(env, **opts)
+        attempts.append({"quantities": None, **_verdict(cert)})
+        first = cert
+        closed_loops: list[str] = list(LOOP_QUANTITIES) if cert.closure["closed"] else []
+        while not cert.closure["closed"] and loops:
+            loop = _loop_of((cert.closure["broken_by"] or {}).get("quantity"))
+            if loop is None or loop not in loops:
+                break
+            loops.remove(loop)
+            if not loops:
+                break
+            quantities = [q for x in loops for q in LOOP_QUANTITIES[x]]
+            quantities += [f"e_{x}_nor" for x in LOOP_QUANTITIES if x not in loops]
+            cert = close(env, quantities=sorted(set(quantities)), **opts)
+            attempts.append({"quantities": sorted(set(quantities)), **_verdict(cert)})
+            if cert.closure["closed"]:
+                closed_loops = list(loops)
+        last = cert
+        implied = last.closure["iterations"][-1]["implied"] if last.closure["iterations"] \
+            else {}
+        full_implied = first.closure["iterations"][-1]["implied"] \
+            if first.closure["iterations"] else {}
+        dc = full_implied.get("delta_c") or implied.get("delta_c")
+        limit = math.radians(surface_limit_deg)
+        bound_e = {x: float(last.chain["bound_e_nor"][x]["certified"])
+                   for x in ("V", "gamma", "alpha", "Q")}
+        entry = {"t0": t0, "t1": t1, "closed": bool(first.closure["closed"]),
+                 "broken_by": _verdict(first)["broken_by"], "closed_loops": closed_loops,
+                 "attempts": attempts, "envelope": env.to_dict(),
+                 "surface_ratio": last.closure.get("surface_ratio"),
+                 "canard_within_limit": bool(dc is not None and -limit <= dc["box"][0]
+                                             and dc["box"][1] <= limit),
+                 "delta_c_implied_deg": None if dc is None else
+                 [math.degrees(v) for v in dc["box"]],
+                 "bound_e_nor": bound_e}
+        # the next slice starts where this one leaves the flight
+        initial = {f"e_{x}_nor": min(b, 0.999999) for x, b in bound_e.items()}
+        # elastic state and |e_h| at t1: the implied boxes when their loop closes, else
+        # the slice's stated boxes (its hypothesis)
+        source = full_implied if "Q" in closed_loops else {}
+        eta0 = {name: list(source[name]["box"]) if name in source else list(env.box(name))
+                for name in ("eta1", "eta1_dot", "eta2", "eta2_dot")}
+        h_box = full_implied["h"]["box"] if "gamma" in closed_loops and "h" in full_implied \
+            else list(env.box("h"))
+        e_h0 = _e_h_bound(env, h_box)
+        if index + 1 < len(bounds):
+            nxt = slice_envelope(base, *bounds[index + 1], initial=initial,
+                                 rho=DEFAULT_RHO if rho is None else rho)
+            entry["hands_off"] = {
+                q: bool(q in full_implied and nxt.box(q)[0] <= full_implied[q]["box"][0]
+                        and full_implied[q]["box"][1] <= nxt.box(q)[1])
+                for q in ("V", "h", "gamma", "alpha")}
+        else:
+            entry["hands_off"] = None
+        entry["wall_time_s"] = time.perf_counter() - t_slice
+        out.append(entry)
+        certs[index] = last
+    every = set(LOOP_QUANTITIES)
+    for entry in out:
+        every &= set(entry["closed_loops"])
+    return {"slices": out, "certificates": certs,
+            "closed_loops_all": [x for x in LOOP_QUANTITIES if x in every],
+            "canard_closes": all(e["canard_within_limit"] for e in out),
+            "slice_starts": cuts, "end": stop, "wall_time_s": time.perf_counter() - start}
