@@ -110,3 +110,78 @@ def test_zonotope_reduction_keeps_the_set_inside():
     pts = z.generators @ rng.uniform(-1, 1, size=(40, 200))
     for d in rng.normal(size=(20, 3)):
         assert np.all(d @ pts <= np.abs(d @ r.generators).sum() + 1e-12)
+
+
+def test_filter_range_over_a_window_matches_the_integrated_filter():
+    from scipy.integrate import solve_ivp
+
+    from ahv_analysis.certify.closure import filter_ranges
+    from ahv_analysis.controllers.laws import command_filter_rates
+
+    zeta, omega = 0.9, 0.02            # the paper scenario's filter
+    sol = solve_ivp(lambda t, y: command_filter_rates(y[0], y[1], 90000.0, zeta, omega),
+                    (0.0, 600.0), [80000.0, 0.0], rtol=1e-11, atol=1e-9, dense_output=True)
+    for window in ((0.0, 1.0), (10.0, 60.0), (60.0, 250.0), (250.0, 600.0)):
+        (lo, hi), (rlo, rhi) = filter_ranges(80000.0, 90000.0, zeta, omega, window=window)
+        y = sol.sol(np.linspace(*window, 20001))
+        # the closed form against the integrated law: it holds every sample (to the
+        # integration's error, 1e-7 ft here) and is reached by them (to the sampling
+        # grid's miss of an interior peak, below 1e-6)
+        assert lo - 1e-7 <= y[0].min() <= lo + 1e-6 and hi - 1e-6 <= y[0].max() <= hi + 1e-7
+        assert rlo - 1e-9 <= y[1].min() <= rlo + 1e-6 and rhi - 1e-6 <= y[1].max() <= rhi + 1e-9
+    whole = filter_ranges(80000.0, 90000.0, zeta, omega)
+    unbounded = filter_ranges(80000.0, 90000.0, zeta, omega, window=(0.0, math.inf))
+    assert np.allclose(np.ravel(unbounded), np.ravel(whole), rtol=1e-12, atol=0)
+
+
+def test_pitch_reach_holds_simulated_trajectories():
+    from scipy.integrate import solve_ivp
+
+    from ahv_analysis.certify.envelope import default_envelope
+    from ahv_analysis.certify.reach import consistent_start, pitch_reach, pitch_system
+
+    env = default_envelope()
+    phi = (0.3179, 0.3179)            # the trim's FER (consistent start), held
+    horizon = 5e-4
+    res = pitch_reach(env, horizon=horizon, steps=50, inputs={"Phi": phi}, record_every=1)
+    assert res.error is None and res.reached == horizon
+    system, info = pitch_system(env, horizon=horizon, inputs={"Phi": phi})
+    names = [s.name for s in system.states]
+    x0 = consistent_start(env)
+    args = list(system.states) + list(system.parameters) + system.input_syms + [system.t]
+    rates = sp.lambdify(args, list(system.rates), "math")
+    delta_e = sp.lambdify(args, system.outputs["delta_e"], "math")
+    rng = np.random.default_rng(1)
+    lo, hi = res.bounds["delta_e"]
+    for _ in range(4):
+        p = [info["nominal"][s.name] + info["halfwidth"][s.name] * rng.choice([-1.0, 1.0])
+             for s in system.parameters]
+
+        def rhs(t, y, p=p):
+            return rates(*y, *p, phi[0], 0.0, t)
+
+        sol = solve_ivp(rhs, (0.0, horizon), [x0[n] for n in names], method="LSODA",
+                        rtol=1e-10, atol=1e-12, dense_output=True)
+        for t in np.linspace(0.0, horizon, 11):
+            y = sol.sol(t)
+            assert lo <= delta_e(*y, *p, phi[0], 0.0, t) <= hi
+    # the measured enclosure over the first 0.5 ms (docs/certificate-tube.md)
+    assert math.degrees(hi) < 30.0
+
+
+def test_a_tube_slice_breaks_by_the_canard_and_keeps_V_and_alpha():
+    from ahv_analysis.certify.envelope import default_envelope
+    from ahv_analysis.certify.tube import tube
+
+    # the first second of the paper's flight at +-20 %: measured 2026-12-24 (the
+    # docs/certificate-tube.md table): the canard's ratio bound (43) is about 52 deg,
+    # over the 30 deg limit, so the whole closure breaks by delta_c; with the FPA and
+    # pitch loops set aside the V and AoA loops close
+    result = tube(default_envelope(), slices=[0.0], end=1.0)
+    (first,) = result["slices"]
+    assert not first["closed"]
+    assert first["broken_by"]["quantity"] == "delta_c"
+    assert first["closed_loops"] == ["V", "alpha"]
+    ratio = first["surface_ratio"]["delta_c"]
+    assert 30.0 < ratio["surface_bound_deg"] < ratio["quotient_bound_deg"]
+    assert ratio["ratio"]["found"] <= ratio["ratio"]["certified"]
