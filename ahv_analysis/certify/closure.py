@@ -555,7 +555,7 @@ def close(envelope: Envelope, *, surface_limit_deg: float = 30.0, limit_factor: 
           quantities: Sequence[str] | None = None,
           bounding: str = "interval", surface_bound: str = "quotient",
           initial_eta: Mapping[str, Any] | None = None,
-          initial_e_h: float | None = None) -> Certificate:
+          initial_e_h: float | None = None, ratio_max_boxes: int = 20000) -> Certificate:
     """Iterate the vehicle's envelope to an invariant one, or find what breaks it.
 
     Every iteration certifies the current envelope (the branch-and-bound of
@@ -567,7 +567,8 @@ def close(envelope: Envelope, *, surface_limit_deg: float = 30.0, limit_factor: 
     ``surface_bound`` is :func:`implied_boxes`'s (recorded in the closure);
     ``initial_eta`` (numbers or ``[lo, hi]`` pairs) and ``initial_e_h`` replace the
     trim's elastic state and ``|e_h0|`` at the envelope's first time (a later time
-    slice starts where the flight is, see :mod:`ahv_analysis.certify.tube`).
+    slice starts where the flight is, see :mod:`ahv_analysis.certify.tube`);
+    ``ratio_max_boxes`` is the budget of the ratio's branch-and-bound.
 
     Returns
     -------
@@ -608,7 +609,8 @@ def close(envelope: Envelope, *, surface_limit_deg: float = 30.0, limit_factor: 
         from ahv_analysis.symbolic.expressions import derive_expressions
 
         boxes, extra = implied_boxes(env, cert, derive_expressions(env.to_scenario()), eta0,
-                                     surface_bound=surface_bound, initial_e_h=initial_e_h)
+                                     surface_bound=surface_bound, initial_e_h=initial_e_h,
+                                     ratio_max_boxes=ratio_max_boxes)
         return _only(boxes, quantities), extra
 
     fp = fixed_point(dict(envelope.boxes), implied, limits, max_iterations=max_iterations)
@@ -641,6 +643,7 @@ def close(envelope: Envelope, *, surface_limit_deg: float = 30.0, limit_factor: 
         "iterations": iterations,
         "surface_bound": surface_bound,
         "initial_e_h": None if initial_e_h is None else float(initial_e_h),
+        "ratio_max_boxes": int(ratio_max_boxes),
         "surface_ratio": next((it["extra"]["surface_ratio"] for it in reversed(fp.iterations)
                                if it.get("extra") and "surface_ratio" in it["extra"]), None),
     }
@@ -697,7 +700,8 @@ def recheck_closure(cert: Certificate, envelope: Envelope,
         replay.append((diff, result))
         boxes, extra = implied_boxes(sub_env, sub, expr, eta0,
                                      surface_bound=closure.get("surface_bound", "quotient"),
-                                     initial_e_h=closure.get("initial_e_h"))
+                                     initial_e_h=closure.get("initial_e_h"),
+                                     ratio_max_boxes=int(closure.get("ratio_max_boxes", 20000)))
         return _only(boxes, closure.get("quantities")), extra
 
     start = Envelope.from_dict(saved_iterations[0]["certificate"]["envelope"],

@@ -24,12 +24,14 @@ linearisation approach, written out here):
 
 1. an a-priori box ``B`` of the states over the step, by Picard iteration in ``arb``
    balls: ``B' = hull(Z) + [0, h] F(B)`` until ``B'`` lies inside ``B``;
-2. ``x(t + h) = x(t) + h f(x(t), p, T) + h J_x(B) [0, h] F(B)`` (mean value over the
-   step, ``T = [t, t + h]``), and over the zonotope ``f(z, T) in f(c, T) + J_m (z - c) +
+2. ``x(t + h) = x(t) + h f(x(t), p, T) + h^2/2 W``, ``W = J_x(B) F(B)`` (mean value
+   over the step, ``T = [t, t + h]``: the difference ``f(x(t + s)) - f(x(t))`` is
+   ``s J(xi) phi`` with ``phi`` in ``F(B)``; ``W``'s midpoint is added to the centre and
+   only its radius kept as a remainder), and over the zonotope ``f(z, T) in f(c, T) + J_m (z - c) +
    (J(Z) - J_m)(z - c)`` with ``J_m`` the midpoint of the ball Jacobian over the
    zonotope's box;
 3. so ``c' = c + h mid f(c, T)``, ``G' = G + h J_m G``, and every other term -- the
-   radius of ``f(c, T)``, ``h |J(Z) - J_m| |G| 1``, the Picard remainder and a bound
+   radius of ``f(c, T)``, ``h |J(Z) - J_m| |G| 1``, the radius of ``h^2/2 W`` and a bound
    on the floating-point error of the products -- is an interval vector, added as
    new axis-aligned generators; beyond ``max_generators`` the smallest non-coefficient
    generators are boxed (Girard's reduction), the coefficient generators never.
@@ -98,7 +100,11 @@ class Zonotope:
         n = len(self.center)
         head, tail = g[:, :self.keep], g[:, self.keep:]
         stay = max(max_generators - self.keep - n, 0)
-        score = np.abs(tail).sum(axis=0) - np.abs(tail).max(axis=0)
+        # each row scaled by the set's own width, so that a generator that matters in a
+        # state of small range is not boxed for being small in raw units
+        scale = np.abs(g).sum(axis=1)
+        scaled = np.abs(tail) / np.where(scale > 0, scale, 1.0)[:, None]
+        score = scaled.sum(axis=0) - scaled.max(axis=0)
         order = np.argsort(score)[::-1]
         kept, boxed = tail[:, order[:stay]], tail[:, order[stay:]]
         box = np.abs(boxed).sum(axis=1) * (1 + 4 * _EPS * boxed.shape[1])
@@ -268,15 +274,20 @@ def reach(system: ReachSystem, x0: Zonotope, t0: float, horizon: float, steps: i
         lo, hi = z.hull()
         b_lo, b_hi, fb = _apriori(system, lo, hi, t_ball, h, n)
         b_balls = _balls(b_lo, b_hi)
-        # Picard remainder: h J_x(B) [0, h] F(B)
+        # second-order term: int_0^h [f(x(t+s)) - f(x(t))] ds = int_0^h s J(xi_s) phi_s ds
+        # with J(xi_s) phi_s in W = J_x(B) F(B) (a box) and s >= 0, so it lies in
+        # h^2/2 W: W's midpoint goes to the centre, only its radius is a remainder
         jb = system.jac(b_balls, t_ball)
-        drift = [interval(0.0, h) * v for v in fb]
-        pic = []
+        w_balls = []
         for i in range(n):
             acc = arb(0)
             for j in range(n):
-                acc += jb[i * rows + j] * drift[j]
-            pic.append(upper_float((arb(h) * acc).abs_upper()))
+                acc += jb[i * rows + j] * fb[j]
+            w_balls.append(arb(h) * arb(h) / 2 * acc)
+        w_mid, w_rad = _mid_rad(w_balls)
+        if not np.all(np.isfinite(w_rad)):
+            raise ArithmeticError(f"the step at t = {t:.6g} s has no finite enclosure")
+        pic = w_rad
         # mean value over the zonotope
         c_balls = [arb(float(v)) for v in z.center]
         mid, lin, rem = _mean_value(system.f(c_balls, t_ball), system.jac(_balls(lo, hi),
@@ -309,8 +320,9 @@ def reach(system: ReachSystem, x0: Zonotope, t0: float, horizon: float, steps: i
         step_lin = h * lin
         g[:n] = g[:n] + step_lin
         new_center = center.copy()
-        new_center[:n] = center[:n] + h * mid
-        err = (h * rem + np.array(pic) + 4 * _EPS * (np.abs(center[:n]) + h * np.abs(mid))
+        new_center[:n] = center[:n] + h * mid + w_mid
+        err = (h * rem + np.array(pic) + 4 * _EPS * (np.abs(center[:n]) + h * np.abs(mid)
+                                                     + np.abs(w_mid))
                + 2 * _EPS * np.abs(step_lin).sum(axis=1) + 2 * _EPS * np.abs(g[:n]).sum(axis=1))
         z = Zonotope(new_center, g, z.keep).add_box(np.concatenate([err, np.zeros(rows - n)]))
         z = z.reduce(max_generators)

@@ -168,7 +168,7 @@ def tube(base, *, slices: Sequence[float] | None = None, end: float | None = Non
          tolerance: float = 0.01, max_boxes: int = 20000, max_iterations: int = 8,
          surface_limit_deg: float = 30.0, limit_factor: float = 4.0,
          bounding: str = "interval", progress: bool = False,
-         rho: dict | None = None) -> dict:
+         rho: dict | None = None, ratio_max_boxes: int = 100000) -> dict:
     """Close every time slice of the flight on its own (module docstring).
 
     Parameters
@@ -184,6 +184,8 @@ def tube(base, *, slices: Sequence[float] | None = None, end: float | None = Non
         Each slice's first error boxes (:func:`slice_envelope`; default
         :data:`DEFAULT_RHO`); its limits are the ``rho = 1`` slice's
         (:func:`~ahv_analysis.certify.closure.default_limits`).
+    ratio_max_boxes : int, optional
+        Budget of the ratio's branch-and-bound (43) per surface and iteration.
 
     Returns
     -------
@@ -229,7 +231,8 @@ def tube(base, *, slices: Sequence[float] | None = None, end: float | None = Non
                 "limit_factor": limit_factor,
                 "max_iterations": max_iterations, "tolerance": tolerance,
                 "max_boxes": max_boxes, "bounding": bounding, "progress": progress,
-                "surface_bound": "ratio", "initial_eta": eta0, "initial_e_h": e_h0}
+                "surface_bound": "ratio", "initial_eta": eta0, "initial_e_h": e_h0,
+                "ratio_max_boxes": ratio_max_boxes}
         attempts, loops = [], list(LOOP_QUANTITIES)
         cert = close(env, **opts)
         attempts.append({"quantities": None, **_verdict(cert)})
