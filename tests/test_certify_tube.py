@@ -79,12 +79,12 @@ def test_zonotope_reach_of_a_linear_system_contains_the_exact_set():
     fine = reach_linear(a, x0, 2.0, 1000)
     for r in (coarse, fine):
         assert np.all(r.lo <= centre - radius) and np.all(centre + radius <= r.hi)
-    # first order: the overestimate shrinks with the step (measured 1.86/2.24 at 200
-    # steps, 1.16/1.23 at 1000)
+    # the overestimate shrinks with the step (measured 1.12/1.14 of the exact width at
+    # 200 steps, 1.022/1.027 at 1000)
     ratio_fine = (fine.hi - fine.lo) / (2 * radius)
     ratio_coarse = (coarse.hi - coarse.lo) / (2 * radius)
     assert np.all(ratio_fine < ratio_coarse)
-    assert np.all(ratio_fine < 1.3)
+    assert np.all(ratio_fine < 1.05)
     # every generator direction is kept: the end zonotope holds the exact image of
     # each vertex of x0 (its support in the direction of each exact generator)
     z = fine.zonotope
