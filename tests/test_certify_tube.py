@@ -185,3 +185,28 @@ def test_a_tube_slice_breaks_by_the_canard_and_keeps_V_and_alpha():
     ratio = first["surface_ratio"]["delta_c"]
     assert 30.0 < ratio["surface_bound_deg"] < ratio["quotient_bound_deg"]
     assert ratio["ratio"]["found"] <= ratio["ratio"]["certified"]
+
+
+def test_closure_reports_the_ratio_and_its_recheck_recomputes_it():
+    import copy
+
+    from ahv_analysis.certify.certificate import Certificate, recheck_certificate
+    from ahv_analysis.certify.closure import close
+    from ahv_analysis.certify.envelope import default_envelope
+
+    cert = close(default_envelope(), max_iterations=1)
+    ratio = cert.closure["surface_ratio"]["delta_c"]
+    # the default box (docs/certificate-tube.md): sup |f/g| found 84.18 deg, certified
+    # 87.85 deg at 20,000 boxes, against the chain's quotient 326.9 deg
+    assert ratio["quotient_bound_deg"] == pytest.approx(326.9, abs=0.1)
+    assert ratio["surface_bound_deg"] == pytest.approx(87.85, abs=0.05)
+    assert math.degrees(ratio["ratio"]["found"]) == pytest.approx(84.18, abs=0.01)
+    assert cert.closure["surface_bound"] == "quotient"
+    # the broken closure's verdict is the quotient's (the default): delta_c at 5.71 rad
+    assert cert.closure["broken_by"]["quantity"] == "delta_c"
+    assert recheck_certificate(cert).ok
+    data = copy.deepcopy(cert.to_dict())
+    data["closure"]["surface_ratio"]["delta_c"]["ratio"]["found"] *= 1.001
+    result = recheck_certificate(Certificate.from_dict(data))
+    assert not result.ok
+    assert result.first_difference.startswith("closure.surface_ratio")

@@ -375,12 +375,13 @@ def implied_boxes(envelope: Envelope, certificate: Certificate, expr: BoundExpre
                   ratio_max_boxes: int = 20000) -> tuple[dict, dict]:
     """The boxes a certificate of ``envelope`` implies (see the module docstring).
 
-    ``extra["surface_ratio"]`` reports, beside the chain's quotient
-    ``k |f|max / (k |g|min)`` (two corners), the certified ``sup |f/g|`` at one point
-    that the paper's (43) needs (:func:`~ahv_analysis.certify.ratio.surface_ratios`).
     With ``surface_bound="ratio"`` the implied ``delta_c`` and ``delta_e`` boxes are
-    the smaller of the two (both are sound under the envelope's hypothesis); with
-    ``"quotient"`` (the default) they stay the chain's.
+    the smaller of the chain's quotient ``k |f|max / (k |g|min)`` (two corners) and
+    the certified ``sup |f/g|`` at one point that the paper's (43) needs
+    (:func:`~ahv_analysis.certify.ratio.surface_ratios`; both are sound under the
+    envelope's hypothesis), and ``extra["surface_ratio"]`` reports both; with
+    ``"quotient"`` (the default) they stay the chain's (and :func:`close` reports the
+    ratio of its last iteration once).
 
     Parameters
     ----------
@@ -455,7 +456,7 @@ def implied_boxes(envelope: Envelope, certificate: Certificate, expr: BoundExpre
 
     dc, de = over("delta_c"), over("delta_e")
     ratios = surface_ratios(envelope, certificate, expr, tolerance=ratio_tolerance,
-                            max_boxes=ratio_max_boxes)
+                            max_boxes=ratio_max_boxes) if surface_bound == "ratio" else None
     terms = {"delta_c": "k_gamma tan(pi b_gamma / 2), law (41)",
              "delta_e": "k_Q tan(pi b_Q / 2), law (56)"}
     if surface_bound == "ratio":
@@ -519,7 +520,7 @@ def implied_boxes(envelope: Envelope, certificate: Certificate, expr: BoundExpre
              + over("beta_Q").abs_upper() * (f_q + g_q * de_max))
     extra = {"Q_dot": {"box": [-upper_float(q_dot), upper_float(q_dot)],
                        "term": "v_Q_dot + beta_Q_dot e_Q_nor + beta_Q (f_Q + g_Q delta_e)"},
-             "surface_ratio": ratios}
+             **({"surface_ratio": ratios} if ratios is not None else {})}
     surf = {"alpha": interval(*boxes["alpha"]), "delta_c": interval(*boxes["delta_c"]),
             "delta_e": interval(*boxes["delta_e"])}
     for i in (1, 2):
@@ -644,12 +645,32 @@ def close(envelope: Envelope, *, surface_limit_deg: float = 30.0, limit_factor: 
         "surface_bound": surface_bound,
         "initial_e_h": None if initial_e_h is None else float(initial_e_h),
         "ratio_max_boxes": int(ratio_max_boxes),
-        "surface_ratio": next((it["extra"]["surface_ratio"] for it in reversed(fp.iterations)
-                               if it.get("extra") and "surface_ratio" in it["extra"]), None),
+        "surface_ratio": _last_ratio(fp.iterations, certs, envelope, surface_bound,
+                                     ratio_max_boxes),
     }
     data = last.to_dict()
     data["closure"] = closure
     return Certificate.from_dict(_jsonable(data))
+
+
+def _last_ratio(iterations, certs, envelope, surface_bound, max_boxes):
+    """``surface_ratio`` of the closure: the last iteration's (computed once if needed)."""
+    from ahv_analysis.certify.envelope import Envelope
+    from ahv_analysis.certify.ratio import surface_ratios
+    from ahv_analysis.symbolic.expressions import derive_expressions
+
+    if surface_bound == "ratio":
+        return next((it["extra"]["surface_ratio"] for it in reversed(iterations)
+                     if it.get("extra") and "surface_ratio" in it["extra"]), None)
+    if not certs:
+        return None
+    cert = certs[-1]
+    env = Envelope.from_dict(cert.envelope, origin="closure")
+    try:
+        return surface_ratios(env, cert, derive_expressions(env.to_scenario()),
+                              max_boxes=max_boxes)
+    except ValueError:
+        return None
 
 
 def initial_elastic_state(envelope: Envelope) -> dict[str, float]:
@@ -673,7 +694,8 @@ def recheck_closure(cert: Certificate, envelope: Envelope,
 
     Each iteration's certificate is re-checked in full; its implied boxes are
     recomputed from it and compared; each next envelope must be the widening the
-    rule gives; the verdict (``closed``, ``broken_by``) is recomputed.
+    rule gives; the verdict (``closed``, ``broken_by``) is recomputed, and so is the
+    ``surface_ratio`` report (its branch-and-bound is deterministic).
     """
     from ahv_analysis.certify.certificate import (Certificate, _first_difference,
                                                   recheck_certificate)
@@ -683,7 +705,8 @@ def recheck_closure(cert: Certificate, envelope: Envelope,
     limits = {k: tuple(v) for k, v in closure["limits"].items()}
     eta0 = closure["initial_eta"]
     saved_iterations = closure["iterations"]
-    replay = []
+    replay: list = []
+    subs: list = []
 
     def implied(env_boxes):
         i = len(replay)
@@ -698,6 +721,7 @@ def recheck_closure(cert: Certificate, envelope: Envelope,
         diff = _first_difference(sub.envelope, expected.to_dict(), f"iterations[{i}].envelope")
         result = recheck_certificate(sub)
         replay.append((diff, result))
+        subs.append(sub)
         boxes, extra = implied_boxes(sub_env, sub, expr, eta0,
                                      surface_bound=closure.get("surface_bound", "quotient"),
                                      initial_e_h=closure.get("initial_e_h"),
@@ -724,6 +748,14 @@ def recheck_closure(cert: Certificate, envelope: Envelope,
         diff = _first_difference(closure.get(key), _jsonable(value), f"closure.{key}")
         if diff:
             return diff, f"the verdict {key} differs from the replay"
+    if "surface_ratio" in closure:
+        ratio = _last_ratio(fp.iterations, subs, envelope,
+                            closure.get("surface_bound", "quotient"),
+                            int(closure.get("ratio_max_boxes", 20000)))
+        diff = _first_difference(closure["surface_ratio"], _jsonable(ratio),
+                                 "closure.surface_ratio")
+        if diff:
+            return diff, "the ratio sup |f/g| (43) differs from the replay"
     return None, (f"{len(fp.iterations)} iterations replayed: "
                   + ("closed" if fp.closed else f"broken by {fp.broken_by['quantity']}"))
 
