@@ -24,7 +24,10 @@ last iteration's certificate) and adds ``closed`` (bool), ``invariant_envelope``
 envelope in file units when closed, else ``null``), ``broken_by`` (``quantity``,
 ``term``, ``iteration``, ``box``, ``limit``, ``also``; ``null`` when closed),
 ``stated`` and ``conditional`` (what the closure does not imply, and the implied
-boxes that rest on a stated condition) and ``iterations`` (their count).
+boxes that rest on a stated condition), ``iterations`` (their count) and
+``surface_bound_deg`` (per surface: ``ratio``, the certified ``sup |f/g|`` bound of
+(43) at one point, beside ``quotient``, the chain's ``k lambda``; see
+``docs/certificate-tube.md``).
 
 With ``--close --tube`` (issue 24) the flight is cut into time slices, each closed on
 its own (:mod:`ahv_analysis.certify.tube`): ``--json`` prints ``slices`` (per slice
@@ -196,6 +199,9 @@ def run(args):
         summary.update({key: closure[key] for key in ("closed", "invariant_envelope",
                                                       "broken_by", "stated", "conditional")})
         summary["iterations"] = len(closure["iterations"])
+        summary["surface_bound_deg"] = {
+            name: {"ratio": r["surface_bound_deg"], "quotient": r["quotient_bound_deg"]}
+            for name, r in (closure.get("surface_ratio") or {}).items()}
     summary["wall_time_s"] = time.perf_counter() - start
     if args.json:
         print(json.dumps(summary, indent=2))
