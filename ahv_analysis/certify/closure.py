@@ -52,6 +52,7 @@ from typing import TYPE_CHECKING, Any
 from flint import arb
 
 from ahv_analysis.certify.interval import compile_arb, interval, lower_float, upper_float
+from ahv_analysis.symbolic import chain as lambda_chain
 
 if TYPE_CHECKING:
     from ahv_analysis.certify.certificate import Certificate
@@ -375,7 +376,10 @@ def implied_boxes(envelope: Envelope, certificate: Certificate, expr: BoundExpre
                   ratio_max_boxes: int = 20000) -> tuple[dict, dict]:
     """The boxes a certificate of ``envelope`` implies (see the module docstring).
 
-    With ``surface_bound="ratio"`` the implied ``delta_c`` and ``delta_e`` boxes are
+    With ``surface_bound="ratio"`` the bounds on ``e_gamma_nor`` and ``e_Q_nor`` are
+    ``2 arctan(lambda_ratio) / pi`` where smaller (``lambda_ratio = max(|e_tan(0)|,
+    sup |f/g| / k)``, the threshold (43) gives), and the implied ``delta_c`` and
+    ``delta_e`` boxes are
     the smaller of the chain's quotient ``k |f|max / (k |g|min)`` (two corners) and
     the certified ``sup |f/g|`` at one point that the paper's (43) needs
     (:func:`~ahv_analysis.certify.ratio.surface_ratios`; both are sound under the
@@ -416,6 +420,20 @@ def implied_boxes(envelope: Envelope, certificate: Certificate, expr: BoundExpre
     k = expr.constants
     ch = certificate.chain
     b = {x: float(ch["bound_e_nor"][x]["certified"]) for x in ("V", "gamma", "alpha", "Q")}
+    terms_e = {x: f"2 arctan(lambda_{x}) / pi {eq}" for x, eq in
+               {"V": "(33)", "gamma": "(45)", "alpha": "(53)", "Q": "(60)"}.items()}
+    ratios = surface_ratios(envelope, certificate, expr, tolerance=ratio_tolerance,
+                            max_boxes=ratio_max_boxes) if surface_bound == "ratio" else None
+    if ratios is not None:
+        # (43) at one point: |e_tan| <= max(|e_tan(0)|, sup |f/g| / k) = lambda_ratio
+        for entry in ratios.values():
+            loop = entry["loop"]
+            b_ratio = upper_float(lambda_chain.normalized_bound(
+                arb(entry["lambda_ratio"]), lambda_chain.BALL))
+            if b_ratio < b[loop]:
+                b[loop] = b_ratio
+                terms_e[loop] = (f"2 arctan(lambda_ratio_{loop}) / pi, lambda from sup "
+                                 "|f/g| (43)")
     if any(v >= 1.0 for v in b.values()):
         loop = next(x for x, v in b.items() if v >= 1.0)
         err = ValueError(f"the bound on |e_{loop}_nor| reaches 1: lambda_{loop} is infinite")
@@ -425,9 +443,8 @@ def implied_boxes(envelope: Envelope, certificate: Certificate, expr: BoundExpre
     decay = {n: interval(*envelope.decay_box(tau)) for n, tau in expr.decay.items()}
     boxes = dict(envelope.boxes)
     out = {}
-    for x, eq in {"V": "(33)", "gamma": "(45)", "alpha": "(53)", "Q": "(60)"}.items():
-        out[f"e_{x}_nor"] = {"box": [-b[x], b[x]], "term": f"2 arctan(lambda_{x}) / pi {eq}",
-                             "conditional": None}
+    for x in ("V", "gamma", "alpha", "Q"):
+        out[f"e_{x}_nor"] = {"box": [-b[x], b[x]], "term": terms_e[x], "conditional": None}
 
     def over(name, env_extra=None):
         e = expr.implied[name]
@@ -455,8 +472,6 @@ def implied_boxes(envelope: Envelope, certificate: Certificate, expr: BoundExpre
                      "conditional": conditional}
 
     dc, de = over("delta_c"), over("delta_e")
-    ratios = surface_ratios(envelope, certificate, expr, tolerance=ratio_tolerance,
-                            max_boxes=ratio_max_boxes) if surface_bound == "ratio" else None
     terms = {"delta_c": "k_gamma tan(pi b_gamma / 2), law (41)",
              "delta_e": "k_Q tan(pi b_Q / 2), law (56)"}
     if surface_bound == "ratio":

@@ -258,7 +258,10 @@ def tube(base, *, slices: Sequence[float] | None = None, end: float | None = Non
             if first.closure["iterations"] else {}
         dc = full_implied.get("delta_c") or implied.get("delta_c")
         limit = math.radians(surface_limit_deg)
-        bound_e = {x: float(last.chain["bound_e_nor"][x]["certified"])
+        # the certified error bounds: the closure's implied ones (the chain's, or the
+        # ratio's (43) where tighter)
+        bound_e = {x: float(implied[f"e_{x}_nor"]["box"][1]) if f"e_{x}_nor" in implied
+                   else float(last.chain["bound_e_nor"][x]["certified"])
                    for x in ("V", "gamma", "alpha", "Q")}
         entry = {"t0": t0, "t1": t1, "closed": bool(first.closure["closed"]),
                  "broken_by": _verdict(first)["broken_by"], "closed_loops": closed_loops,
