@@ -52,6 +52,7 @@ from typing import TYPE_CHECKING, Any
 from flint import arb
 
 from ahv_analysis.certify.interval import compile_arb, interval, lower_float, upper_float
+from ahv_analysis.symbolic import chain as lambda_chain
 
 if TYPE_CHECKING:
     from ahv_analysis.certify.certificate import Certificate
@@ -60,11 +61,13 @@ if TYPE_CHECKING:
 
 __all__ = ["oscillator_gains", "damped_cosine_l1", "free_response_bound", "filter_ranges",
            "fixed_point", "FixedPoint", "implied_boxes", "close", "recheck_closure",
-           "default_limits", "STATED"]
+           "default_limits", "STATED", "SURFACE_BOUNDS"]
 
 _DEG = math.pi / 180.0
 # quantities the closure does not imply (see the module docstring)
 STATED = ("Phi", "thrust_dist", "gamma_ref_dot")
+# how the implied surface boxes are bounded: the chain's |f|max / |g|min, or sup |f/g|
+SURFACE_BOUNDS = ("quotient", "ratio")
 
 
 # --- damped oscillators -------------------------------------------------------------------
@@ -171,14 +174,20 @@ def free_response_bound(zeta: float, omega: float, x0: float | arb,
     return tuple(out)
 
 
-def filter_ranges(x0: float, command: float, zeta: float,
-                  omega: float) -> tuple[tuple[float, float], tuple[float, float]]:
+def filter_ranges(x0: float, command: float, zeta: float, omega: float,
+                  window: Sequence[float] | None = None
+                  ) -> tuple[tuple[float, float], tuple[float, float]]:
     """Range of ``x`` and ``x'`` of the command filter's step response from rest at ``x0``.
 
     ``x = r - D exp(-sigma t)(cos(wd t) + sigma/wd sin(wd t))``, ``D = r - x0``: ``x``
     overshoots once by ``D q`` (``q = exp(-sigma pi / wd)``); ``x' = D omega^2/wd
     exp(-sigma t) sin(wd t)`` peaks at ``wd t = atan(wd / sigma)`` and swings back by
     ``q`` of that.  Returns ``((lo, hi), (rate_lo, rate_hi))``, floats rounded outward.
+
+    With ``window = (t0, t1)`` the ranges over ``t0 <= t <= t1`` only (a time slice of
+    :mod:`ahv_analysis.certify.tube`): both closed forms at the ends and at every
+    stationary point inside (``wd t = k pi`` for ``x``, ``wd t = atan(wd / sigma) + k
+    pi`` for ``x'``), in ``arb`` balls; ``t1`` may be ``inf``.
     """
     if not (0.0 < zeta < 1.0) or not omega > 0.0:
         raise ValueError(f"filter zeta = {zeta!r}, omega = {omega!r}: needs 0 < zeta < 1 "
@@ -186,6 +195,8 @@ def filter_ranges(x0: float, command: float, zeta: float,
     z, w = arb(zeta), arb(omega)
     sigma, wd = z * w, w * (1 - z * z).sqrt()
     d = arb(command) - arb(x0)
+    if window is not None:
+        return _window_ranges(arb(x0), arb(command), d, sigma, wd, w, window)
     q = (-sigma * arb.pi() / wd).exp()
     ends = [arb(x0), arb(command) + d * q]
     ts = arb.atan2(wd, sigma) / wd
@@ -193,6 +204,50 @@ def filter_ranges(x0: float, command: float, zeta: float,
     rates = [peak, -peak * q, arb(0)]
     return ((min(lower_float(e) for e in ends), max(upper_float(e) for e in ends)),
             (min(lower_float(e) for e in rates), max(upper_float(e) for e in rates)))
+
+
+def _window_ranges(x0, r, d, sigma, wd, w, window):
+    t0, t1 = (float(v) for v in window)
+    if not (0.0 <= t0 <= t1):
+        raise ValueError(f"window = {window!r} must have 0 <= t0 <= t1")
+
+    def x(t):
+        if t is None:
+            return r
+        t = t if isinstance(t, arb) else arb(t)
+        e = (-sigma * t).exp()
+        return r - d * e * ((wd * t).cos() + sigma / wd * (wd * t).sin())
+
+    def rate(t):
+        if t is None:
+            return arb(0)
+        t = t if isinstance(t, arb) else arb(t)
+        return d * w * w / wd * (-sigma * t).exp() * (wd * t).sin()
+
+    end = None if math.isinf(t1) else t1
+    pi = arb.pi()
+    pos, vel = [x(t0), x(end)], [rate(t0), rate(end)]
+    for phase, values, fn in ((arb(0), pos, x), (arb.atan2(wd, sigma), vel, rate)):
+        k = max(0, math.floor(float(((wd * t0 - phase) / pi).mid())) - 1)
+        while True:
+            tk = (phase + k * pi) / wd
+            if tk.lower() > t1:
+                break
+            if tk.upper() >= t0:
+                # a stationary point that rounding leaves straddling an end counts too
+                values.append(fn(tk))
+            k += 1
+            if k > 10000:
+                break
+    return ((min(lower_float(v) for v in pos), max(upper_float(v) for v in pos)),
+            (min(lower_float(v) for v in vel), max(upper_float(v) for v in vel)))
+
+
+def _ball(value):
+    """An ``arb`` ball of a number or of a ``[lo, hi]`` pair."""
+    if isinstance(value, (list, tuple)):
+        return interval(*value)
+    return arb(float(value))
 
 
 # --- the fixed point ----------------------------------------------------------------------
@@ -315,8 +370,22 @@ def default_limits(envelope: Envelope, *, surface_limit_deg: float = 30.0,
 
 
 def implied_boxes(envelope: Envelope, certificate: Certificate, expr: BoundExpressions,
-                  initial_eta: Mapping[str, float]) -> tuple[dict, dict]:
+                  initial_eta: Mapping[str, Any], *, surface_bound: str = "quotient",
+                  initial_e_h: float | None = None,
+                  ratio_tolerance: float = 0.01,
+                  ratio_max_boxes: int = 20000) -> tuple[dict, dict]:
     """The boxes a certificate of ``envelope`` implies (see the module docstring).
+
+    With ``surface_bound="ratio"`` the bounds on ``e_gamma_nor`` and ``e_Q_nor`` are
+    ``2 arctan(lambda_ratio) / pi`` where smaller (``lambda_ratio = max(|e_tan(0)|,
+    sup |f/g| / k)``, the threshold (43) gives), and the implied ``delta_c`` and
+    ``delta_e`` boxes are
+    the smaller of the chain's quotient ``k |f|max / (k |g|min)`` (two corners) and
+    the certified ``sup |f/g|`` at one point that the paper's (43) needs
+    (:func:`~ahv_analysis.certify.ratio.surface_ratios`; both are sound under the
+    envelope's hypothesis), and ``extra["surface_ratio"]`` reports both; with
+    ``"quotient"`` (the default) they stay the chain's (and :func:`close` reports the
+    ratio of its last iteration once).
 
     Parameters
     ----------
@@ -325,19 +394,46 @@ def implied_boxes(envelope: Envelope, certificate: Certificate, expr: BoundExpre
         Of ``envelope``.
     expr : BoundExpressions
     initial_eta : mapping
-        ``eta1``, ``eta1_dot``, ``eta2``, ``eta2_dot`` at ``t = 0`` (the trim).
+        ``eta1``, ``eta1_dot``, ``eta2``, ``eta2_dot`` at the envelope's first time
+        (the trim at ``t = 0``): numbers or ``[lo, hi]`` pairs.
+    initial_e_h : float, optional
+        ``|h - h_ref|`` at the envelope's first time (default ``|e_h0|`` of the
+        scenario); the comparison lemma bounds ``|e_h|`` by the larger of it and the
+        governor's term.  The command filters' ranges are taken over the envelope's
+        time interval (``filter_ranges(window=...)``).
+    surface_bound : {"quotient", "ratio"}, optional
+    ratio_tolerance, ratio_max_boxes : optional
+        Settings of the ratio's branch-and-bound.
 
     Returns
     -------
     dict
         Name to ``{"box": [lo, hi], "term": str, "conditional": str or None}``.
     """
+    from ahv_analysis.certify.ratio import surface_ratios
     from ahv_analysis.model.parameters import load_parameters
 
+    if surface_bound not in SURFACE_BOUNDS:
+        raise ValueError(f"surface_bound = {surface_bound!r} must be one of "
+                         f"{', '.join(SURFACE_BOUNDS)}")
     scenario = envelope.to_scenario()
     k = expr.constants
     ch = certificate.chain
     b = {x: float(ch["bound_e_nor"][x]["certified"]) for x in ("V", "gamma", "alpha", "Q")}
+    terms_e = {x: f"2 arctan(lambda_{x}) / pi {eq}" for x, eq in
+               {"V": "(33)", "gamma": "(45)", "alpha": "(53)", "Q": "(60)"}.items()}
+    ratios = surface_ratios(envelope, certificate, expr, tolerance=ratio_tolerance,
+                            max_boxes=ratio_max_boxes) if surface_bound == "ratio" else None
+    if ratios is not None:
+        # (43) at one point: |e_tan| <= max(|e_tan(0)|, sup |f/g| / k) = lambda_ratio
+        for entry in ratios.values():
+            loop = entry["loop"]
+            b_ratio = upper_float(lambda_chain.normalized_bound(
+                arb(entry["lambda_ratio"]), lambda_chain.BALL))
+            if b_ratio < b[loop]:
+                b[loop] = b_ratio
+                terms_e[loop] = (f"2 arctan(lambda_ratio_{loop}) / pi, lambda from sup "
+                                 "|f/g| (43)")
     if any(v >= 1.0 for v in b.values()):
         loop = next(x for x, v in b.items() if v >= 1.0)
         err = ValueError(f"the bound on |e_{loop}_nor| reaches 1: lambda_{loop} is infinite")
@@ -347,9 +443,8 @@ def implied_boxes(envelope: Envelope, certificate: Certificate, expr: BoundExpre
     decay = {n: interval(*envelope.decay_box(tau)) for n, tau in expr.decay.items()}
     boxes = dict(envelope.boxes)
     out = {}
-    for x, eq in {"V": "(33)", "gamma": "(45)", "alpha": "(53)", "Q": "(60)"}.items():
-        out[f"e_{x}_nor"] = {"box": [-b[x], b[x]], "term": f"2 arctan(lambda_{x}) / pi {eq}",
-                             "conditional": None}
+    for x in ("V", "gamma", "alpha", "Q"):
+        out[f"e_{x}_nor"] = {"box": [-b[x], b[x]], "term": terms_e[x], "conditional": None}
 
     def over(name, env_extra=None):
         e = expr.implied[name]
@@ -377,21 +472,46 @@ def implied_boxes(envelope: Envelope, certificate: Certificate, expr: BoundExpre
                      "conditional": conditional}
 
     dc, de = over("delta_c"), over("delta_e")
-    put("delta_c", dc, "k_gamma tan(pi b_gamma / 2), law (41)")
-    put("delta_e", de, "k_Q tan(pi b_Q / 2), law (56)")
+    terms = {"delta_c": "k_gamma tan(pi b_gamma / 2), law (41)",
+             "delta_e": "k_Q tan(pi b_Q / 2), law (56)"}
+    if surface_bound == "ratio":
+        for name, ball in (("delta_c", dc), ("delta_e", de)):
+            r = arb(ratios[name]["surface_bound"])
+            if r.upper() < ball.abs_upper().upper():
+                terms[name] = (f"max(k |e_tan(0)|, sup |f/g|) (43) at one point, law "
+                               f"{ratios[name]['law']}")
+                ball = interval(-ratios[name]["surface_bound"], ratios[name]["surface_bound"])
+            if name == "delta_c":
+                dc = ball
+            else:
+                de = ball
+    put("delta_c", dc, terms["delta_c"])
+    put("delta_e", de, terms["delta_e"])
     put("alpha", over("alpha"), "alpha_nom - beta_gamma e_gamma_nor + beta_alpha e_alpha_nor")
     put("Q", over("Q"), "v_Q + beta_Q e_Q_nor, v_Q = -k_alpha tan(pi e_alpha_nor / 2) (48)")
 
     # altitude and flight-path angle: command filter, governor (15), comparison lemma
     s = scenario
-    (h_lo, h_hi), (hd_lo, hd_hi) = filter_ranges(s.h0, s.h_cmd, s.filter_zeta,
-                                                 s.filter_omega_n)
-    (v_lo, v_hi), _ = filter_ranges(s.V0, s.V_cmd, s.filter_zeta, s.filter_omega_n)
+    from ahv_analysis.controllers.scenario import initial_references
+
+    v_des0, h_ref0 = initial_references(s)
+    window = tuple(envelope.time)
+    (h_lo, h_hi), (hd_lo, hd_hi) = filter_ranges(h_ref0, s.h_cmd, s.filter_zeta,
+                                                 s.filter_omega_n, window=window)
+    (v_lo, v_hi), _ = filter_ranges(v_des0, s.V_cmd, s.filter_zeta, s.filter_omega_n,
+                                    window=window)
     V = interval(*boxes["V"])
-    sup_beta_g = arb(k["beta_gamma_w0"]).max(arb(k["beta_gamma_winf"]))
-    e_h = V.abs_upper() * sup_beta_g * arb(b["gamma"]) / arb(s.k_h)
+    # sup of beta_gamma over the window: it decays from beta(t0) (or rises to winf)
+    # beta (16) = (w0 - winf) decay + winf with decay over the envelope's time interval
+    sup_beta_g = interval(*envelope.decay_box(k["beta_gamma_tau"])).abs_upper() * \
+        (arb(k["beta_gamma_w0"]) - arb(k["beta_gamma_winf"])).abs_upper() + \
+        arb(k["beta_gamma_winf"])
+    sup_beta_g = sup_beta_g.min(arb(k["beta_gamma_w0"]).max(arb(k["beta_gamma_winf"])))
+    e_h0 = arb(abs(float(s.e_h0 if initial_e_h is None else initial_e_h)))
+    e_h = (V.abs_upper() * sup_beta_g * arb(b["gamma"]) / arb(s.k_h)).max(e_h0)
     put("h", interval(h_lo, h_hi) + interval(-upper_float(e_h), upper_float(e_h)),
-        "h_ref +- V beta_gamma b_gamma / k_h (governor (15), comparison lemma)")
+        "h_ref +- max(|e_h(t0)|, V beta_gamma b_gamma / k_h) (governor (15), comparison "
+        "lemma)")
     e_h_box = interval(-upper_float(e_h), upper_float(e_h))
     arg = (-arb(s.k_h) * e_h_box + interval(hd_lo, hd_hi)) / V
     if not (arg.upper() < 1 and arg.lower() > -1):
@@ -414,7 +534,8 @@ def implied_boxes(envelope: Envelope, certificate: Certificate, expr: BoundExpre
     q_dot = (vq + over("beta_Q_dot_e").abs_upper()
              + over("beta_Q").abs_upper() * (f_q + g_q * de_max))
     extra = {"Q_dot": {"box": [-upper_float(q_dot), upper_float(q_dot)],
-                       "term": "v_Q_dot + beta_Q_dot e_Q_nor + beta_Q (f_Q + g_Q delta_e)"}}
+                       "term": "v_Q_dot + beta_Q_dot e_Q_nor + beta_Q (f_Q + g_Q delta_e)"},
+             **({"surface_ratio": ratios} if ratios is not None else {})}
     surf = {"alpha": interval(*boxes["alpha"]), "delta_c": interval(*boxes["delta_c"]),
             "delta_e": interval(*boxes["delta_e"])}
     for i in (1, 2):
@@ -426,8 +547,8 @@ def implied_boxes(envelope: Envelope, certificate: Certificate, expr: BoundExpre
         # about the equilibrium of the forcing's centre, x~ = x - wc / omega^2
         eq = wc / (arb(omega) * arb(omega))
         gains = oscillator_gains(zeta, omega)
-        x0 = arb(float(initial_eta[f"eta{i}"])) - eq
-        p0, r0, a0 = free_response_bound(zeta, omega, x0, float(initial_eta[f"eta{i}_dot"]))
+        x0 = _ball(initial_eta[f"eta{i}"]) - eq
+        p0, r0, a0 = free_response_bound(zeta, omega, x0, _ball(initial_eta[f"eta{i}_dot"]))
         pos = p0 + gains["position"] * wr
         rate = r0 + gains["rate"] * wr
         acc = a0 + gains["acceleration"] * wr
@@ -448,7 +569,9 @@ def close(envelope: Envelope, *, surface_limit_deg: float = 30.0, limit_factor: 
           max_iterations: int = 8, tolerance: float = 0.01, max_boxes: int = 20000,
           progress: bool = False, limits: Mapping[str, Sequence[float]] | None = None,
           quantities: Sequence[str] | None = None,
-          bounding: str = "interval") -> Certificate:
+          bounding: str = "interval", surface_bound: str = "quotient",
+          initial_eta: Mapping[str, Any] | None = None,
+          initial_e_h: float | None = None, ratio_max_boxes: int = 20000) -> Certificate:
     """Iterate the vehicle's envelope to an invariant one, or find what breaks it.
 
     Every iteration certifies the current envelope (the branch-and-bound of
@@ -457,6 +580,11 @@ def close(envelope: Envelope, *, surface_limit_deg: float = 30.0, limit_factor: 
 
     ``quantities`` restricts the closure to some implied boxes (default: all); the
     others are then stated, and listed so in ``closure["stated"]``.
+    ``surface_bound`` is :func:`implied_boxes`'s (recorded in the closure);
+    ``initial_eta`` (numbers or ``[lo, hi]`` pairs) and ``initial_e_h`` replace the
+    trim's elastic state and ``|e_h0|`` at the envelope's first time (a later time
+    slice starts where the flight is, see :mod:`ahv_analysis.certify.tube`);
+    ``ratio_max_boxes`` is the budget of the ratio's branch-and-bound.
 
     Returns
     -------
@@ -464,16 +592,25 @@ def close(envelope: Envelope, *, surface_limit_deg: float = 30.0, limit_factor: 
         The certificate of the last envelope, with ``closure``: ``closed``,
         ``invariant_envelope`` (file units, when closed), ``broken_by``, ``limits``,
         ``stated`` (quantities not implied), ``conditional`` (implied boxes that rest
-        on a stated condition), and ``iterations`` (each iteration's full certificate
-        and implied boxes, which ``--recheck`` replays).
+        on a stated condition), ``iterations`` (each iteration's full certificate
+        and implied boxes, which ``--recheck`` replays), ``surface_bound`` and
+        ``surface_ratio`` (the last iteration's :func:`implied_boxes` ``extra``
+        entry: ``sup |f/g|`` beside the quotient, per surface).
     """
     from ahv_analysis.certify.certificate import Certificate
     from ahv_analysis.certify.compute import certify
     from ahv_analysis.certify.hypothesis import Envelope
 
+    if surface_bound not in SURFACE_BOUNDS:
+        raise ValueError(f"surface_bound = {surface_bound!r} must be one of "
+                         f"{', '.join(SURFACE_BOUNDS)}")
     limits = dict(limits or default_limits(envelope, surface_limit_deg=surface_limit_deg,
                                            limit_factor=limit_factor))
-    eta0 = initial_elastic_state(envelope)
+    eta0 = (initial_elastic_state(envelope) if initial_eta is None
+            else {k: (list(map(float, initial_eta[k])) if isinstance(initial_eta[k],
+                                                                     (list, tuple))
+                      else float(initial_eta[k]))
+                  for k in ("eta1", "eta1_dot", "eta2", "eta2_dot")})
     certs = []
 
     def implied(env_boxes):
@@ -488,7 +625,9 @@ def close(envelope: Envelope, *, surface_limit_deg: float = 30.0, limit_factor: 
         certs.append(cert)
         from ahv_analysis.symbolic.expressions import derive_expressions
 
-        boxes, extra = implied_boxes(env, cert, derive_expressions(env.to_scenario()), eta0)
+        boxes, extra = implied_boxes(env, cert, derive_expressions(env.to_scenario()), eta0,
+                                     surface_bound=surface_bound, initial_e_h=initial_e_h,
+                                     ratio_max_boxes=ratio_max_boxes)
         return _only(boxes, quantities), extra
 
     fp = fixed_point(dict(envelope.boxes), implied, limits, max_iterations=max_iterations)
@@ -519,10 +658,35 @@ def close(envelope: Envelope, *, surface_limit_deg: float = 30.0, limit_factor: 
         "conditional": sorted({b["conditional"] for it in fp.iterations
                                for b in it["implied"].values() if b.get("conditional")}),
         "iterations": iterations,
+        "surface_bound": surface_bound,
+        "initial_e_h": None if initial_e_h is None else float(initial_e_h),
+        "ratio_max_boxes": int(ratio_max_boxes),
+        "surface_ratio": _last_ratio(fp.iterations, certs, envelope, surface_bound,
+                                     ratio_max_boxes),
     }
     data = last.to_dict()
     data["closure"] = closure
     return Certificate.from_dict(_jsonable(data))
+
+
+def _last_ratio(iterations, certs, envelope, surface_bound, max_boxes):
+    """``surface_ratio`` of the closure: the last iteration's (computed once if needed)."""
+    from ahv_analysis.certify.envelope import Envelope
+    from ahv_analysis.certify.ratio import surface_ratios
+    from ahv_analysis.symbolic.expressions import derive_expressions
+
+    if surface_bound == "ratio":
+        return next((it["extra"]["surface_ratio"] for it in reversed(iterations)
+                     if it.get("extra") and "surface_ratio" in it["extra"]), None)
+    if not certs:
+        return None
+    cert = certs[-1]
+    env = Envelope.from_dict(cert.envelope, origin="closure")
+    try:
+        return surface_ratios(env, cert, derive_expressions(env.to_scenario()),
+                              max_boxes=max_boxes)
+    except ValueError:
+        return None
 
 
 def initial_elastic_state(envelope: Envelope) -> dict[str, float]:
@@ -547,7 +711,8 @@ def recheck_closure(cert: Certificate, envelope: Envelope, expr: BoundExpression
     Each iteration's certificate is re-checked in full (``recheck``, the caller's
     :func:`~ahv_analysis.certify.recheck.recheck_certificate`); its implied boxes are
     recomputed from it and compared; each next envelope must be the widening the
-    rule gives; the verdict (``closed``, ``broken_by``) is recomputed.
+    rule gives; the verdict (``closed``, ``broken_by``) is recomputed, and so is the
+    ``surface_ratio`` report (its branch-and-bound is deterministic).
     """
     from ahv_analysis.certify.certificate import Certificate, _first_difference
     from ahv_analysis.certify.hypothesis import Envelope
@@ -556,7 +721,8 @@ def recheck_closure(cert: Certificate, envelope: Envelope, expr: BoundExpression
     limits = {k: tuple(v) for k, v in closure["limits"].items()}
     eta0 = closure["initial_eta"]
     saved_iterations = closure["iterations"]
-    replay = []
+    replay: list = []
+    subs: list = []
 
     def implied(env_boxes):
         i = len(replay)
@@ -571,7 +737,11 @@ def recheck_closure(cert: Certificate, envelope: Envelope, expr: BoundExpression
         diff = _first_difference(sub.envelope, expected.to_dict(), f"iterations[{i}].envelope")
         result = recheck(sub)
         replay.append((diff, result))
-        boxes, extra = implied_boxes(sub_env, sub, expr, eta0)
+        subs.append(sub)
+        boxes, extra = implied_boxes(sub_env, sub, expr, eta0,
+                                     surface_bound=closure.get("surface_bound", "quotient"),
+                                     initial_e_h=closure.get("initial_e_h"),
+                                     ratio_max_boxes=int(closure.get("ratio_max_boxes", 20000)))
         return _only(boxes, closure.get("quantities")), extra
 
     start = Envelope.from_dict(saved_iterations[0]["certificate"]["envelope"],
@@ -595,6 +765,14 @@ def recheck_closure(cert: Certificate, envelope: Envelope, expr: BoundExpression
         diff = _first_difference(closure.get(key), _jsonable(value), f"closure.{key}")
         if diff:
             return diff, f"the verdict {key} differs from the replay"
+    if "surface_ratio" in closure:
+        ratio = _last_ratio(fp.iterations, subs, envelope,
+                            closure.get("surface_bound", "quotient"),
+                            int(closure.get("ratio_max_boxes", 20000)))
+        diff = _first_difference(closure["surface_ratio"], _jsonable(ratio),
+                                 "closure.surface_ratio")
+        if diff:
+            return diff, "the ratio sup |f/g| (43) differs from the replay"
     return None, (f"{len(fp.iterations)} iterations replayed: "
                   + ("closed" if fp.closed else f"broken by {fp.broken_by['quantity']}"))
 
