@@ -30,7 +30,7 @@ TARGET_WALL_S = 600.0
 
 
 def main(argv=None):
-    from ahv_analysis.certify.envelope import default_envelope
+    from ahv_analysis.certify.hypothesis import default_envelope
     from ahv_analysis.certify.ratio import envelope_boxes, ratio_bracket
     from ahv_analysis.certify.tube import tube
     from ahv_analysis.symbolic.expressions import derive_expressions

@@ -176,6 +176,17 @@ CLOSED = {
     "limit_factor": (lambda d: d["closure"].__setitem__("limit_factor", 8.0),
                      "closure.limit_factor"),
     "key in the closure": (lambda d: d["closure"].update(verified=True), "closure.verified"),
+    # the tube's settings (closure keys of the ratio bound and of a given start)
+    "surface_bound": (lambda d: d["closure"].__setitem__("surface_bound", "guess"),
+                      "closure.surface_bound"),
+    "ratio_max_boxes": (lambda d: d["closure"].__setitem__("ratio_max_boxes", 0),
+                        "closure.ratio_max_boxes"),
+    "initial_e_h": (lambda d: d["closure"].__setitem__("initial_e_h", math.inf),
+                    "closure.initial_e_h"),
+    # a forged start declared as given must also say so in what the closure states
+    "initial_eta given without stating it": (
+        lambda d: (_initial_eta(d), d["closure"].__setitem__("initial_eta_given", True)),
+        "closure.stated"),
     "key in an iteration's certificate": (
         lambda d: d["closure"]["iterations"][0]["certificate"].update(note=1),
         "closure.iterations[0].certificate.note"),

@@ -38,7 +38,7 @@ def test_ratio_rejects_shared_coefficients():
 
 
 def test_canard_ratio_holds_samples_on_the_default_box():
-    from ahv_analysis.certify.envelope import default_envelope
+    from ahv_analysis.certify.hypothesis import default_envelope
     from ahv_analysis.symbolic.expressions import derive_expressions
 
     env = default_envelope()
@@ -137,7 +137,7 @@ def test_filter_range_over_a_window_matches_the_integrated_filter():
 def test_pitch_reach_holds_simulated_trajectories():
     from scipy.integrate import solve_ivp
 
-    from ahv_analysis.certify.envelope import default_envelope
+    from ahv_analysis.certify.hypothesis import default_envelope
     from ahv_analysis.certify.reach import consistent_start, pitch_reach, pitch_system
 
     env = default_envelope()
@@ -170,7 +170,7 @@ def test_pitch_reach_holds_simulated_trajectories():
 
 
 def test_a_tube_slice_breaks_by_the_canard_and_keeps_V_and_alpha():
-    from ahv_analysis.certify.envelope import default_envelope
+    from ahv_analysis.certify.hypothesis import default_envelope
     from ahv_analysis.certify.tube import tube
 
     # the first second of the paper's flight at +-20 %: measured 2026-12-24 (the
@@ -190,9 +190,10 @@ def test_a_tube_slice_breaks_by_the_canard_and_keeps_V_and_alpha():
 def test_closure_reports_the_ratio_and_its_recheck_recomputes_it():
     import copy
 
-    from ahv_analysis.certify.certificate import Certificate, recheck_certificate
+    from ahv_analysis.certify.certificate import Certificate
+    from ahv_analysis.certify.recheck import recheck_certificate
     from ahv_analysis.certify.closure import close
-    from ahv_analysis.certify.envelope import default_envelope
+    from ahv_analysis.certify.hypothesis import default_envelope
 
     cert = close(default_envelope(), max_iterations=1)
     ratio = cert.closure["surface_ratio"]["delta_c"]

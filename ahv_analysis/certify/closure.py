@@ -651,10 +651,14 @@ def close(envelope: Envelope, *, surface_limit_deg: float = 30.0, limit_factor: 
         "limit_factor": float(limit_factor),
         "max_iterations": int(max_iterations),
         "initial_eta": eta0,
+        # a caller's initial elastic state (a tube slice's, from the slice before) is
+        # part of the hypothesis; without one it is the trim's, which a re-check redoes
+        "initial_eta_given": initial_eta is not None,
         "quantities": None if quantities is None else list(quantities),
         "stated": list(STATED) + ["coefficients", "initial errors"] + (
             [] if quantities is None else sorted(set(envelope.boxes) - set(STATED)
-                                                 - set(quantities))),
+                                                 - set(quantities)))
+        + (["initial elastic state"] if initial_eta is not None else []),
         "conditional": sorted({b["conditional"] for it in fp.iterations
                                for b in it["implied"].values() if b.get("conditional")}),
         "iterations": iterations,
@@ -671,7 +675,7 @@ def close(envelope: Envelope, *, surface_limit_deg: float = 30.0, limit_factor: 
 
 def _last_ratio(iterations, certs, envelope, surface_bound, max_boxes):
     """``surface_ratio`` of the closure: the last iteration's (computed once if needed)."""
-    from ahv_analysis.certify.envelope import Envelope
+    from ahv_analysis.certify.hypothesis import Envelope
     from ahv_analysis.certify.ratio import surface_ratios
     from ahv_analysis.symbolic.expressions import derive_expressions
 

@@ -193,8 +193,12 @@ def recheck_certificate(certificate: Certificate | Mapping[str, Any] | PathLike
         if diff:
             diffs.append(diff)
         if cert.closure is not None:
-            diff, detail = _closure.recheck_closure(cert, envelope, expr,
-                                                    recheck_certificate)
+            # the settings first: a replay with a setting the command does not allow
+            # would re-derive from what it should refuse
+            diff, detail = _closure_settings(cert.closure)
+            if diff is None:
+                diff, detail = _closure.recheck_closure(cert, envelope, expr,
+                                                        recheck_certificate)
             if diff is None:
                 diff, detail = _closure_fields(cert, detail)
             checks["closure"] = {"ok": diff is None, "detail": detail}
@@ -332,7 +336,8 @@ _ENVELOPE = {"name", "description", "time_s", "scenario", "uncertainty", "boxes"
              "v_Q_dot_max"}
 _CLOSURE = {"closed", "invariant_envelope", "broken_by", "limits", "surface_limit_deg",
             "limit_factor", "max_iterations", "initial_eta", "quantities", "stated",
-            "conditional", "iterations"}
+            "conditional", "iterations", "surface_bound", "initial_e_h", "ratio_max_boxes",
+            "surface_ratio", "initial_eta_given"}
 _ITERATION = {"implied", "extra", "certificate", "error"}
 
 
@@ -452,6 +457,38 @@ def _history_difference(history: Any, boxes: int, dim: int, splits: int, root: f
     return None
 
 
+def _closure_settings(closure: Mapping[str, Any]) -> tuple[str | None, str]:
+    """The closure's settings against what the command allows (before any replay).
+
+    Returns ``(first difference or None, detail)``.
+    """
+    limit = closure.get("surface_limit_deg")
+    lo, hi = _SURFACE_LIMIT_DEG
+    if not isinstance(limit, (int, float)) or isinstance(limit, bool) or not lo < limit < hi:
+        return "closure.surface_limit_deg", f"surface_limit_deg = {limit!r} is not in (0, 90)"
+    if closure.get("limit_factor") != _LIMIT_FACTOR:
+        return "closure.limit_factor", (f"limit_factor = {closure.get('limit_factor')!r} is "
+                                        f"not the command's {_LIMIT_FACTOR}")
+    mi = closure.get("max_iterations")
+    if not isinstance(mi, int) or isinstance(mi, bool) or mi < 1:
+        return "closure.max_iterations", f"max_iterations = {mi!r} is not an integer >= 1"
+    if closure.get("surface_bound", "quotient") not in ("quotient", "ratio"):
+        return "closure.surface_bound", (f"surface_bound = {closure.get('surface_bound')!r} "
+                                         "is not 'quotient' or 'ratio'")
+    boxes = closure.get("ratio_max_boxes", 20000)
+    if not isinstance(boxes, int) or isinstance(boxes, bool) or boxes < 1:
+        return "closure.ratio_max_boxes", (f"ratio_max_boxes = {boxes!r} is not a positive "
+                                           "integer")
+    e_h = closure.get("initial_e_h")
+    if e_h is not None and (not isinstance(e_h, (int, float)) or isinstance(e_h, bool)
+                            or not math.isfinite(e_h)):
+        return "closure.initial_e_h", f"initial_e_h = {e_h!r} is not a finite number or null"
+    given = closure.get("initial_eta_given", False)
+    if not isinstance(given, bool):
+        return "closure.initial_eta_given", f"initial_eta_given = {given!r} is not a bool"
+    return None, "settings allowed by the command"
+
+
 def _closure_fields(cert: Certificate, detail: str) -> tuple[str | None, str]:
     """The closure's fields the replay does not re-derive: settings, trim, lists, verdict.
 
@@ -463,20 +500,13 @@ def _closure_fields(cert: Certificate, detail: str) -> tuple[str | None, str]:
     if not saved:
         return "closure.iterations", "no iteration certificate saved"
     start = Envelope.from_dict(saved[0]["envelope"], origin="closure")
-    limit = closure.get("surface_limit_deg")
-    lo, hi = _SURFACE_LIMIT_DEG
-    if not isinstance(limit, (int, float)) or isinstance(limit, bool) or not lo < limit < hi:
-        return "closure.surface_limit_deg", f"surface_limit_deg = {limit!r} is not in (0, 90)"
-    if closure.get("limit_factor") != _LIMIT_FACTOR:
-        return "closure.limit_factor", (f"limit_factor = {closure.get('limit_factor')!r} is "
-                                        f"not the command's {_LIMIT_FACTOR}")
-    mi = closure.get("max_iterations")
-    if not isinstance(mi, int) or isinstance(mi, bool) or mi < 1:
-        return "closure.max_iterations", f"max_iterations = {mi!r} is not an integer >= 1"
+    limit = closure["surface_limit_deg"]
+    given = closure.get("initial_eta_given", False)
     quantities = closure.get("quantities")
     stated = list(_closure.STATED) + ["coefficients", "initial errors"] + (
         [] if quantities is None else sorted(set(start.boxes) - set(_closure.STATED)
-                                             - set(quantities)))
+                                             - set(quantities))) + (
+        ["initial elastic state"] if given else [])
     conditional = sorted({b["conditional"] for it in iterations
                           for b in (it.get("implied") or {}).values()
                           if isinstance(b, Mapping) and b.get("conditional")})
@@ -485,7 +515,9 @@ def _closure_fields(cert: Certificate, detail: str) -> tuple[str | None, str]:
     expected = {
         "limits": _jsonable({k: list(v) for k, v in _closure.default_limits(
             start, surface_limit_deg=float(limit), limit_factor=_LIMIT_FACTOR).items()}),
-        "initial_eta": _jsonable(_closure.initial_elastic_state(start)),
+        # a given initial elastic state is stated (a tube slice's); else the trim's
+        "initial_eta": closure.get("initial_eta") if given
+        else _jsonable(_closure.initial_elastic_state(start)),
         "stated": stated, "conditional": conditional,
         "invariant_envelope": Envelope.from_dict(cert.envelope, origin="closure").to_dict()
         if closure.get("closed") else None,
