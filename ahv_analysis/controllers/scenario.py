@@ -60,6 +60,10 @@ Choices the paper leaves open (see also ``README.md``):
   ``fer_time_constant_s`` [s] (0: no lag).  With ``"ideal"`` the servo and lag fields
   are not used.  Defaults 40 rad/s, 0.7, 60 deg/s, 0.1 s are assumptions (reasons in
   :mod:`ahv_analysis.controllers.actuators`).
+* ``aux_decay`` (1 1/s) and ``aux_gain_scale`` (1) are read only by the servo-aware
+  variant ``tangent_aux`` (:mod:`ahv_analysis.baselines.auxiliary`,
+  ``docs/guide-design.md``): the leakage of its auxiliary system and the scale of its
+  elevator-effectiveness estimate.
 * Solver: ``method`` (``Radau``), ``rtol``, ``atol`` (1e-6) of the python-control
   path (the fast path always integrates with Rodas5P at ``rtol``, ``atol``), and the
   python-control path's budget: a run stops after ``max_evaluations`` right-hand-side
@@ -194,6 +198,10 @@ class Scenario:
     surface_zeta: float = 0.7
     surface_rate_limit_deg_s: float = 60.0
     fer_time_constant_s: float = 0.1
+    # the auxiliary system of the servo-aware variant tangent_aux
+    # (ahv_analysis.baselines.auxiliary): its decay [1/s] and its elevator-gain scale [-]
+    aux_decay: float = 1.0
+    aux_gain_scale: float = 1.0
     # uncertainty and disturbance
     nominal: bool = False
     uncertainty: float = 0.2
@@ -619,6 +627,7 @@ FIELD_RULES = {
     "start": Rule(choices=("consistent", "zero-error")),
     "surface_omega_n": _POS, "surface_zeta": _POS, "surface_rate_limit_deg_s": _POS,
     "fer_time_constant_s": _NONNEG,
+    "aux_decay": _NONNEG, "aux_gain_scale": _NONNEG,
     "uncertainty": _FRACTION,
     "uncertainty_lift": _FRACTION, "uncertainty_drag": _FRACTION,
     "uncertainty_moment": _FRACTION, "uncertainty_thrust": _FRACTION,
