@@ -35,6 +35,7 @@ COMMANDS = {
     "compare": "Compare the paper's controller with baselines",
     "sensitivity": "What drives each headline number: one factor at a time (fast path)",
     "robustness-map": "Monte Carlo map over uncertainty, surface limits and actuators",
+    "design": "Search a controller variant's gains and bounds for real actuators",
     "warm": "Compile the fast path's closed loops into the cache ahead of use",
 }
 
