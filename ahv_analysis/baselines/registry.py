@@ -13,6 +13,19 @@ name         controller                                                         
              coefficient (:mod:`ahv_analysis.baselines.backstepping`)
 ===========  ============================================================================  =========
 
+Beyond the paper (``docs/guide-design.md``), designs for second-order servos:
+
+====================  ===================================================================  =========
+name                  controller                                                           monitored
+====================  ===================================================================  =========
+``tangent_designed``  the paper's blocks with the shipped retuned gains and bounds         yes
+                      (:data:`ahv_analysis.baselines.designed.DESIGNS` ``["tangent"]``)
+``aux_ppc``           the paper's laws with the servo-aware auxiliary system, gains and    yes
+                      bounds as the scenario gives them (:mod:`~ahv_analysis.baselines.
+                      auxiliary`)
+``tangent_aux``       ``aux_ppc`` with its shipped design (``DESIGNS["aux"]``)             yes
+====================  ===================================================================  =========
+
 Each entry gives the replacement blocks for a scenario (``replace=`` of
 :func:`~ahv_analysis.controllers.closedloop.build_closed_loop`; the default blocks for
 ``tangent``), the ops-generic forms its complexity is measured from, and whether its
@@ -23,10 +36,13 @@ call :func:`ahv_analysis.controllers.laws.velocity_law` and
 
 import dataclasses
 
+from ahv_analysis.baselines.auxiliary import auxiliary_blocks, auxiliary_forms
 from ahv_analysis.baselines.backstepping import backstepping_blocks, backstepping_forms
 from ahv_analysis.baselines.log_ppc import log_ppc_blocks, log_ppc_forms, sample_point
 from ahv_analysis.baselines.lqr import design_lqr, lqr_blocks, lqr_forms
+from ahv_analysis.baselines.designed import designed_scenario
 from ahv_analysis.controllers.blocks import altitude_form, velocity_form
+from ahv_analysis.forms import block_from_form
 from ahv_analysis.model.parameters import load_parameters
 from ahv_analysis.controllers.scenario import controller_params
 
@@ -72,6 +88,24 @@ def _lqr_forms(scenario):
     return lqr_forms(design_lqr(scenario), scenario)
 
 
+def _designed_blocks(scenario):
+    # The paper's altitude block on the designed scenario (the velocity law is unchanged).
+    altitude = paper_forms(designed_scenario(scenario, "tangent"))["altitude"]
+    return {"altitude": block_from_form(altitude)}
+
+
+def _designed_forms(scenario):
+    return paper_forms(designed_scenario(scenario, "tangent"))
+
+
+def _aux_designed_blocks(scenario):
+    return auxiliary_blocks(designed_scenario(scenario, "aux"))
+
+
+def _aux_designed_forms(scenario):
+    return auxiliary_forms(designed_scenario(scenario, "aux"))
+
+
 CONTROLLERS = {
     "tangent": ControllerSpec(
         "tangent", "An et al. (2020): tangent-error PPC, adaptive FER, CDA + EDA",
@@ -85,6 +119,15 @@ CONTROLLERS = {
     "abs": ControllerSpec(
         "abs", "adaptive back-stepping, one update law per uncertain coefficient",
         backstepping_blocks, backstepping_forms, False),
+    "tangent_designed": ControllerSpec(
+        "tangent_designed", "the paper's laws retuned for second-order servos (design)",
+        _designed_blocks, _designed_forms, True),
+    "aux_ppc": ControllerSpec(
+        "aux_ppc", "the paper's laws with a servo-aware auxiliary system (scenario gains)",
+        auxiliary_blocks, auxiliary_forms, True),
+    "tangent_aux": ControllerSpec(
+        "tangent_aux", "the paper's laws with a servo-aware auxiliary system (design)",
+        _aux_designed_blocks, _aux_designed_forms, True),
 }
 
 
