@@ -1,8 +1,8 @@
 """``ahv-analysis compare``: the paper's controller beside its baselines.
 
-Runs every controller of ``--controllers`` (default: all of
-:data:`~ahv_analysis.comparison.controllers.CONTROLLERS`) on the scenario's nominal
-plant and on ``--runs`` seeded perturbed plants, and writes ``compare.json``,
+Runs every controller of ``--controllers`` (default:
+:data:`~ahv_analysis.baselines.registry.COMPARED`, tangent, log_ppc, lqr, abs) on the
+scenario's nominal plant and on ``--runs`` seeded perturbed plants, and writes ``compare.json``,
 ``compare.csv``, ``compare.md`` and the figures to ``--out``
 (:func:`ahv_analysis.comparison.study.write_comparison`), atomically
 (:func:`ahv_analysis.outputs.owned_output`: a rerun replaces the previous comparison, a
@@ -52,11 +52,11 @@ def add_arguments(parser):
 
 def run(args):
     scenario = scenario_from_args(args)     # a refused scenario is said before the imports
-    from ahv_analysis.comparison.controllers import CONTROLLERS
+    from ahv_analysis.comparison.controllers import COMPARED, CONTROLLERS
     from ahv_analysis.comparison.study import markdown_tables, run_comparison, \
         write_comparison
 
-    names = list(CONTROLLERS) if args.controllers is None else \
+    names = list(COMPARED) if args.controllers is None else \
         [n.strip() for n in args.controllers.split(",") if n.strip()]
     unknown = [n for n in names if n not in CONTROLLERS]
     if unknown or not names:

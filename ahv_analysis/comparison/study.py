@@ -34,7 +34,7 @@ import math
 from pathlib import Path
 
 from ahv_analysis.comparison.complexity import measure_complexity, sum_complexities
-from ahv_analysis.comparison.controllers import CONTROLLERS, get_controller
+from ahv_analysis.comparison.controllers import COMPARED, get_controller
 from ahv_analysis.comparison.metrics import aggregate_metrics, run_metrics
 from ahv_analysis.comparison.runs import case_list, resolve_engine, run_cases
 
@@ -181,7 +181,8 @@ def run_comparison(scenario: Scenario, *, controllers: Sequence[str] | None = No
         (duration, commands, bounds, solver) is shared by all controllers.
     controllers : sequence of str, optional
         Names from :data:`~ahv_analysis.comparison.controllers.CONTROLLERS` (default:
-        all, in that order).
+        :data:`~ahv_analysis.baselines.registry.COMPARED`, the paper's and its three
+        baselines).
     runs : int, optional
         Perturbed runs per controller (>= 0).
     seed : int, optional
@@ -203,7 +204,7 @@ def run_comparison(scenario: Scenario, *, controllers: Sequence[str] | None = No
     -------
     ComparisonResult
     """
-    names = list(CONTROLLERS) if controllers is None else list(controllers)
+    names = list(COMPARED) if controllers is None else list(controllers)
     if not names:
         raise ValueError("controllers: give at least one controller name")
     specs = [get_controller(n) for n in names]
