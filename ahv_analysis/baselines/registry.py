@@ -46,7 +46,7 @@ from ahv_analysis.forms import block_from_form
 from ahv_analysis.model.parameters import load_parameters
 from ahv_analysis.controllers.scenario import controller_params
 
-__all__ = ["ControllerSpec", "CONTROLLERS", "get_controller", "paper_forms"]
+__all__ = ["ControllerSpec", "CONTROLLERS", "COMPARED", "get_controller", "paper_forms"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -129,6 +129,11 @@ CONTROLLERS = {
         "tangent_aux", "the paper's laws with a servo-aware auxiliary system (design)",
         _aux_designed_blocks, _aux_designed_forms, True),
 }
+
+
+#: The controllers ``compare`` runs by default (the paper's and its three baselines);
+#: the designs beyond the paper are named with ``--controllers``.
+COMPARED = ("tangent", "log_ppc", "lqr", "abs")
 
 
 def get_controller(name):
