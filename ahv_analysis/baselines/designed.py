@@ -68,8 +68,8 @@ SEARCHED = {"tangent": "tangent", "aux": "aux_ppc"}
 
 #: Shipped designs (Scenario fields), from ``ahv-analysis design`` (docs/guide-design.md).
 DESIGNS = {
-    "tangent": {"k_Q": 4.0, "k_alpha": 0.1, "beta_alpha_w0_deg": 4.0,
-                "beta_Q_w0_deg": 140.0},
+    "tangent": {"k_Q": 7.71735, "k_alpha": 0.0940833, "beta_alpha_w0_deg": 2.0243,
+                "beta_Q_w0_deg": 202.21},
     "aux": {"k_Q": 4.0, "k_alpha": 0.1, "beta_alpha_w0_deg": 4.0,
             "beta_Q_w0_deg": 140.0, "aux_decay": 1.0, "aux_gain_scale": 1.0},
 }
