@@ -9,6 +9,9 @@ One template per page kind, shipped as package data in
 ``robustness_map.html.j2``
     ``index.html`` of ``ahv-analysis robustness-map``
     (:func:`ahv_analysis.reporting.map_report.write_map_report`).
+``design.html.j2``
+    ``index.html`` of ``ahv-analysis design``
+    (:func:`ahv_analysis.baselines.design_search.run_design`).
 
 The environment escapes every value put into a page (``autoescape=True``): a verdict's
 ``<`` or a user's scenario text is written as ``&lt;``, never as markup.  Numbers are
@@ -27,7 +30,8 @@ __all__ = ["render", "fmt", "verdict_cells", "verdict_table_text", "TEMPLATES",
            "STATUS_WORDS"]
 
 #: The page kinds and their templates.
-TEMPLATES = {"reproduce": "reproduce.html.j2", "robustness_map": "robustness_map.html.j2"}
+TEMPLATES = {"reproduce": "reproduce.html.j2", "robustness_map": "robustness_map.html.j2",
+             "design": "design.html.j2"}
 
 #: The word of each verdict status, and whether it is on the claim's side.
 STATUS_WORDS = {"met": ("met", True), "missed": ("missed", False),
