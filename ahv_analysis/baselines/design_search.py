@@ -413,16 +413,7 @@ def _write_outputs(out, design, cache):
     ax.legend(loc="lower right")
     atomic_savefig(fig, out / "pareto.png", dpi=110)
     plt.close(fig)
-    rows = "".join(f"<tr><td>{k}</td><td>{v:.3f}</td></tr>"
-                   for k, v in design["fraction_held"].items())
-    params = "".join(f"<tr><td>{k}</td><td>{v:.6g}</td></tr>"
-                     for k, v in design["parameters"].items())
-    html = (f"<!doctype html><html><head><meta charset='utf-8'><title>design "
-            f"{design['variant']}</title></head><body><h1>Design search: variant "
-            f"{design['variant']}</h1><p>{design['ops']} operations; peak |delta_e| "
-            f"{design['peak_abs_delta_e_deg']:.2f} deg; {design['evaluations']} "
-            f"evaluations.</p><h2>Parameters</h2><table>{params}</table><h2>Fraction "
-            f"held ({design['runs_per_cell']} runs per cell)</h2><table>{rows}</table>"
-            "<img src='pareto.png' alt='operations against fraction held'>"
-            "<p>Keys of design.json: docs/guide-design.md.</p></body></html>")
+    from ahv_analysis.reporting.pages import render
+
+    html = render("design", d=json.loads(json.dumps(finite_or_null(design)[0])))
     atomic_write_text(out / "index.html", html)
