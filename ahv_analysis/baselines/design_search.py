@@ -404,6 +404,10 @@ def _write_outputs(out, design, cache):
         sc = ax.scatter(np.full(len(held), ops), held, c=peak, cmap="viridis", s=18,
                         vmin=0.0, vmax=max(30.0, float(np.nanmax(peak))))
         fig.colorbar(sc, ax=ax, label="peak |delta_e| [deg]")
+    paper = design["paper"]["fraction_held"]
+    if paper:
+        ax.scatter([ops], [np.mean(list(paper.values()))], marker="s", s=60,
+                   facecolor="none", edgecolor="black", label="the paper's values")
     ax.scatter([ops], [np.mean(list(design["fraction_held"].values()))], marker="*",
                s=160, facecolor="none", edgecolor="red", label="chosen design")
     ax.set_xlabel("operations per control evaluation")
