@@ -70,8 +70,8 @@ SEARCHED = {"tangent": "tangent", "aux": "aux_ppc"}
 DESIGNS = {
     "tangent": {"k_Q": 7.71735, "k_alpha": 0.0940833, "beta_alpha_w0_deg": 2.0243,
                 "beta_Q_w0_deg": 202.21},
-    "aux": {"k_Q": 4.0, "k_alpha": 0.1, "beta_alpha_w0_deg": 4.0,
-            "beta_Q_w0_deg": 140.0, "aux_decay": 1.0, "aux_gain_scale": 1.0},
+    "aux": {"k_Q": 2.59152, "k_alpha": 0.196607, "beta_alpha_w0_deg": 2.37023,
+            "beta_Q_w0_deg": 68.1937, "aux_decay": 0.859225, "aux_gain_scale": 0.221105},
 }
 
 
