@@ -123,3 +123,18 @@ def test_design_search_is_reproducible_and_resumes_to_the_same_design(tmp_path, 
     with pytest.raises(ValueError, match="other settings"):
         search("a", DesignSettings(runs_per_evaluation=3, popsize=1, maxiter=1,
                                    final_runs=2, seed=7, certify=False), resume=True)
+
+
+@pytest.mark.parametrize("flags, match", [
+    (["--cells", "20"], "each cell is PCT:DEG"),
+    (["--variant", "pid"], "variant = 'pid' is unknown"),
+    (["--popsize", "0"], "popsize = 0 must be an integer >= 1"),
+    (["--cells", "120:30"], "cell uncertainty 120.0 % must lie in"),
+])
+def test_design_refuses_bad_flags_before_any_work(tmp_path, capsys, flags, match):
+    from ahv_analysis.cli import main
+
+    out = tmp_path / "d"
+    assert main(["design", "--out", str(out)] + flags) == 2
+    assert match in capsys.readouterr().err
+    assert not out.exists()
