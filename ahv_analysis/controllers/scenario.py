@@ -66,6 +66,10 @@ Choices the paper leaves open (see also ``README.md``):
   ``fer_time_constant_s`` [s] (0: no lag).  With ``"ideal"`` the servo and lag fields
   are not used.  Defaults 40 rad/s, 0.7, 60 deg/s, 0.1 s are assumptions (reasons in
   :mod:`ahv_analysis.controllers.actuators`).
+* ``aux_decay`` (1 1/s) and ``aux_gain_scale`` (1) are read only by the servo-aware
+  variant ``tangent_aux`` (:mod:`ahv_analysis.baselines.auxiliary`,
+  ``docs/guide-design.md``): the leakage of its auxiliary system and the scale of its
+  elevator-effectiveness estimate.
 * Solver: ``method`` (``Radau``), ``rtol``, ``atol`` (1e-6) of the python-control
   path (the fast path always integrates with Rodas5P at ``rtol``, ``atol``), and the
   python-control path's budget: a run stops after ``max_evaluations`` right-hand-side

@@ -309,12 +309,17 @@ class Actuators(_Group):
     surface_zeta: float = 0.7
     surface_rate_limit_deg_s: float = 60.0
     fer_time_constant_s: float = 0.1
+    # the auxiliary system of the servo-aware variant tangent_aux
+    # (ahv_analysis.baselines.auxiliary): its decay [1/s] and its elevator-gain scale [-]
+    aux_decay: float = 1.0
+    aux_gain_scale: float = 1.0
 
     RULES: ClassVar[dict[str, Rule]] = {
         "surface_limit_deg": Rule(low=0.0, high=90.0, open_low=True),
         "actuators": Rule(choices=ACTUATOR_MODELS),
         "surface_omega_n": POSITIVE, "surface_zeta": POSITIVE,
         "surface_rate_limit_deg_s": POSITIVE, "fer_time_constant_s": NON_NEGATIVE,
+        "aux_decay": NON_NEGATIVE, "aux_gain_scale": NON_NEGATIVE,
     }
 
 

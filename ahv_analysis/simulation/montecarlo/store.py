@@ -183,8 +183,14 @@ def iter_results(out_dir: PathLike,
         data, problem = _checked_chunk(f, schema)
         if problem is None:
             try:
-                frame = pq.ParquetFile(pa.BufferReader(data)).read(
-                    columns=columns).to_pandas()
+                chunk = pq.ParquetFile(pa.BufferReader(data))
+                present = set(chunk.schema_arrow.names)
+                frame = chunk.read(columns=None if columns is None else
+                                   [c for c in columns if c in present]).to_pandas()
+                # a chunk from before the hypothesis columns: they read as null
+                for name in HYPOTHESIS_COLUMNS:
+                    if name not in present and (columns is None or name in columns):
+                        frame[name] = None
             except Exception as exc:    # pyarrow raises ArrowInvalid, OSError, ...
                 problem = f"cannot be read ({type(exc).__name__}: " \
                     f"{' '.join(str(exc).split())[:200]})"
@@ -249,13 +255,25 @@ def _checked_chunk(path: Path, schema: pa.Schema) -> tuple[bytes | None, str | N
     if version != str(CHUNK_SCHEMA):
         return None, (f"has chunk schema version {version or 'none'!r}, not "
                       f"{str(CHUNK_SCHEMA)!r}")
-    if not found.remove_metadata().equals(schema):
+    if not found.remove_metadata().equals(schema) and \
+            not found.remove_metadata().equals(_before_hypothesis(schema)):
         missing = [n for n in schema.names if n not in found.names]
         extra = [n for n in found.names if n not in schema.names]
         return None, ("does not have the study's columns (missing: "
                       f"{', '.join(missing[:5]) or 'none'}; not the study's: "
                       f"{', '.join(extra[:5]) or 'none'}; or of other types)")
     return data, None
+
+
+def _before_hypothesis(schema: pa.Schema) -> pa.Schema:
+    """``schema`` as chunks written before the hypothesis columns had it.
+
+    Such a chunk is sound: its runs were flown without a certificate's check, so its
+    :data:`HYPOTHESIS_COLUMNS` read as null (nothing a resume must fly again).
+    """
+    import pyarrow as pa
+
+    return pa.schema([f for f in schema if f.name not in HYPOTHESIS_COLUMNS])
 
 
 def _set_aside(path: Path, problem: str) -> None:

@@ -216,7 +216,8 @@ def run_montecarlo(scenario: Scenario, *, runs: int, seed: int, out_dir: PathLik
 # Scenario fields added after studies were written, with the value a study written
 # before them flew: such a study's runs started from the zero-error start and had no
 # python-control budget (which the fast path never reads).
-_FIELDS_BEFORE = {"start": "zero-error", "max_evaluations": 1_000_000, "max_wall_s": 1800.0}
+_FIELDS_BEFORE = {"start": "zero-error", "max_evaluations": 1_000_000, "max_wall_s": 1800.0,
+                  "aux_decay": 1.0, "aux_gain_scale": 1.0}
 
 
 def _as_now(fields: dict[str, Any]) -> dict[str, Any]:
