@@ -35,6 +35,8 @@ COMMANDS = {
     "compare": "Compare the paper's controller with baselines",
     "sensitivity": "What drives each headline number: one factor at a time (fast path)",
     "robustness-map": "Monte Carlo map over uncertainty, surface limits and actuators",
+    "rare-event": "Probability of a rare failure by importance sampling (OpenTURNS)",
+    "falsify": "Most-violating draw of the paper's claims as an STL formula (rtamt)",
     "warm": "Compile the fast path's closed loops into the cache ahead of use",
 }
 
