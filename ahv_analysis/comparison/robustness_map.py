@@ -412,7 +412,7 @@ def confirm_worst_corner(entry, base):
 
 def search_worst_corner(base, controller, uncertainty_pct, *, limit_deg=30.0,
                         actuators="ideal", evaluations=48, seed=2020, engine="fast",
-                        map_function=map):
+                        map_function=map, objective=None):
     """The seeded differential-evolution search of :func:`worst_corner`, unconfirmed.
 
     Parameters
@@ -436,6 +436,10 @@ def search_worst_corner(base, controller, uncertainty_pct, *, limit_deg=30.0,
     map_function : callable, optional
         ``map``-like ``(function, iterable) -> iterable`` evaluating a population (a
         Dask client's map gives parallel searches).
+    objective : callable, optional
+        ``objective(run_result) -> float`` minimised instead of :func:`run_score`
+        (picklable; e.g. :func:`ahv_analysis.reporting.stl.stl_objective`); a draw
+        that cannot be flown scores -2.
 
     Returns
     -------
@@ -461,7 +465,7 @@ def search_worst_corner(base, controller, uncertainty_pct, *, limit_deg=30.0,
                      [-x] * len(keys), [x] * len(keys))
     fields = scenario.to_dict()
     evaluate = functools.partial(_search_objective, fields=fields, controller=controller,
-                                 keys=tuple(keys), engine=engine)
+                                 keys=tuple(keys), engine=engine, objective=objective)
     log = []
 
     def workers(func, population):
@@ -587,7 +591,13 @@ def _search_keys(scenario):
     return [k for k, c in pset.coefficients.items() if c.group in AERO_GROUPS]
 
 
-def _search_objective(deviations, *, fields, controller, keys, engine):
+def _search_objective(deviations, *, fields, controller, keys, engine, objective=None):
+    if objective is not None:
+        try:
+            return float(objective(_fly_deviated(fields, controller,
+                                                 dict(zip(keys, deviations)), engine)))
+        except (ValueError, ArithmeticError, np.linalg.LinAlgError):
+            return -2.0         # could not be flown (as run_score of a run not started)
     summary = _fly_summary(fields, controller, dict(zip(keys, deviations)), engine)
     return run_score(summary, duration=fields["duration"])
 
