@@ -48,7 +48,8 @@ import numpy as np
 
 __all__ = ["RareEventError", "METHODS", "RESULT_FILE", "LEVELS_FIGURE", "Draws",
            "draw_inputs", "deviations_from_standard", "standard_from_seed",
-           "estimate_probability", "run_limit_state", "fly_draws", "run_rare_event",
+           "estimate_probability", "run_limit_state", "fly_draws", "deviated_set",
+           "local_cluster", "run_rare_event",
            "write_levels_figure"]
 
 #: The estimators: OpenTURNS class names by ``method``.
@@ -256,7 +257,7 @@ def estimate_probability(limit_state, dimension, *, samples_per_level=1000,
     cv = float(result.getCoefficientOfVariation()) if p > 0.0 else None
     half = None if cv is None else 1.959963984540054 * cv
     levels = []
-    for k, (Z, g) in enumerate(log["levels"]):
+    for k, (_, g) in enumerate(log["levels"]):
         threshold = thresholds[k] if k < len(thresholds) else 0.0
         levels.append({"level": k, "threshold": max(threshold, 0.0), "runs": int(g.size),
                        "below": int(np.sum(g < max(threshold, 0.0))),
@@ -326,6 +327,21 @@ def _atomic_json(path, data):
 
 # -- the flights --------------------------------------------------------------------------
 
+def deviated_set(nominal, deviations):
+    """``nominal`` with each coefficient ``c`` of ``deviations`` at ``c (1 + d)``.
+
+    The plant set of a draw, as ``perturb_parameters`` makes it from its deviations
+    (``perturbation`` records them).
+    """
+    import dataclasses as _dc
+    import types
+
+    pset = nominal.with_overrides({k: nominal[k] * (1.0 + d) for k, d in deviations.items()},
+                                  source="stated draw", name=f"{nominal.name}~draw")
+    return _dc.replace(pset, nominal=nominal,
+                       perturbation=types.MappingProxyType(dict(deviations)))
+
+
 _PLANS: dict = {}
 
 
@@ -376,9 +392,7 @@ def fly_draws(scenario_fields, controller, draws, Z):
         for z in np.asarray(Z, dtype=float):
             deviations = deviations_from_standard(z, draws)
             try:
-                pset = nominal.with_overrides(
-                    {k: nominal[k] * (1.0 + d) for k, d in deviations.items()},
-                    source="rare-event draw", name=f"{nominal.name}~rare-event")
+                pset = deviated_set(nominal, deviations)
                 result = fly_compiled(fast, scenario, pset, base_params=plan.base_params,
                                       template=plan.x0, times=plan.times,
                                       monitor=plan.monitor)
@@ -386,6 +400,25 @@ def fly_draws(scenario_fields, controller, draws, Z):
                 result = None       # could not start (trim, initial error): g = -2
             out.append(run_limit_state(result))
     return out
+
+
+def local_cluster(workers):
+    """A ``LocalCluster`` of ``workers`` one-thread processes on loopback, no dashboard.
+
+    With the Monte Carlo's settings
+    (:data:`~ahv_analysis.simulation.montecarlo.LOCAL_CLUSTER_CONFIG`).
+    """
+    import dask
+    from distributed import LocalCluster
+
+    from ahv_analysis.simulation.montecarlo import LOCAL_CLUSTER_CONFIG
+
+    with dask.config.set(LOCAL_CLUSTER_CONFIG):
+        return LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                            host="127.0.0.1", dashboard_address=None,
+                            scheduler_kwargs={"dashboard": False,
+                                              "dashboard_address": "127.0.0.1:0"},
+                            silence_logs=50)
 
 
 def run_rare_event(scenario, out_dir, *, samples_per_level=1000, quantile_level=0.1,
@@ -409,11 +442,9 @@ def run_rare_event(scenario, out_dir, *, samples_per_level=1000, quantile_level=
     """
     import time
 
-    from distributed import Client, LocalCluster
-    import dask
+    from distributed import Client
 
-    from ahv_analysis.simulation.montecarlo import (LOCAL_CLUSTER_CONFIG, gather_bounded,
-                                                    plan_study)
+    from ahv_analysis.simulation.montecarlo import gather_bounded, plan_study
 
     draws = draw_inputs(scenario)
     out = Path(out_dir)
@@ -431,14 +462,7 @@ def run_rare_event(scenario, out_dir, *, samples_per_level=1000, quantile_level=
                              "controller; resume needs the same ones")
     t0 = time.perf_counter()
     plan_study(fields, controller)          # compiled (or read from the cache) here once
-    cluster = None
-    if scheduler is None:
-        with dask.config.set(LOCAL_CLUSTER_CONFIG):
-            cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                                   host="127.0.0.1", dashboard_address=None,
-                                   scheduler_kwargs={"dashboard": False,
-                                                     "dashboard_address": "127.0.0.1:0"},
-                                   silence_logs=50)
+    cluster = None if scheduler is not None else local_cluster(workers)
     try:
         with Client(cluster or scheduler, timeout=f"{connect_timeout}s") as client:
             client.wait_for_workers(1, timeout=connect_timeout)
