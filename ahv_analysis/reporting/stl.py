@@ -1,9 +1,9 @@
 """The paper's claims as a signal-temporal-logic formula, and its robustness (rtamt).
 
 The claims of An et al. (2020) for one run, over the run's dense trajectory (every
-accepted solver step, :mod:`ahv_analysis.controllers.trajectory`), in the dense-time
-semantics of rtamt (``rtamt.StlDenseTimeSpecification``, signals piecewise linear
-between the steps)::
+accepted solver step, :mod:`ahv_analysis.controllers.trajectory`, and 0.71 s), in the
+dense-time semantics of rtamt (``rtamt.StlDenseTimeSpecification``, which holds each
+sample's value until the next sample)::
 
     always( abs(xV) < 1 and abs(xg) < 1 and abs(xa) < 1 and abs(xQ) < 1
             and abs(ab) < 1 and abs(dc) <= 1 and abs(de) <= 1 )
@@ -65,6 +65,10 @@ def claims_formula(duration, clauses=None):
 def claim_signals(result, *, surface_limit_deg=None):
     """``(times, signals)`` of a run on its accepted steps (normalized, see the module).
 
+    The times are the accepted steps and 0.71 s (the precision clause's start, read
+    on the trajectory's interpolant): rtamt's dense time holds each sample's value
+    until the next sample.
+
     Parameters
     ----------
     result : RunResult
@@ -77,7 +81,15 @@ def claim_signals(result, *, surface_limit_deg=None):
         raise ValueError("result has no trajectory: the claims are read on the run's "
                          "accepted steps")
     labels = list(traj.output_labels)
-    y = traj.step_outputs
+    times = np.asarray(traj.step_times, dtype=float)
+    y = np.asarray(traj.step_outputs, dtype=float)
+    # rtamt's dense time holds a sample's value until the next sample: the start of
+    # the precision clause gets a sample of its own, from the trajectory's interpolant
+    if times[0] < PRECISION_FROM_S < times[-1] and PRECISION_FROM_S not in times:
+        k = int(np.searchsorted(times, PRECISION_FROM_S))
+        extra = np.asarray(traj.outputs(np.array([PRECISION_FROM_S])), dtype=float)
+        times = np.insert(times, k, PRECISION_FROM_S)
+        y = np.insert(y, k, extra[:, 0], axis=1)
 
     def get(name):
         return np.asarray(y[labels.index(name)], dtype=float)
@@ -92,7 +104,7 @@ def claim_signals(result, *, surface_limit_deg=None):
                "xQ": get("e_Q_nor"), "ab": (2.0 * get("alpha") - lo - hi) / (hi - lo),
                "dc": get("delta_c") / limit, "de": get("delta_e") / limit,
                "ev": get("e_V") / PRECISION_V_FTPS}
-    return np.asarray(traj.step_times, dtype=float), signals
+    return times, signals
 
 
 def stl_robustness(times, signals, duration, clauses=None):
