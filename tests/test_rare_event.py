@@ -117,3 +117,18 @@ def test_flown_draw_scores_as_its_monte_carlo_run():
     for row, value in zip(rows, g):
         summary = dict(row, completed=row["status"] == "completed")
         assert value == pytest.approx(run_score(summary, duration=1.0), abs=1e-9)
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["--uncertainty", "0"], "--uncertainty 0.0"),
+    (["--samples-per-level", "5"], "--samples-per-level 5"),
+    (["--set", "time_varying=true"], "time_varying = True"),
+    (["--resume", "--force"], "--resume and --force"),
+])
+def test_command_refuses_before_any_flight(tmp_path, capsys, argv, message):
+    from ahv_analysis.cli import main
+
+    out = tmp_path / "re"
+    assert main(["rare-event", "--out", str(out)] + argv) == 2
+    assert message in capsys.readouterr().err
+    assert not out.exists()
