@@ -3,7 +3,7 @@
 The limit state ``g(z) = beta - a.z`` of 16 standard normal inputs with a unit ``a``
 (as many inputs as the aerodynamic coefficients the Monte Carlo perturbs) has
 ``P[g < 0] = Phi(-beta)``.  For each probability, samples per level and method
-(``ahv_analysis.simulation.rare_event.estimate_probability``: OpenTURNS cross-entropy
+(``ahv_analysis.comparison.rare_event.estimate_probability``: OpenTURNS cross-entropy
 importance sampling or subset sampling), ``--seeds`` independent estimates give the
 mean estimate over the truth, the spread of the estimates (empirical coefficient of
 variation) beside the one the estimator reports, how often its 95 % interval holds the
@@ -20,7 +20,7 @@ import json
 import numpy as np
 from scipy.stats import norm
 
-from ahv_analysis.simulation.rare_event import METHODS, estimate_probability
+from ahv_analysis.comparison.rare_event import METHODS, estimate_probability
 
 DIM = 16
 

@@ -88,7 +88,7 @@ def scheduler():
 
 
 def test_design_search_is_reproducible_and_resumes_to_the_same_design(tmp_path, scheduler):
-    from ahv_analysis.baselines.design_search import DesignSettings, run_design
+    from ahv_analysis.comparison.design import DesignSettings, run_design
 
     base = paper_scenario(duration=2.0, n_points=21)
     settings = DesignSettings(runs_per_evaluation=2, popsize=1, maxiter=1, final_runs=2,

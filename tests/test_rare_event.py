@@ -11,7 +11,7 @@ import pytest
 from scipy.stats import norm
 
 from ahv_analysis.controllers.scenario import Scenario, parameter_sets
-from ahv_analysis.simulation.rare_event import (RareEventError, deviated_set,
+from ahv_analysis.comparison.rare_event import (RareEventError, deviated_set,
                                                 deviations_from_standard, draw_inputs,
                                                 estimate_probability, fly_draws,
                                                 standard_from_seed)

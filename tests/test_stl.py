@@ -105,7 +105,7 @@ def test_stopped_run_is_scored_below_zero():
 
 def test_falsification_objective_drives_the_search():
     from ahv_analysis.comparison.robustness_map import cell_scenario, search_worst_corner
-    from ahv_analysis.simulation.falsify import fly_deviations
+    from ahv_analysis.comparison.falsify import fly_deviations
 
     base = Scenario(duration=0.8, n_points=9)
     entry = search_worst_corner(base, "tangent", 20.0, evaluations=10, seed=3,

@@ -148,7 +148,7 @@ def _evaluate(t, x, u, p, ops=NUMERIC):
 
 def auxiliary_forms(scenario):
     """The variant's ``velocity`` (the paper's) and ``altitude`` blocks in ops-generic form."""
-    from ahv_analysis.baselines.registry import paper_forms
+    from ahv_analysis.baselines.paper import paper_forms
 
     forms = paper_forms(scenario)
     altitude = dataclasses.replace(

@@ -38,13 +38,11 @@ import dataclasses
 
 from ahv_analysis.baselines.auxiliary import auxiliary_blocks, auxiliary_forms
 from ahv_analysis.baselines.backstepping import backstepping_blocks, backstepping_forms
-from ahv_analysis.baselines.log_ppc import log_ppc_blocks, log_ppc_forms, sample_point
+from ahv_analysis.baselines.log_ppc import log_ppc_blocks, log_ppc_forms
 from ahv_analysis.baselines.lqr import design_lqr, lqr_blocks, lqr_forms
 from ahv_analysis.baselines.designed import designed_scenario
-from ahv_analysis.controllers.blocks import altitude_form, velocity_form
+from ahv_analysis.baselines.paper import paper_forms
 from ahv_analysis.forms import block_from_form
-from ahv_analysis.model.parameters import load_parameters
-from ahv_analysis.controllers.scenario import controller_params
 
 __all__ = ["ControllerSpec", "CONTROLLERS", "COMPARED", "get_controller", "paper_forms"]
 
@@ -70,14 +68,6 @@ class ControllerSpec:
     blocks: object
     forms: object
     monitored: bool
-
-
-def paper_forms(scenario):
-    """The paper's ``velocity`` and ``altitude`` blocks in ops-generic form."""
-    ctl = controller_params(scenario, load_parameters(scenario.params))
-    point = sample_point(scenario, ctl["theta_phi0"])
-    return {"velocity": dataclasses.replace(velocity_form(ctl["velocity"]), sample_point=point),
-            "altitude": dataclasses.replace(altitude_form(ctl["altitude"]), sample_point=point)}
 
 
 def _lqr_blocks(scenario):

@@ -3,7 +3,7 @@
 Seeded differential evolution over the variant's Scenario fields, every candidate's
 cells flown on the fast path on the Dask cluster, resumable; writes ``design.json``,
 ``pareto.png``, ``index.html``, ``evaluations.jsonl`` and ``timing.json``
-(:mod:`ahv_analysis.baselines.design_search`, ``docs/guide-design.md``).
+(:mod:`ahv_analysis.comparison.design`, ``docs/guide-design.md``).
 """
 
 import json
@@ -70,7 +70,7 @@ def add_arguments(parser):
 def run(args):
     import argparse
 
-    from ahv_analysis.baselines.design_search import QUICK, DesignSettings, run_design
+    from ahv_analysis.comparison.design import QUICK, DesignSettings, run_design
     from ahv_analysis.commands.reproduce import scenario_from_args
 
     if args.workers < 1:
@@ -109,7 +109,7 @@ def run(args):
 
 
 def _cells(text):
-    from ahv_analysis.baselines.design_search import DEFAULT_CELLS
+    from ahv_analysis.comparison.design import DEFAULT_CELLS
 
     if text is None:
         return DEFAULT_CELLS

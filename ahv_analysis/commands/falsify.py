@@ -1,7 +1,7 @@
 """``ahv-analysis falsify``: the draw that violates the paper's claims the most.
 
 The robustness map's worst-corner search with the STL robustness of the claims as its
-objective (:func:`ahv_analysis.simulation.falsify.falsify`, formula in
+objective (:func:`ahv_analysis.comparison.falsify.falsify`, formula in
 :mod:`ahv_analysis.reporting.stl`), its populations flown on a ``LocalCluster`` of
 ``--workers`` processes; the draw found is flown again on the fast and the
 python-control paths.  Writes ``<out>/falsify.json`` (replaced whole, atomically; a
@@ -86,7 +86,7 @@ def run(args):
     flags = argparse.Namespace(scenario=args.scenario, params=args.params, set=args.set,
                                duration=args.duration, seed=None, nominal=False)
     base = scenario_from_args(flags)
-    from ahv_analysis.simulation.falsify import falsify
+    from ahv_analysis.comparison.falsify import falsify
 
     with owned_output(args.out, "falsify", force=args.force) as folder:
         settings = dict(uncertainty_pct=args.uncertainty, evaluations=args.evaluations,
@@ -118,9 +118,9 @@ def run(args):
 def _on_cluster(base, settings, workers, connect_timeout, folder):
     from distributed import Client
 
-    from ahv_analysis.simulation.falsify import falsify
+    from ahv_analysis.comparison.falsify import falsify
     from ahv_analysis.simulation.montecarlo import gather_bounded
-    from ahv_analysis.simulation.rare_event import local_cluster
+    from ahv_analysis.comparison.rare_event import local_cluster
 
     cluster = local_cluster(workers)
     try:

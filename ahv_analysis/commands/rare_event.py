@@ -4,7 +4,7 @@ Estimates ``P[run_score < 0]`` (the run does not reach its duration) over the Mo
 Carlo's coefficient draws within ``±--uncertainty`` percent, with OpenTURNS' cross-entropy
 importance sampling (``--method subset``: its subset sampling), flying the fast path
 on a ``LocalCluster`` of ``--workers`` processes or on ``--scheduler``
-(:func:`ahv_analysis.simulation.rare_event.run_rare_event`).  Writes
+(:func:`ahv_analysis.comparison.rare_event.run_rare_event`).  Writes
 ``<out>/rare_event.json`` and ``<out>/levels.png``; ``--resume`` finishes an
 interrupted estimate in the same folder (the levels already flown are read back).
 The method, the limit state and the measured validation are in
@@ -109,7 +109,7 @@ def run(args):
     flags = argparse.Namespace(scenario=args.scenario, params=args.params, set=args.set,
                                duration=args.duration, seed=None, nominal=False)
     scenario = scenario_from_args(flags).replace(uncertainty=pct / 100.0)
-    from ahv_analysis.simulation.rare_event import draw_inputs, run_rare_event
+    from ahv_analysis.comparison.rare_event import draw_inputs, run_rare_event
 
     draw_inputs(scenario)                       # refused here, before any flight
     with hold_study_folder(args.out, "rare-event", resume=args.resume, force=args.force):

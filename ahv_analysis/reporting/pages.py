@@ -11,7 +11,7 @@ One template per page kind, shipped as package data in
     (:func:`ahv_analysis.reporting.map_report.write_map_report`).
 ``design.html.j2``
     ``index.html`` of ``ahv-analysis design``
-    (:func:`ahv_analysis.baselines.design_search.run_design`).
+    (:func:`ahv_analysis.comparison.design.run_design`).
 
 The environment escapes every value put into a page (``autoescape=True``): a verdict's
 ``<`` or a user's scenario text is written as ``&lt;``, never as markup.  Numbers are

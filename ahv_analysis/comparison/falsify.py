@@ -30,12 +30,12 @@ def fly_deviations(scenario, controller, deviations, engine):
     """The run of ``scenario`` with its plant's coefficients at the relative deviations.
 
     ``scenario`` is flown as the worst-corner search flies it (its nominal set
-    deviated, :func:`ahv_analysis.simulation.rare_event.deviated_set`), on ``engine``.
+    deviated, :func:`ahv_analysis.comparison.rare_event.deviated_set`), on ``engine``.
     """
     from threadpoolctl import threadpool_limits
 
     from ahv_analysis.controllers.scenario import parameter_sets
-    from ahv_analysis.simulation.rare_event import deviated_set
+    from ahv_analysis.comparison.rare_event import deviated_set
     from ahv_analysis.simulation.run import fly
 
     pset = deviated_set(parameter_sets(scenario)[0], deviations)
