@@ -5,8 +5,8 @@ methods (not properties, not dunders) of its classes, those defined in the packa
 (a class's own and those of its bases inside ``ahv_analysis``).  One is fully annotated
 when every parameter but ``self``/``cls`` and its return carry an annotation, as
 :func:`inspect.signature` reads them.  The modules listed for mypy in
-``pyproject.toml`` are held to 95 % now; the whole ``__all__`` once every module of
-the public API is annotated.
+``pyproject.toml`` are held to 95 %, and so is the whole ``__all__`` (every module
+that defines a name of it is in that list).
 """
 
 from __future__ import annotations
@@ -14,8 +14,6 @@ from __future__ import annotations
 import inspect
 import tomllib
 from pathlib import Path
-
-import pytest
 
 import ahv_analysis
 
@@ -83,5 +81,4 @@ def test_the_whole_public_api_is_annotated():
     fraction, missing = _fraction(_public_callables())
     print(f"\nannotated: {fraction:.1%} of {len(_public_callables())} public callables "
           "of ahv_analysis.__all__")
-    pytest.skip("enabled after the structure branch lands")
     assert fraction >= TARGET, missing
