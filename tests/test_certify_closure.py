@@ -17,9 +17,10 @@ import sympy as sp
 from scipy.integrate import quad, solve_ivp
 
 from ahv_analysis.certify import Certificate, certify, recheck_certificate
-from ahv_analysis.certify.closure import (close, damped_cosine_l1, filter_ranges,
-                                          fixed_point, free_response_bound, implied_boxes,
-                                          initial_elastic_state, oscillator_gains)
+from ahv_analysis.certify.closure import (close, fixed_point, implied_boxes,
+                                          initial_elastic_state)
+from ahv_analysis.certify.oscillator import (damped_cosine_l1, filter_ranges,
+                                             free_response_bound, oscillator_gains)
 from ahv_analysis.certify.hypothesis import default_envelope
 from ahv_analysis.cli import main
 from ahv_analysis.controllers.laws import command_filter_rates

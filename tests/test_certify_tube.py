@@ -115,7 +115,7 @@ def test_zonotope_reduction_keeps_the_set_inside():
 def test_filter_range_over_a_window_matches_the_integrated_filter():
     from scipy.integrate import solve_ivp
 
-    from ahv_analysis.certify.closure import filter_ranges
+    from ahv_analysis.certify.oscillator import filter_ranges
     from ahv_analysis.controllers.laws import command_filter_rates
 
     zeta, omega = 0.9, 0.02            # the paper scenario's filter

@@ -52,6 +52,7 @@ from typing import TYPE_CHECKING, Any
 from flint import arb
 
 from ahv_analysis.certify.interval import compile_arb, interval, lower_float, upper_float
+from ahv_analysis.certify.oscillator import filter_ranges, free_response_bound, oscillator_gains
 from ahv_analysis.symbolic import chain as lambda_chain
 
 if TYPE_CHECKING:
@@ -59,8 +60,7 @@ if TYPE_CHECKING:
     from ahv_analysis.certify.hypothesis import Envelope
     from ahv_analysis.symbolic.expressions import BoundExpressions
 
-__all__ = ["oscillator_gains", "damped_cosine_l1", "free_response_bound", "filter_ranges",
-           "fixed_point", "FixedPoint", "implied_boxes", "close", "recheck_closure",
+__all__ = ["fixed_point", "FixedPoint", "implied_boxes", "close", "recheck_closure",
            "default_limits", "STATED", "SURFACE_BOUNDS"]
 
 _DEG = math.pi / 180.0
@@ -68,179 +68,6 @@ _DEG = math.pi / 180.0
 STATED = ("Phi", "thrust_dist", "gamma_ref_dot")
 # how the implied surface boxes are bounded: the chain's |f|max / |g|min, or sup |f/g|
 SURFACE_BOUNDS = ("quotient", "ratio")
-
-
-# --- damped oscillators -------------------------------------------------------------------
-def damped_cosine_l1(sigma: float | arb, wd: float | arb, a: float | arb,
-                     b: float | arb) -> arb:
-    """``int_0^inf |exp(-sigma t) (a cos(wd t) + b sin(wd t))| dt`` as an ``arb`` ball.
-
-    The integrand is ``R exp(-sigma t) cos(wd t - theta)``; between consecutive zeros
-    (half periods ``pi / wd`` apart after the first) the integral has the closed
-    form of :func:`_segment`, and each half period is the previous one times
-    ``q = exp(-sigma pi / wd)``, so the sum is geometric.
-
-    Parameters
-    ----------
-    sigma, wd : float or arb
-        Decay rate (> 0) and damped frequency (> 0) [1/s].
-    a, b : float or arb
-    """
-    sigma, wd, a, b = (x if isinstance(x, arb) else arb(x) for x in (sigma, wd, a, b))
-    pi = arb.pi()
-    r = (a * a + b * b).sqrt()
-    if r == 0:
-        return arb(0)
-    theta = arb.atan2(b, a)
-    half = pi / wd
-    q = (-sigma * half).exp()
-    # zeros of cos(wd t - theta) at wd t = pi/2 + theta + k pi; the first one after 0 lies
-    # in (0, pi / wd]; when rounding leaves two candidates, both decompositions are
-    # bounded and the larger kept (the true one is among them)
-    k0 = math.floor(-float(((pi / 2 + theta) / pi).mid()))
-    best = None
-    for k in (k0 - 1, k0, k0 + 1, k0 + 2):
-        t1 = (pi / 2 + theta + k * pi) / wd
-        if not (t1.upper() > 0 and t1.lower() <= half.upper()):
-            continue
-        first = abs(_segment(sigma, wd, r, theta, arb(0), t1))
-        second = abs(_segment(sigma, wd, r, theta, t1, t1 + half))
-        total = first + second / (1 - q)
-        if best is None or total.upper() > best.upper():
-            best = total
-    if best is None:
-        raise ValueError("damped_cosine_l1: no zero found in the first half period")
-    return best
-
-
-def _segment(sigma, wd, r, theta, t0, t1):
-    """``int_t0^t1 r exp(-sigma t) cos(wd t - theta) dt`` in closed form."""
-    def prim(t):
-        c, s = (wd * t - theta).cos(), (wd * t - theta).sin()
-        return r * (-sigma * t).exp() * (wd * s - sigma * c) / (sigma * sigma + wd * wd)
-    return prim(t1) - prim(t0)
-
-
-def oscillator_gains(zeta: float, omega: float) -> dict[str, arb]:
-    """Peak-to-peak (L1) gains of ``x'' + 2 zeta omega x' + omega^2 x = w``.
-
-    Returns
-    -------
-    dict
-        ``position``, ``rate``, ``acceleration``: ``arb`` balls of ``sup|x|``,
-        ``sup|x'|``, ``sup|x''|`` per unit ``sup|w|`` from rest -- the L1 norms of
-        the impulse responses ``h``, ``h'`` and ``delta + h''`` (exact, not assumed).
-        ``position`` equals ``coth(zeta pi / (2 sqrt(1 - zeta^2))) / omega^2``.
-
-    Raises
-    ------
-    ValueError
-        For ``zeta`` outside (0, 1) or ``omega <= 0`` (an underdamped mode).
-    """
-    if not (0.0 < zeta < 1.0) or not omega > 0.0:
-        raise ValueError(f"oscillator zeta = {zeta!r}, omega = {omega!r}: needs 0 < zeta < 1 "
-                         "and omega > 0 (an underdamped mode)")
-    z, w = arb(zeta), arb(omega)
-    sigma = z * w
-    wd = w * (1 - z * z).sqrt()
-    # h = exp(-sigma t) sin(wd t) / wd; each derivative maps (a, b) -> (-sigma a + wd b,
-    # -sigma b - wd a) on exp(-sigma t)(a cos + b sin)
-    coeffs = [(arb(0), 1 / wd)]
-    for _ in range(2):
-        a, b = coeffs[-1]
-        coeffs.append((-sigma * a + wd * b, -sigma * b - wd * a))
-    # h'' = delta(t) (the unit jump of x' under an impulse) + the smooth part
-    return {"position": damped_cosine_l1(sigma, wd, *coeffs[0]),
-            "rate": damped_cosine_l1(sigma, wd, *coeffs[1]),
-            "acceleration": 1 + damped_cosine_l1(sigma, wd, *coeffs[2])}
-
-
-def free_response_bound(zeta: float, omega: float, x0: float | arb,
-                        v0: float | arb) -> tuple[arb, arb, arb]:
-    """``sup_t`` of ``|x|``, ``|x'|``, ``|x''|`` of the unforced oscillator from ``(x0, v0)``.
-
-    ``x = exp(-sigma t)(A cos + B sin)`` with ``A = x0``, ``B = (v0 + sigma x0) / wd``,
-    so ``|x| <= sqrt(A^2 + B^2)``; the rate and acceleration likewise with their own
-    coefficients.  Returns three ``arb`` balls.
-    """
-    z, w = arb(zeta), arb(omega)
-    sigma = z * w
-    wd = w * (1 - z * z).sqrt()
-    a, b = arb(x0), (arb(v0) + sigma * arb(x0)) / wd
-    out = []
-    for _ in range(3):
-        out.append((a * a + b * b).sqrt())
-        a, b = -sigma * a + wd * b, -sigma * b - wd * a
-    return tuple(out)
-
-
-def filter_ranges(x0: float, command: float, zeta: float, omega: float,
-                  window: Sequence[float] | None = None
-                  ) -> tuple[tuple[float, float], tuple[float, float]]:
-    """Range of ``x`` and ``x'`` of the command filter's step response from rest at ``x0``.
-
-    ``x = r - D exp(-sigma t)(cos(wd t) + sigma/wd sin(wd t))``, ``D = r - x0``: ``x``
-    overshoots once by ``D q`` (``q = exp(-sigma pi / wd)``); ``x' = D omega^2/wd
-    exp(-sigma t) sin(wd t)`` peaks at ``wd t = atan(wd / sigma)`` and swings back by
-    ``q`` of that.  Returns ``((lo, hi), (rate_lo, rate_hi))``, floats rounded outward.
-
-    With ``window = (t0, t1)`` the ranges over ``t0 <= t <= t1`` only (a time slice of
-    :mod:`ahv_analysis.certify.tube`): both closed forms at the ends and at every
-    stationary point inside (``wd t = k pi`` for ``x``, ``wd t = atan(wd / sigma) + k
-    pi`` for ``x'``), in ``arb`` balls; ``t1`` may be ``inf``.
-    """
-    if not (0.0 < zeta < 1.0) or not omega > 0.0:
-        raise ValueError(f"filter zeta = {zeta!r}, omega = {omega!r}: needs 0 < zeta < 1 "
-                         "and omega > 0")
-    z, w = arb(zeta), arb(omega)
-    sigma, wd = z * w, w * (1 - z * z).sqrt()
-    d = arb(command) - arb(x0)
-    if window is not None:
-        return _window_ranges(arb(x0), arb(command), d, sigma, wd, w, window)
-    q = (-sigma * arb.pi() / wd).exp()
-    ends = [arb(x0), arb(command) + d * q]
-    ts = arb.atan2(wd, sigma) / wd
-    peak = d * w * w / wd * (-sigma * ts).exp() * (wd * ts).sin()
-    rates = [peak, -peak * q, arb(0)]
-    return ((min(lower_float(e) for e in ends), max(upper_float(e) for e in ends)),
-            (min(lower_float(e) for e in rates), max(upper_float(e) for e in rates)))
-
-
-def _window_ranges(x0, r, d, sigma, wd, w, window):
-    t0, t1 = (float(v) for v in window)
-    if not (0.0 <= t0 <= t1):
-        raise ValueError(f"window = {window!r} must have 0 <= t0 <= t1")
-
-    def x(t):
-        if t is None:
-            return r
-        t = t if isinstance(t, arb) else arb(t)
-        e = (-sigma * t).exp()
-        return r - d * e * ((wd * t).cos() + sigma / wd * (wd * t).sin())
-
-    def rate(t):
-        if t is None:
-            return arb(0)
-        t = t if isinstance(t, arb) else arb(t)
-        return d * w * w / wd * (-sigma * t).exp() * (wd * t).sin()
-
-    end = None if math.isinf(t1) else t1
-    pi = arb.pi()
-    pos, vel = [x(t0), x(end)], [rate(t0), rate(end)]
-    for phase, values, fn in ((arb(0), pos, x), (arb.atan2(wd, sigma), vel, rate)):
-        k = max(0, math.floor(float(((wd * t0 - phase) / pi).mid())) - 1)
-        while True:
-            tk = (phase + k * pi) / wd
-            if tk.lower() > t1:
-                break
-            if tk.upper() >= t0:
-                # a stationary point that rounding leaves straddling an end counts too
-                values.append(fn(tk))
-            k += 1
-            if k > 10000:
-                break
-    return ((min(lower_float(v) for v in pos), max(upper_float(v) for v in pos)),
-            (min(lower_float(v) for v in vel), max(upper_float(v) for v in vel)))
 
 
 def _ball(value):

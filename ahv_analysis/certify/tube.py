@@ -7,7 +7,7 @@ at ``t = 0``, their widest.  :func:`tube` cuts the flight into time slices
 the controller commands over it:
 
 * ``V``: the velocity filter's exact range over the slice
-  (:func:`~ahv_analysis.certify.closure.filter_ranges` with ``window``) ``+- beta_V(t_k)``;
+  (:func:`~ahv_analysis.certify.oscillator.filter_ranges` with ``window``) ``+- beta_V(t_k)``;
 * ``h``: the altitude filter's range ``+- V_max beta_gamma(t_k) / k_h`` (the governor
   (15) with ``|e_gamma_nor| < 1``, the closure's comparison lemma);
 * ``gamma``: the governor (15) over those boxes, ``asin((-k_h e_h + h_ref_dot) / V)``,
@@ -80,7 +80,7 @@ def slice_envelope(base, t0: float, t1: float, *, initial=None, rho=None):
         ``|e_x_nor| <= rho_x`` for ``x`` in V, gamma, alpha: the error boxes and the
         state boxes derived from them (default 1: the widest, ``|e_nor| < 1``).
     """
-    from ahv_analysis.certify.closure import filter_ranges
+    from ahv_analysis.certify.oscillator import filter_ranges
     from ahv_analysis.controllers.scenario import initial_references
     from ahv_analysis.symbolic.expressions import derive_expressions
 
@@ -135,7 +135,7 @@ def slice_envelope(base, t0: float, t1: float, *, initial=None, rho=None):
 
 def _e_h_bound(env, h_box):
     """``sup |h - h_ref|`` over a slice from an ``h`` box about the filter's range."""
-    from ahv_analysis.certify.closure import filter_ranges
+    from ahv_analysis.certify.oscillator import filter_ranges
     from ahv_analysis.controllers.scenario import initial_references
 
     s = env.to_scenario()

@@ -22,6 +22,7 @@ import argparse
 import json
 import math
 import sys
+from pathlib import Path
 
 from ahv_analysis.commands.flags import add_engine_argument
 from ahv_analysis.commands import status
@@ -118,18 +119,17 @@ def run(args):
     target = getattr(args, "target_p", None)
     if target is not None and not (math.isfinite(target) and 0.0 < target < 1.0):
         raise ValueError(f"--target-p {target!r}: must be a probability in (0, 1)")
-    from ahv_analysis.certify.hypothesis import default_envelope, load_envelope
-    from ahv_analysis.certify.hypothesis_trace import StudyCheck
-
-    args.run_check = StudyCheck.of(load_envelope(args.envelope) if args.envelope
-                                   else default_envelope())
+    if args.envelope is not None and not Path(args.envelope).is_file():
+        raise ValueError(f"--envelope {args.envelope!r}: the file does not exist")
     with hold_study_folder(args.out, "montecarlo", resume=args.resume, force=args.force):
         return _run_locked(args)
 
 
 def _run_locked(args):
     study = _existing_study(args.out) if args.resume else None
-    scenario = _scenario(args, study)
+    scenario = _scenario(args, study)      # a refused scenario is said before the imports
+    from ahv_analysis.certify.hypothesis import default_envelope, load_envelope
+    from ahv_analysis.certify.hypothesis_trace import StudyCheck
     from ahv_analysis.reporting.robustness import write_robustness_report
     from ahv_analysis.simulation.montecarlo import run_montecarlo
 
@@ -149,7 +149,9 @@ def _run_locked(args):
                                 resume=args.resume, engine=args.engine,
                                 chunk_size=args.chunk_size, progress=not args.no_progress,
                                 connect_timeout=args.connect_timeout,
-                                run_check=getattr(args, "run_check", None))
+                                run_check=StudyCheck.of(load_envelope(args.envelope)
+                                                        if args.envelope
+                                                        else default_envelope()))
     except KeyboardInterrupt as exc:
         what = "terminated (SIGTERM)" if isinstance(exc, status.Terminated) \
             else "interrupted"
