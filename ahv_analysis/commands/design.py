@@ -10,6 +10,7 @@ import json
 import sys
 
 from ahv_analysis.outputs import hold_study_folder
+from ahv_analysis.commands.flags import add_cluster_arguments, add_scenario_arguments
 
 __all__ = ["add_arguments", "run"]
 
@@ -48,23 +49,11 @@ def add_arguments(parser):
                    help="a small search: 6 runs per evaluation, population 3, 2 "
                         "generations, 20 final runs (unless other flags say otherwise)")
     d = parser.add_argument_group("execution")
-    d.add_argument("--workers", type=int, default=2, metavar="K",
-                   help="worker processes of the LocalCluster (default 2)")
-    d.add_argument("--scheduler", metavar="ADDRESS",
-                   help="use the Dask scheduler at ADDRESS instead of a LocalCluster")
-    d.add_argument("--connect-timeout", type=float, default=5.0, metavar="S",
-                   help="seconds to wait for the scheduler or a worker (default 5)")
+    add_cluster_arguments(d, connect_timeout=5.0)
     d.add_argument("--no-progress", action="store_true", help="no line per batch")
     d.add_argument("--json", action="store_true", help="print design.json")
-    s = parser.add_argument_group("scenario (of every cell, before its own settings)")
-    s.add_argument("--scenario", metavar="FILE",
-                   help="TOML or JSON file of scenario fields (others default)")
-    s.add_argument("--params", metavar="NAME|FILE",
-                   help="parameter set name or TOML file (default an2020-substitute)")
-    s.add_argument("--duration", type=float, metavar="S",
-                   help="simulated time per run [s] (default 250)")
-    s.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
-                   help="override any scenario field (repeatable)")
+    add_scenario_arguments(parser, title="scenario (of every cell, before its own settings)",
+                           duration="250")
 
 
 def run(args):

@@ -17,6 +17,7 @@ import json
 import math
 
 from ahv_analysis.commands import status
+from ahv_analysis.commands.flags import add_cluster_arguments, add_scenario_arguments
 from ahv_analysis.commands.reproduce import scenario_from_args
 from ahv_analysis.outputs import add_force_argument, atomic_write_text, owned_output
 
@@ -46,20 +47,10 @@ def add_arguments(parser):
     search.add_argument("--out", default="out/falsify", metavar="DIR",
                         help="output folder (default out/falsify)")
     add_force_argument(search)
-    scenario = parser.add_argument_group("scenario")
-    scenario.add_argument("--scenario", metavar="FILE",
-                          help="TOML or JSON file of scenario fields (others default)")
-    scenario.add_argument("--params", metavar="NAME|FILE", help="parameter set")
-    scenario.add_argument("--duration", type=float, metavar="S",
-                          help="simulated time per run [s] (default 250)")
-    scenario.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
-                          help="override any scenario field")
+    add_scenario_arguments(parser, title="scenario", duration="250")
     dask = parser.add_argument_group("execution")
-    dask.add_argument("--workers", type=int, default=2, metavar="K",
-                      help="worker processes of the LocalCluster (default 2; 1: no "
-                           "cluster, runs in this process)")
-    dask.add_argument("--connect-timeout", type=float, default=10.0, metavar="S",
-                      help="seconds to wait for a worker (default 10)")
+    add_cluster_arguments(dask, connect_timeout=10.0, scheduler=False,
+                          workers_note="; 1: no cluster, runs in this process")
     parser.add_argument("--json", action="store_true", help="print falsify.json")
 
 

@@ -24,7 +24,8 @@ import math
 import sys
 from pathlib import Path
 
-from ahv_analysis.commands.flags import add_engine_argument
+from ahv_analysis.commands.flags import (add_cluster_arguments, add_engine_argument,
+                                        add_scenario_arguments)
 from ahv_analysis.commands import status
 from ahv_analysis.commands.reproduce import scenario_from_args
 from ahv_analysis.outputs import hold_study_folder
@@ -75,27 +76,9 @@ def add_arguments(parser):
                        help="finish the study in --out, computing only missing runs")
     study.add_argument("--force", action="store_true",
                        help="start a new study in --out, discarding what it holds")
-    scenario = parser.add_argument_group("scenario")
-    scenario.add_argument("--scenario", metavar="FILE",
-                          help="TOML or JSON file of scenario fields (others default)")
-    scenario.add_argument("--params", metavar="NAME|FILE",
-                          help="parameter set name or TOML file (default "
-                               "an2020-substitute)")
-    scenario.add_argument("--duration", type=float, metavar="S",
-                          help="simulated time per run [s] (default 250)")
-    scenario.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
-                          help="override any scenario field, e.g. --set k_Q=30")
+    add_scenario_arguments(parser, title="scenario", duration="250")
     dask = parser.add_argument_group("execution")
-    dask.add_argument("--workers", type=int, default=2, metavar="K",
-                      help="worker processes of the LocalCluster, one thread each "
-                           "(default 2)")
-    dask.add_argument("--scheduler", metavar="ADDRESS",
-                      help="use the Dask scheduler at ADDRESS (tcp://host:8786) instead "
-                           "of a LocalCluster; its workers need ahv_analysis installed")
-    dask.add_argument("--connect-timeout", type=float, default=5.0, metavar="S",
-                      help="seconds to wait for the scheduler's answer and its first "
-                           "worker, and for a worker when none is left mid-study "
-                           "(default 5)")
+    add_cluster_arguments(dask, connect_timeout=5.0)
     dask.add_argument("--chunk-size", type=int, metavar="N",
                       help="runs per task (default: about 4 tasks per worker, at most 50)")
     out = parser.add_argument_group("output")

@@ -20,6 +20,7 @@ import math
 import sys
 
 from ahv_analysis.commands import status
+from ahv_analysis.commands.flags import add_cluster_arguments, add_scenario_arguments
 from ahv_analysis.commands.reproduce import scenario_from_args
 from ahv_analysis.outputs import hold_study_folder
 
@@ -63,22 +64,9 @@ def add_arguments(parser):
                      help="finish the estimate in --out, flying only missing levels")
     est.add_argument("--force", action="store_true",
                      help="start a new estimate in --out, discarding what it holds")
-    scenario = parser.add_argument_group("scenario")
-    scenario.add_argument("--scenario", metavar="FILE",
-                          help="TOML or JSON file of scenario fields (others default)")
-    scenario.add_argument("--params", metavar="NAME|FILE",
-                          help="parameter set name or TOML file")
-    scenario.add_argument("--duration", type=float, metavar="S",
-                          help="simulated time per run [s] (default 250)")
-    scenario.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
-                          help="override any scenario field, e.g. --set k_Q=30")
+    add_scenario_arguments(parser, title="scenario", duration="250")
     dask = parser.add_argument_group("execution")
-    dask.add_argument("--workers", type=int, default=2, metavar="K",
-                      help="worker processes of the LocalCluster (default 2)")
-    dask.add_argument("--scheduler", metavar="ADDRESS",
-                      help="use the Dask scheduler at ADDRESS instead of a LocalCluster")
-    dask.add_argument("--connect-timeout", type=float, default=10.0, metavar="S",
-                      help="seconds to wait for the scheduler and a worker (default 10)")
+    add_cluster_arguments(dask, connect_timeout=10.0)
     out = parser.add_argument_group("output")
     out.add_argument("--no-progress", action="store_true", help="no progress lines")
     out.add_argument("--json", action="store_true", help="print rare_event.json")

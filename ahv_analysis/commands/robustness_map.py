@@ -10,7 +10,8 @@ level; writes ``map.json``, ``timing.json``, a heat map per controller and
 import json
 import sys
 
-from ahv_analysis.commands.flags import add_engine_argument
+from ahv_analysis.commands.flags import (add_cluster_arguments, add_engine_argument,
+                                        add_scenario_arguments)
 from ahv_analysis.outputs import hold_study_folder
 
 __all__ = ["add_arguments", "run", "DEFAULT_RUNS_PER_CELL", "QUICK"]
@@ -61,24 +62,11 @@ def add_arguments(parser):
     add_engine_argument(grid, default="fast", what="simulator of the cells and searches",
                         note="; the worst corners are always confirmed on python-control")
     dask = parser.add_argument_group("execution")
-    dask.add_argument("--workers", type=int, default=2, metavar="K",
-                      help="worker processes of the LocalCluster (default 2)")
-    dask.add_argument("--scheduler", metavar="ADDRESS",
-                      help="use the Dask scheduler at ADDRESS instead of a LocalCluster")
-    dask.add_argument("--connect-timeout", type=float, default=5.0, metavar="S",
-                      help="seconds to wait for --scheduler (default 5)")
+    add_cluster_arguments(dask, connect_timeout=5.0)
     dask.add_argument("--no-progress", action="store_true", help="no line per cell")
     dask.add_argument("--json", action="store_true", help="print map.json")
-    scenario = parser.add_argument_group("scenario (of every cell, before its own settings)")
-    scenario.add_argument("--scenario", metavar="FILE",
-                          help="TOML or JSON file of scenario fields (others default)")
-    scenario.add_argument("--params", metavar="NAME|FILE",
-                          help="parameter set name or TOML file (default an2020-substitute)")
-    scenario.add_argument("--duration", type=float, metavar="S",
-                          help="simulated time per run [s] (default 250; 10 with --quick)")
-    scenario.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
-                          help="override any scenario field, e.g. --set "
-                               "surface_rate_limit_deg_s=120 (repeatable)")
+    add_scenario_arguments(parser, title="scenario (of every cell, before its own settings)",
+                           duration="250; 10 with --quick")
 
 
 def run(args):
