@@ -11,6 +11,12 @@ says when, in which loop and with which values.
 Nothing here builds a python-control system, so a Monte Carlo worker imports it alone.
 """
 
+from collections.abc import Callable, Sequence
+from typing import Any, Protocol
+
+import numpy as np
+from numpy.typing import ArrayLike
+
 from ahv_analysis.controllers.scenario import ScenarioError
 
 __all__ = ["NORMALIZED_ERRORS", "BOUND_THRESHOLD", "watched_errors",
@@ -27,13 +33,26 @@ NORMALIZED_ERRORS = (
 # is then within 0.1 % of its pole, and the laws are no longer defined beyond it.
 BOUND_THRESHOLD = 0.999
 
+# An entry of NORMALIZED_ERRORS: (loop, normalized error, error, bound, unit).
+Watched = tuple[str, str, str, str, str]
 
-def watched_errors(labels):
+
+class BoundEvent(Protocol):
+    """The terminal event :func:`bound_event` returns (``solve_ivp``'s event protocol)."""
+
+    terminal: bool
+    crossing: dict[str, Any]
+
+    def __call__(self, t: float, x: np.ndarray) -> float: ...
+
+
+def watched_errors(labels: Sequence[str]) -> list[Watched]:
     """The entries of :data:`NORMALIZED_ERRORS` whose normalized error is in ``labels``."""
     return [w for w in NORMALIZED_ERRORS if w[1] in labels]
 
 
-def check_initial_errors(labels, y0, watched=None):
+def check_initial_errors(labels: Sequence[str], y0: Any,
+                         watched: Sequence[Watched] | None = None) -> None:
     """Refuse a run whose initial error is outside its bound in any watched loop.
 
     Both paths call it before integrating.
@@ -61,7 +80,8 @@ def check_initial_errors(labels, y0, watched=None):
                 f"{unit}; the tangent transform needs |e(0)| < beta(0)")
 
 
-def stop_diagnostic(labels, t_stop, y, watched=None):
+def stop_diagnostic(labels: Sequence[str], t_stop: float, y: Any,
+                    watched: Sequence[Watched] | None = None) -> dict[str, Any]:
     """Diagnostic of a run stopped by :data:`BOUND_THRESHOLD` (both paths).
 
     Parameters
@@ -94,13 +114,14 @@ def stop_diagnostic(labels, t_stop, y, watched=None):
     }
 
 
-def failure_diagnostic(t, message):
+def failure_diagnostic(t: float, message: str) -> dict[str, Any]:
     """Diagnostic of a run that ended early without reaching a bound (solver failure)."""
     return {"time": float(t), "loop": None, "signal": None, "value": None, "bound": None,
             "message": message}
 
 
-def bound_event(output, labels, watched=None):
+def bound_event(output: Callable[[float, np.ndarray], ArrayLike], labels: Sequence[str],
+                watched: Sequence[Watched] | None = None) -> BoundEvent:
     """The bound monitor as a terminal ``solve_ivp`` event.
 
     The event is ``BOUND_THRESHOLD - max |e_nor|`` over the watched loops: ``solve_ivp``

@@ -10,6 +10,7 @@ import hashlib
 import importlib.util
 import os
 import sys
+import types
 from pathlib import Path
 
 from ahv_analysis.outputs import atomic_path
@@ -25,7 +26,7 @@ class DamagedModule(ImportError):
     """A cached module whose text fails its seal, or that does not import: regenerate."""
 
 
-def cache_dir():
+def cache_dir() -> Path:
     """Folder of the generated modules (see the module docstring)."""
     root = os.environ.get("AHV_ANALYSIS_CACHE")
     if root:
@@ -54,7 +55,8 @@ def intact(path):
     if not first.startswith(_SEAL):
         return bool(text.strip())
     return hashlib.sha256(body.encode()).hexdigest() == first[len(_SEAL):].strip()
-def atomic_write(path, data, *, mtime_ns=None):
+def atomic_write(path: str | os.PathLike[str], data: bytes | str, *,
+                 mtime_ns: int | None = None) -> None:
     """Write ``data`` (bytes or str) to ``path`` under a temporary name, then rename it.
 
     A reader sees the old file or the whole new one, never part of it; an interruption
@@ -68,7 +70,7 @@ def atomic_write(path, data, *, mtime_ns=None):
             tmp.write_bytes(data)
 
 
-def import_module(path):
+def import_module(path: Path) -> types.ModuleType:
     """Import a cached module (once per process); :class:`DamagedModule` if it is not
     sound (its seal fails, or importing it raises), so the caller writes it again."""
     name = f"ahv_fast_{path.stem}"

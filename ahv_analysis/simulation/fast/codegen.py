@@ -6,6 +6,8 @@ See :mod:`ahv_analysis.simulation.fast` for how the code is generated and cached
 import dataclasses
 import hashlib
 import time
+from pathlib import Path
+from typing import Any
 
 import numba
 import sympy as sp
@@ -145,7 +147,8 @@ def dependency_order(assignments):
 # Code generation
 
 
-def generated_module(eqs, timings=None, *, rewrite=False):
+def generated_module(eqs: Equations, timings: dict[str, Any] | None = None, *,
+                     rewrite: bool = False) -> Path:
     """Path of the generated module of ``eqs``, writing it when it is not cached.
 
     ``timings``: see :func:`_module_source` (left untouched when the module is cached).

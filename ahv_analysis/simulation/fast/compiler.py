@@ -34,7 +34,12 @@ import re
 import signal
 import sys
 import time
+import types
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from ahv_analysis.progress import Steps
 
 # Only the standard library at the top: a child process runs this file as a script
 # (``python compiler.py``), importing numba and the generated module but nothing of
@@ -97,7 +102,7 @@ def machine_code_folder(module, path):
     return Path(path).parent / "__pycache__"
 
 
-def machine_code_cached(module, path):
+def machine_code_cached(module: types.ModuleType, path: str | os.PathLike[str]) -> bool:
     """Whether numba's cache holds machine code of every entry point of a module.
 
     One index file per entry point (``<stem>.<function>-<line>.py<ver>.nbi``); it
@@ -159,7 +164,8 @@ _SECOND_ROUND = (("rhs", "jac", "watch", "integrate"),
                  ("outputs", "outputs_many", "dense_many"))
 
 
-def compile_module(path, *, processes=None, steps=None, timings=None):
+def compile_module(path: Path, *, processes: int | None = None, steps: Steps | None = None,
+                   timings: dict[str, Any] | None = None) -> types.ModuleType:
     """Compile every function of the generated module at ``path`` and import it.
 
     With child processes (the default on more than one core) the parts are compiled

@@ -28,6 +28,7 @@ import functools
 import hashlib
 import numbers
 import types
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import sympy as sp
@@ -37,6 +38,9 @@ from ahv_analysis.model.propulsion import ChokingModel
 from ahv_analysis.ops import TracingOps
 from ahv_analysis.simulation.errors import FastPathError
 from ahv_analysis.simulation.fast.codegen import Equations, Signals, dependency_order
+
+if TYPE_CHECKING:
+    import control as ct
 
 __all__ = ["FastPathError", "closed_loop_equations", "numeric_param_names", "structure_key"]
 
@@ -51,7 +55,7 @@ def numeric_param_names(params):
                         if v is None or isinstance(v, (numbers.Real, np.floating))))
 
 
-def closed_loop_equations(system, *, monitor=True):
+def closed_loop_equations(system: "ct.InterconnectedSystem", *, monitor: bool = True) -> Equations:
     """The closed loop ``system`` as ordered assignments.
 
     Parameters
@@ -107,7 +111,7 @@ def closed_loop_equations(system, *, monitor=True):
                      tuple(system.state_labels), output_labels)
 
 
-def structure_key(system, *, monitor=True):
+def structure_key(system: "ct.InterconnectedSystem", *, monitor: bool = True) -> tuple[Any, ...]:
     """A hashable description of everything that shapes the generated code of ``system``.
 
     Two closed loops with the same key compile to the same module: the same blocks
