@@ -31,6 +31,7 @@ and any later command use it; the rule is described in ``docs/outputs.md``.
   less the process's umask, as a plain ``mkdir`` or ``open`` would give them.
 """
 
+import argparse
 import contextlib
 import datetime
 import fcntl
@@ -55,7 +56,7 @@ class OutputBusy(OutputError):
     """Another process holds the lock of the same ``--out``."""
 
 
-def add_force_argument(parser, *, what="folder"):
+def add_force_argument(parser: argparse.ArgumentParser, *, what: str = "folder") -> None:
     """The ``--force`` flag of a command that writes ``--out``."""
     parser.add_argument("--force", action="store_true",
                         help=f"replace the --out {what} even if it holds something other "
@@ -273,7 +274,7 @@ def atomic_path(path, *, mtime_ns=None):
         tmp.unlink(missing_ok=True)
 
 
-def atomic_write_text(path, text):
+def atomic_write_text(path: str | os.PathLike[str], text: str) -> None:
     """Write ``text`` to ``path`` under a temporary name, then rename it into place."""
     with atomic_path(path) as tmp:
         tmp.write_text(text)

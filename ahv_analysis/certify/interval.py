@@ -15,6 +15,7 @@ repeated ball products.
 """
 
 import math
+from collections.abc import Callable, Sequence
 
 import numpy as np
 import sympy as sp
@@ -24,7 +25,7 @@ __all__ = ["compile_arb", "compile_numpy", "interval", "ipow", "upper_float",
            "lower_float"]
 
 
-def interval(lo, hi):
+def interval(lo: float, hi: float) -> arb:
     """The ``arb`` ball that contains ``[lo, hi]`` (floats, ``lo <= hi``)."""
     lo, hi = float(lo), float(hi)
     if not (math.isfinite(lo) and math.isfinite(hi)) or lo > hi:
@@ -32,14 +33,14 @@ def interval(lo, hi):
     return arb(lo) if lo == hi else arb(lo).union(arb(hi))
 
 
-def upper_float(x):
+def upper_float(x: arb) -> float:
     """A float ``>=`` every point of ball ``x`` (``inf`` for a non-finite ball)."""
     if not x.is_finite():
         return math.inf
     return math.nextafter(float(x.upper()), math.inf)
 
 
-def lower_float(x):
+def lower_float(x: arb) -> float:
     """A float ``<=`` every point of ball ``x`` (``-inf`` for a non-finite ball)."""
     if not x.is_finite():
         return -math.inf
@@ -59,7 +60,8 @@ def ipow(x, n):
     return _mulpow(x.abs_lower(), n).union(top)
 
 
-def compile_arb(exprs, variables):
+def compile_arb(exprs: Sequence[sp.Expr],
+                variables: Sequence[sp.Symbol]) -> Callable[..., tuple[arb, ...]]:
     """One function ``fn(*balls) -> tuple of balls`` evaluating ``exprs`` rigorously.
 
     Parameters

@@ -16,7 +16,10 @@ Angles are in rad and rates in rad/s throughout; the gains act on radians
 (``delta_c = -k_gamma e_gamma_tan`` gives rad), as the paper's laws are written.
 """
 
-from ahv_analysis.controllers.performance import TANGENT, bound, bound_rate
+from collections.abc import Mapping
+from typing import Any
+
+from ahv_analysis.controllers.performance import TANGENT, ErrorTransform, bound, bound_rate
 from ahv_analysis.ops import NUMERIC
 
 __all__ = [
@@ -44,12 +47,12 @@ def command_filter_rates(x, x_dot, command, zeta, omega_n):
     return x_dot, omega_n * omega_n * (command - x) - 2.0 * zeta * omega_n * x_dot
 
 
-def fpa_governor_argument(h, h_ref, h_ref_dot, V, k_h):
+def fpa_governor_argument(h: Any, h_ref: Any, h_ref_dot: Any, V: Any, k_h: Any) -> Any:
     """Argument of the arcsine of the FPA reference governor (15)."""
     return (-k_h * (h - h_ref) + h_ref_dot) / V
 
 
-def fpa_reference(h, h_ref, h_ref_dot, V, k_h, ops=NUMERIC):
+def fpa_reference(h: Any, h_ref: Any, h_ref_dot: Any, V: Any, k_h: Any, ops: Any = NUMERIC) -> Any:
     """FPA reference ``gamma_ref = asin((-k_h (h - h_ref) + h_ref_dot) / V)``, eq. (15).
 
     Raises
@@ -175,7 +178,8 @@ def velocity_law(t, V, V_ref, V_des_dot, V_adj, gamma, alpha, delta_c, delta_e, 
     }
 
 
-def alpha_nominal(t, p, ops=NUMERIC, *, prefix="alt_"):
+def alpha_nominal(t: Any, p: Mapping[str, Any], ops: Any = NUMERIC, *,
+                  prefix: str = "alt_") -> tuple[Any, Any]:
     """Nominal AoA ``alpha_nom(t) = a exp(-r t) + b`` [rad] and its rate (Sect. 4)."""
     a, b = p[prefix + "alpha_nom_a"], p[prefix + "alpha_nom_b"]
     r = p[prefix + "alpha_nom_rate"]
@@ -183,8 +187,9 @@ def alpha_nominal(t, p, ops=NUMERIC, *, prefix="alt_"):
     return a * e + b, -r * a * e
 
 
-def altitude_law(t, gamma, gamma_ref, alpha, Q, p, ops=NUMERIC, *, transform=TANGENT,
-                 prefix="alt_"):
+def altitude_law(t: Any, gamma: Any, gamma_ref: Any, alpha: Any, Q: Any, p: Mapping[str, Any],
+                 ops: Any = NUMERIC, *, transform: ErrorTransform = TANGENT,
+                 prefix: str = "alt_") -> dict[str, Any]:
     """CDA law (41), virtual controls (35), (48) and the EDA law (56).
 
     With ``transform`` another error transformation takes the place of the tangent
@@ -255,7 +260,7 @@ def altitude_law(t, gamma, gamma_ref, alpha, Q, p, ops=NUMERIC, *, transform=TAN
     }
 
 
-def thrust_disturbance(t, p, ops=NUMERIC):
+def thrust_disturbance(t: Any, p: Mapping[str, Any], ops: Any = NUMERIC) -> Any:
     """Relative thrust disturbance ``d(t) = amp sin(w t + phi)`` (Sect. 4: 5 %)."""
     return p["dist_disturbance_amplitude"] * ops.sin(
         p["dist_disturbance_frequency"] * t + p["dist_disturbance_phase"])

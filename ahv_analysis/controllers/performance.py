@@ -11,6 +11,7 @@ built on them run in floats, in sympy and in generated code alike.
 
 import dataclasses
 import math
+from typing import Any
 
 from ahv_analysis.ops import NUMERIC
 
@@ -63,7 +64,7 @@ class PerformanceFunction:
         if not self.tau > 0.0:
             raise ValueError(f"PerformanceFunction tau = {self.tau!r} must be > 0")
 
-    def value(self, t, ops=NUMERIC):
+    def value(self, t: Any, ops: Any = NUMERIC) -> Any:
         """``beta(t)``."""
         return bound(t, self.w0, self.winf, self.tau, ops)
 
@@ -83,7 +84,7 @@ class PerformanceFunction:
         return PerformanceFunction(self.w0 * factor, self.winf * factor, self.tau)
 
 
-def bound(t, w0, winf, tau, ops=NUMERIC):
+def bound(t: Any, w0: Any, winf: Any, tau: Any, ops: Any = NUMERIC) -> Any:
     """``beta(t) = (w0 - winf) exp(-tau t) + winf``, eq. (16) (no validation)."""
     return (w0 - winf) * ops.exp(-tau * t) + winf
 

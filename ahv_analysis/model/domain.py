@@ -17,6 +17,10 @@ Conditions:
 """
 
 import math
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+import numpy as np
 
 from ahv_analysis.model.atmosphere import MAX_ALTITUDE_FT, speed_of_sound
 from ahv_analysis.model.propulsion import shock_detached
@@ -24,7 +28,7 @@ from ahv_analysis.model.propulsion import shock_detached
 __all__ = ["domain_violation", "explain_domain_error"]
 
 
-def domain_violation(V, h, alpha, c):
+def domain_violation(V: float, h: float, alpha: float, c: Mapping[str, Any]) -> str | None:
     """The first condition of the model that ``(V, h, alpha)`` breaks, or ``None``.
 
     Parameters
@@ -63,7 +67,8 @@ def domain_violation(V, h, alpha, c):
     return None
 
 
-def explain_domain_error(exc, x, c, *, where=""):
+def explain_domain_error(exc: BaseException, x: Sequence[float] | np.ndarray, c: Mapping[str, Any],
+                         *, where: str = "") -> str:
     """A message for a failure ``exc`` of the equations at plant state ``x``.
 
     Parameters

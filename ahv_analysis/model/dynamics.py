@@ -35,6 +35,10 @@ The pitch and elastic equations (5)-(6) are coupled through ``Q_dot`` and
 ``eta_i_ddot = A_i + psi'_i Q_dot``.
 """
 
+from collections.abc import Mapping
+from typing import Any
+
+from ahv_analysis.model.aliases import ChokingLike
 from ahv_analysis.model.atmosphere import density, speed_of_sound, temperature
 from ahv_analysis.model.propulsion import as_choking_model, fer_saturation, thrust
 from ahv_analysis.ops import NUMERIC
@@ -117,7 +121,8 @@ def generalized_forces(alpha, delta_c, delta_e, c):
     return n1, n2
 
 
-def flight_condition(t, x, c, ops=NUMERIC, *, choking=None):
+def flight_condition(t: Any, x: Any, c: Mapping[str, Any], ops: Any = NUMERIC, *,
+                     choking: ChokingLike | None = None) -> dict[str, Any]:
     """The part of the model that depends on time and state only.
 
     Returns a dict with ``rho`` [slug/ft^3], ``qbar`` [psf], ``temperature`` [K],
@@ -143,7 +148,10 @@ def flight_condition(t, x, c, ops=NUMERIC, *, choking=None):
             "Phi_choke": phi_choke, "coefficients": coefficients}
 
 
-def plant_equations(t, x, u, c, ops=NUMERIC, *, choking=None, condition=None):
+def plant_equations(t: Any, x: Any, u: Any, c: Mapping[str, Any], ops: Any = NUMERIC, *,
+                    choking: ChokingLike | None = None,
+                    condition: Mapping[str, Any] | None = None
+                    ) -> tuple[tuple[Any, ...], dict[str, Any]]:
     """State derivatives and named signals of the flexible AHV, eqs. (1)-(13).
 
     Parameters

@@ -26,13 +26,15 @@ This module sits below both the symbolic layer and the certificate;
 :mod:`ahv_analysis.certify.chain` re-exports it.
 """
 
+from typing import Any
+
 from ahv_analysis.ops import BALL, NUMERIC
 
 __all__ = ["BALL", "lambda_loop", "normalized_bound", "v_Q_rate_bound",
            "velocity_constants", "velocity_constants_tv", "lambda_velocity", "tangent_of"]
 
 
-def lambda_loop(e_tan0, f_max, g_min, k, ops=NUMERIC):
+def lambda_loop(e_tan0: Any, f_max: Any, g_min: Any, k: Any, ops: Any = NUMERIC) -> Any:
     """``lambda_x = max{|e_x_tan(0)|, |f_x|max / (k_x |g_x|min)}``, eqs. (44), (52), (59).
 
     Parameters
@@ -50,17 +52,18 @@ def lambda_loop(e_tan0, f_max, g_min, k, ops=NUMERIC):
                    ops.number(f_max) / (ops.number(k) * ops.number(g_min)))
 
 
-def normalized_bound(lam, ops=NUMERIC):
+def normalized_bound(lam: Any, ops: Any = NUMERIC) -> Any:
     """``|e_x_nor| <= 2 arctan(lambda_x) / pi``, eqs. (45), (53), (60)."""
     return 2 * ops.atan(ops.number(lam)) / ops.pi
 
 
-def tangent_of(e_nor, ops=NUMERIC):
+def tangent_of(e_nor: Any, ops: Any = NUMERIC) -> Any:
     """``e_tan = tan(pi e_nor / 2)``, eq. (39), for an initial normalized error."""
     return ops.tan(ops.pi * ops.number(e_nor) / 2)
 
 
-def v_Q_rate_bound(lam_alpha, f_alpha_max, g_alpha_max, k_alpha, ops=NUMERIC):
+def v_Q_rate_bound(lam_alpha: Any, f_alpha_max: Any, g_alpha_max: Any, k_alpha: Any,
+                   ops: Any = NUMERIC) -> Any:
     """Bound on ``|v_Q_dot|`` from (49), (54) and (47).
 
     ``|v_Q_dot| <= k_alpha pi/2 (1 + lambda_alpha^2) |e_alpha_nor_dot|max`` with
@@ -73,8 +76,8 @@ def v_Q_rate_bound(lam_alpha, f_alpha_max, g_alpha_max, k_alpha, ops=NUMERIC):
     return k * ops.pi / 2 * (1 + lam * lam) * rate
 
 
-def velocity_constants(k_V, kappa1, rho1, kappa2, rho2, eps, theta, theta_phi_norm,
-                       ops=NUMERIC):
+def velocity_constants(k_V: Any, kappa1: Any, rho1: Any, kappa2: Any, rho2: Any, eps: Any,
+                       theta: Any, theta_phi_norm: Any, ops: Any = NUMERIC) -> tuple[Any, Any]:
     """``a_V = min{2 k_V, kappa_V1/rho_V1, kappa_V2/rho_V2}``,
     ``b_V = eps + kappa_V1 Theta^2 / 2 + kappa_V2 ||Theta_Phi||^2 / 2``, eq. (33)."""
     a = ops.min(ops.min(2 * ops.number(k_V), ops.number(kappa1) / ops.number(rho1)),
@@ -84,8 +87,9 @@ def velocity_constants(k_V, kappa1, rho1, kappa2, rho2, eps, theta, theta_phi_no
     return a, b
 
 
-def velocity_constants_tv(k_V, kappa1, rho1, kappa2, rho2, eps, theta, theta_phi_norm,
-                          theta_phi0_norm, d_rate, mu, ops=NUMERIC):
+def velocity_constants_tv(k_V: Any, kappa1: Any, rho1: Any, kappa2: Any, rho2: Any, eps: Any,
+                          theta: Any, theta_phi_norm: Any, theta_phi0_norm: Any, d_rate: Any,
+                          mu: Any, ops: Any = NUMERIC) -> tuple[Any, Any]:
     """(33) with a time-varying ``Theta_Phi(t) = (1 + d(t)) Theta_Phi0``, ``|d_dot| <= D``.
 
     In ``L_V_dot`` the estimation error ``Theta_Phi_tilde = Theta_Phi - Theta_Phi_hat``
@@ -111,6 +115,6 @@ def velocity_constants_tv(k_V, kappa1, rho1, kappa2, rho2, eps, theta, theta_phi
     return a, b
 
 
-def lambda_velocity(L_V0, a_V, b_V, ops=NUMERIC):
+def lambda_velocity(L_V0: Any, a_V: Any, b_V: Any, ops: Any = NUMERIC) -> Any:
     """``lambda_V = sqrt(2 max{L_V(0), b_V / a_V})``, eq. (33)."""
     return ops.sqrt(2 * ops.max(ops.number(L_V0), ops.number(b_V) / ops.number(a_V)))
