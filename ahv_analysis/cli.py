@@ -18,6 +18,7 @@ import argparse
 import importlib
 import sys
 import traceback
+import types
 
 from ahv_analysis.commands import status
 
@@ -121,13 +122,13 @@ def main(argv: list[str] | None = None) -> int:
             signal.signal(signal.SIGTERM, previous)
 
 
-def _short(exc, limit=2000):
+def _short(exc: object, limit: int = 2000) -> str:
     """The message of ``exc``, cut to ``limit`` characters (a refusal is one line)."""
     text = str(exc)
     return text if len(text) <= limit else text[:limit] + f"... [{len(text) - limit} more]"
 
 
-def _chosen_command(argv):
+def _chosen_command(argv: list[str]) -> str:
     """The subcommand named in ``argv`` (its first word that is not an option)."""
     for word in argv:
         if not word.startswith("-"):
@@ -135,7 +136,7 @@ def _chosen_command(argv):
     return ""          # no subcommand: the top-level help, usage or version only
 
 
-def _command_module(name):
+def _command_module(name: str) -> types.ModuleType | None:
     try:
         module = name.replace("-", "_")
         return importlib.import_module(f"ahv_analysis.commands.{module}")

@@ -56,7 +56,8 @@ class OutputBusy(OutputError):
     """Another process holds the lock of the same ``--out``."""
 
 
-def add_force_argument(parser: argparse.ArgumentParser, *, what: str = "folder") -> None:
+def add_force_argument(parser: argparse.ArgumentParser | argparse._ArgumentGroup, *,
+                       what: str = "folder") -> None:
     """The ``--force`` flag of a command that writes ``--out``."""
     parser.add_argument("--force", action="store_true",
                         help=f"replace the --out {what} even if it holds something other "

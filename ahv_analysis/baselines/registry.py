@@ -35,6 +35,8 @@ call :func:`ahv_analysis.controllers.laws.velocity_law` and
 """
 
 import dataclasses
+from collections.abc import Callable, Mapping
+from typing import TYPE_CHECKING
 
 from ahv_analysis.baselines.auxiliary import auxiliary_blocks, auxiliary_forms
 from ahv_analysis.baselines.backstepping import backstepping_blocks, backstepping_forms
@@ -42,7 +44,12 @@ from ahv_analysis.baselines.log_ppc import log_ppc_blocks, log_ppc_forms
 from ahv_analysis.baselines.lqr import design_lqr, lqr_blocks, lqr_forms
 from ahv_analysis.baselines.designed import designed_scenario
 from ahv_analysis.baselines.paper import paper_forms
-from ahv_analysis.forms import block_from_form
+from ahv_analysis.forms import ControllerForm, block_from_form
+
+if TYPE_CHECKING:
+    import control as ct
+
+    from ahv_analysis.controllers.scenario import Scenario
 
 __all__ = ["ControllerSpec", "CONTROLLERS", "COMPARED", "get_controller", "paper_forms"]
 
@@ -65,8 +72,8 @@ class ControllerSpec:
 
     name: str
     description: str
-    blocks: object
-    forms: object
+    blocks: "Callable[[Scenario], Mapping[str, ct.InputOutputSystem]]"
+    forms: "Callable[[Scenario], Mapping[str, ControllerForm]]"
     monitored: bool
 
 
@@ -126,7 +133,7 @@ CONTROLLERS = {
 COMPARED = ("tangent", "log_ppc", "lqr", "abs")
 
 
-def get_controller(name):
+def get_controller(name: str) -> ControllerSpec:
     """The :class:`ControllerSpec` called ``name`` (one of :data:`CONTROLLERS`)."""
     if name not in CONTROLLERS:
         raise ValueError(f"controller {name!r} is unknown; known: {', '.join(CONTROLLERS)}")

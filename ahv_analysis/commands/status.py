@@ -21,6 +21,9 @@ code   name                meaning
 """
 
 import signal
+from collections.abc import Callable
+from types import FrameType
+from typing import Any
 
 __all__ = ["OK", "STOPPED", "NOT_DOMINATED", "REFUSED", "RECHECK_FAILED", "UNFINISHED",
            "INTERNAL", "INTERRUPTED", "TERMINATED", "EPILOG", "Terminated",
@@ -57,7 +60,7 @@ def _raise_terminated(signum, frame):
     raise Terminated()
 
 
-def sigterm_as_interrupt():
+def sigterm_as_interrupt() -> Callable[[int, FrameType | None], Any] | int | None:
     """Make SIGTERM raise :class:`Terminated` (a ``KeyboardInterrupt``) in the main thread.
 
     Returns the previous handler (for :func:`signal.signal`), or None when not in the

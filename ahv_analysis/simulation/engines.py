@@ -29,6 +29,11 @@ scenario's tolerances (rtol = atol = 1e-6) every output agrees with ``reference`
 This module imports nothing heavy: the command line's ``--help`` reads its names.
 """
 
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from ahv_analysis.controllers.result import ClosedLoop, RunResult
+
 __all__ = ["ENGINES", "RESOLVED", "AGREEMENT_REL", "ENGINE_HELP", "resolve_engine",
            "simulate_with"]
 
@@ -46,7 +51,7 @@ ENGINE_HELP = ("fast: compiled, Rodas5P; compiled-iosys: control.input_output_re
                "over the Python blocks; auto: fast when it imports")
 
 
-def resolve_engine(engine="auto"):
+def resolve_engine(engine: str = "auto") -> str:
     """The engine a run is flown with: one of :data:`RESOLVED`.
 
     Raises
@@ -70,7 +75,7 @@ def resolve_engine(engine="auto"):
     return "fast" if engine == "auto" else engine
 
 
-def simulate_with(closed_loop, engine, *, monitor=True):
+def simulate_with(closed_loop: "ClosedLoop", engine: str, *, monitor: bool = True) -> "RunResult":
     """Fly an assembled closed loop on ``engine``; returns its ``RunResult``.
 
     Parameters

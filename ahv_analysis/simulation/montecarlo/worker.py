@@ -37,7 +37,7 @@ __all__ = ["StudyPlan", "plan_study", "run_chunk", "resolve_engine", "simulator"
 ENGINES = _engines.RESOLVED
 
 
-def resolve_engine(engine="auto"):
+def resolve_engine(engine: str = "auto") -> str:
     """:func:`~ahv_analysis.simulation.engines.resolve_engine` with :class:`MonteCarloError`.
 
     Parameters
