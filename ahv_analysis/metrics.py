@@ -144,6 +144,8 @@ Carlo column, which value is worse, and the function computing it from a
 
 import dataclasses
 import math
+from collections.abc import Collection, Iterable
+from typing import Any
 
 import numpy as np
 
@@ -527,7 +529,8 @@ METRIC_KEYS = tuple(m.key for m in METRICS)
 _BY_KEY = {m.key: m for m in METRICS}
 
 
-def run_metrics(result, keys=None, *, surface_limit_deg=None):
+def run_metrics(result: Any, keys: Iterable[str] | None = None, *,
+                surface_limit_deg: float | None = None) -> dict[str, Any]:
     """The metrics of one run.
 
     Parameters
@@ -579,7 +582,7 @@ def run_metrics(result, keys=None, *, surface_limit_deg=None):
     return out
 
 
-def metric_columns(keys=None):
+def metric_columns(keys: Collection[str] | None = None) -> dict[str, str]:
     """Arrow type names of the metrics stored as Monte Carlo columns, by key.
 
     Parameters

@@ -39,7 +39,8 @@ bound monitor, not for control.
 import dataclasses
 import math
 import time
-from collections.abc import Mapping
+from collections.abc import Iterable, Mapping
+from typing import Any
 
 import numpy as np
 import sympy as sp
@@ -70,7 +71,7 @@ class Complexity:
     model_knowledge: tuple
     parameters_used: tuple
 
-    def to_dict(self):
+    def to_dict(self) -> dict[str, Any]:
         """JSON-ready dictionary with the keys of the module docstring."""
         out = dataclasses.asdict(self)
         for key in ("inputs_used", "derivatives_needed", "model_knowledge",
@@ -108,7 +109,8 @@ def control_expressions(form):
     return symbols, exprs, tuple(recorder.read)
 
 
-def measure_complexity(form, *, timing=True, timing_calls=20000):
+def measure_complexity(form: ControllerForm, *, timing: bool = True,
+                       timing_calls: int = 20000) -> Complexity:
     """Complexity figures of one block (module docstring).
 
     Parameters
@@ -153,7 +155,7 @@ def measure_complexity(form, *, timing=True, timing_calls=20000):
         parameters_used=used)
 
 
-def sum_complexities(items):
+def sum_complexities(items: Iterable[Complexity]) -> dict[str, Any]:
     """Totals over the blocks of one controller, as a JSON-ready dictionary.
 
     Counts and times add; the signal lists are merged without repeats.

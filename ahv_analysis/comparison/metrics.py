@@ -10,6 +10,9 @@ located on the run's trajectory, not read from its output samples.
 :func:`aggregate_metrics` summarises the perturbed runs of one controller.
 """
 
+from collections.abc import Iterable, Mapping
+from typing import Any
+
 import numpy as np
 
 from ahv_analysis.metrics import METRIC_KEYS, METRICS, run_metrics
@@ -20,7 +23,7 @@ __all__ = ["run_metrics", "METRIC_KEYS", "aggregate_metrics", "AGGREGATED_KEYS"]
 AGGREGATED_KEYS = {m.key: m.worse for m in METRICS if m.worse in ("max", "min")}
 
 
-def aggregate_metrics(metrics):
+def aggregate_metrics(metrics: Iterable[Mapping[str, Any]]) -> dict[str, Any]:
     """Summary over several runs (the perturbed cases of one controller).
 
     Parameters

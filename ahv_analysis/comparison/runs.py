@@ -25,9 +25,20 @@ can replace the serial loop.
 """
 
 import dataclasses
+from collections.abc import Callable, Mapping, Sequence
+from typing import TYPE_CHECKING, Any
 
 from ahv_analysis.simulation.engines import ENGINES, resolve_engine
 from ahv_analysis.simulation.run import fly
+
+if TYPE_CHECKING:
+    import control as ct
+
+    from ahv_analysis.controllers.result import RunResult
+    from ahv_analysis.controllers.scenario import Scenario
+
+#: ``blocks_factory(scenario) -> dict`` of replacement blocks (``replace=``).
+BlocksFactory = Callable[["Scenario"], Mapping[str, "ct.InputOutputSystem"]]
 
 __all__ = ["Case", "case_list", "run_case", "run_cases", "resolve_engine", "ENGINES"]
 
@@ -37,10 +48,10 @@ class Case:
     """One run: ``label`` (``"nominal"`` or ``"seed <n>"``) and its scenario."""
 
     label: str
-    scenario: object
+    scenario: "Scenario"
 
 
-def case_list(scenario, *, runs=0, seed=None):
+def case_list(scenario: "Scenario", *, runs: int = 0, seed: int | None = None) -> list[Case]:
     """The nominal case and ``runs`` perturbed cases of ``scenario``.
 
     Parameters
@@ -72,7 +83,8 @@ def case_list(scenario, *, runs=0, seed=None):
     return cases
 
 
-def run_case(case, blocks_factory, *, monitored=True, engine="auto"):
+def run_case(case: Case, blocks_factory: BlocksFactory, *, monitored: bool = True,
+             engine: str = "auto") -> "RunResult":
     """One run of one controller.
 
     Parameters
@@ -93,7 +105,8 @@ def run_case(case, blocks_factory, *, monitored=True, engine="auto"):
                monitor=monitored)
 
 
-def run_cases(cases, blocks_factory, *, monitored=True, runner=None, engine="auto"):
+def run_cases(cases: Sequence[Case], blocks_factory: BlocksFactory, *, monitored: bool = True,
+              runner: Callable[..., Any] | None = None, engine: str = "auto") -> list["RunResult"]:
     """Every case for one controller, serially or through ``runner``.
 
     Parameters
