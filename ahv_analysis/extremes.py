@@ -7,10 +7,16 @@ interpolant between them (the search and its settings: the module docstring of
 """
 
 import math
+from collections.abc import Callable
+from typing import Any, overload
 
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 
 from ahv_analysis.controllers.trajectory import sampled_trajectory
+
+#: ``fn(t, get)`` of the metrics: ``get(name)`` is the output ``name`` at the times ``t``.
+SignalFn = Callable[[np.ndarray, Callable[[str], np.ndarray]], ArrayLike]
 
 __all__ = ["RunView", "signal", "REFINED_PEAKS", "ZOOM_POINTS", "ZOOM_ROUNDS",
            "ROOT_POINTS", "ROOT_ROUNDS"]
@@ -55,7 +61,7 @@ class RunView:
     scenario : Scenario
     """
 
-    def __init__(self, result):
+    def __init__(self, result: Any) -> None:
         self.result = result
         traj = getattr(result, "trajectory", None)
         self.trajectory = traj if traj is not None else sampled_trajectory(result.response)
@@ -67,7 +73,7 @@ class RunView:
 
     # -- signals --------------------------------------------------------------------
 
-    def has(self, *names):
+    def has(self, *names: str) -> bool:
         """True when the closed loop outputs every one of ``names``."""
         return all(n in self.labels for n in names)
 
@@ -86,14 +92,22 @@ class RunView:
                 fn(self.t, self._accessor(self.trajectory.step_outputs)), dtype=float)
         return self._memo[key]
 
-    def at(self, fn, t):
+    def at(self, fn: SignalFn, t: ArrayLike) -> NDArray[np.float64]:
         """``fn`` at the times ``t`` (the interpolant)."""
         t = np.atleast_1d(np.asarray(t, dtype=float))
         return np.asarray(fn(t, self._accessor(self.trajectory.outputs(t))), dtype=float)
 
     # -- located extrema and crossings ----------------------------------------------
 
-    def peak(self, fn, *, after=None):
+    @overload
+    def peak(self, fn: SignalFn, *, after: None = None) -> tuple[float, float]: ...
+
+    @overload
+    def peak(self, fn: SignalFn, *,
+             after: float) -> tuple[float, float] | tuple[None, None]: ...
+
+    def peak(self, fn: SignalFn, *,
+             after: float | None = None) -> tuple[float, float] | tuple[None, None]:
         """Largest value of ``fn`` over the run (from ``after`` on) and its time.
 
         Returns ``(None, None)`` when no time of the run is ``>= after``.  Inside
