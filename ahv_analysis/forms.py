@@ -17,11 +17,15 @@ simply its outputs.
 
 import dataclasses
 import functools
+from typing import TYPE_CHECKING
 from collections.abc import Mapping
 
 import numpy as np
 
 from ahv_analysis.ops import NUMERIC
+
+if TYPE_CHECKING:
+    import control as ct
 
 __all__ = ["ControllerForm", "block_from_form", "attach_form", "relabel"]
 
@@ -145,7 +149,7 @@ def block_from_form(form, *, name=None):
     return attach_form(block, form)
 
 
-def attach_form(block, form):
+def attach_form(block: "ct.NonlinearIOSystem", form: ControllerForm) -> "ct.NonlinearIOSystem":
     """``block`` with ``form`` as its ``form`` attribute (what the fast path compiles).
 
     The form's signals must be the block's, in the block's order.

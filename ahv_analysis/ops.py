@@ -22,6 +22,8 @@ with it.
 """
 
 import math
+from collections.abc import Mapping
+from typing import Any
 
 from flint import arb
 
@@ -209,7 +211,7 @@ class LocalSymbolicOps(SymbolicOps):
 
     name = "symbolic-local"
 
-    def __init__(self, point):
+    def __init__(self, point: Mapping[Any, Any]) -> None:
         self._point = point
 
     def _value(self, expr):

@@ -61,11 +61,18 @@ from __future__ import annotations
 from collections.abc import Callable, Mapping, Sequence
 import dataclasses
 import math
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from ahv_analysis.controllers.monitor import BOUND_THRESHOLD, NORMALIZED_ERRORS
 from ahv_analysis.controllers.scenario import ScenarioError
+
+if TYPE_CHECKING:
+    from ahv_analysis.controllers.scenario import Scenario
+    from ahv_analysis.model.aliases import ChokingLike
+    from ahv_analysis.model.parameters import ParameterSet
+    from ahv_analysis.simulation.fast.system import FastSystem
 
 __all__ = ["START_MODES", "START_TOLERANCE", "Start", "plant_trim", "initial_values",
            "trim_targets", "run_start", "compiled_start", "solve_start"]
@@ -224,8 +231,10 @@ def run_start(scenario, state_labels: Sequence[str], output_labels: Sequence[str
     return dataclasses.replace(start, x0=start.x0 + shift, initial=user)
 
 
-def compiled_start(scenario, fast, params, plant_set, *, template, choking="rayleigh",
-                   initial=None):
+def compiled_start(scenario: Scenario, fast: FastSystem, params: np.ndarray,
+                   plant_set: ParameterSet, *, template: np.ndarray,
+                   choking: ChokingLike = "rayleigh",
+                   initial: Mapping[str, float] | None = None) -> Start:
     """The start of a compiled run on ``plant_set`` (a Monte Carlo draw, a search corner).
 
     As :func:`run_start` with ``evaluate`` the compiled outputs at ``params`` (the

@@ -23,7 +23,10 @@ Interpolants:
   the steps.
 """
 
+from collections.abc import Callable, Sequence
+
 import numpy as np
+from numpy.typing import ArrayLike
 from scipy.interpolate import CubicHermiteSpline
 
 __all__ = ["Trajectory", "hermite_trajectory", "sampled_trajectory"]
@@ -58,8 +61,11 @@ class Trajectory:
     interpolant : str
     """
 
-    def __init__(self, step_times, step_states, states_at, outputs_at, state_labels,
-                 output_labels, interpolant):
+    def __init__(self, step_times: ArrayLike, step_states: ArrayLike,
+                 states_at: Callable[[np.ndarray], ArrayLike],
+                 outputs_at: Callable[[np.ndarray, np.ndarray], ArrayLike],
+                 state_labels: Sequence[str], output_labels: Sequence[str],
+                 interpolant: str) -> None:
         self.step_times = np.asarray(step_times, dtype=float)
         self.step_states = np.asarray(step_states, dtype=float)
         if self.step_times.ndim != 1 or self.step_times.size < 1:
@@ -116,8 +122,10 @@ class Trajectory:
         return t
 
 
-def hermite_trajectory(step_times, step_states, derivative, outputs_at, state_labels,
-                       output_labels):
+def hermite_trajectory(step_times: ArrayLike, step_states: ArrayLike,
+                       derivative: Callable[[float, np.ndarray], ArrayLike],
+                       outputs_at: Callable[[np.ndarray, np.ndarray], ArrayLike],
+                       state_labels: Sequence[str], output_labels: Sequence[str]) -> Trajectory:
     """A trajectory interpolated by cubic Hermite polynomials through recorded steps.
 
     Parameters

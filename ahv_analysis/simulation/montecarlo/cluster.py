@@ -20,8 +20,14 @@ import math
 import os
 import threading
 import time
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 from distributed import Client, LocalCluster
+
+if TYPE_CHECKING:
+    import numpy as np
 
 from ahv_analysis.progress import progress_bar, progress_steps
 from ahv_analysis.simulation.errors import SchedulerError
@@ -52,8 +58,11 @@ LOCAL_CLUSTER_CONFIG = {
 }
 
 
-def _execute(missing, seeds, payload, flown, out, study, session, *, workers,
-             scheduler, chunk_size, connect_timeout, progress, total, initial):
+def _execute(missing: Sequence[int], seeds: np.ndarray, payload: dict[str, Any],
+             flown: tuple[str, str, Callable[[Any], dict[str, Any]] | None], out: Path,
+             study: dict[str, Any], session: dict[str, Any], *, workers: int,
+             scheduler: str | None, chunk_size: int | None, connect_timeout: float, progress: bool,
+             total: int, initial: int) -> None:
     """Connect, write ``study.json``, submit the chunks and write each as it finishes.
 
     ``flown`` is ``(engine, controller, run_check)``; ``session["runs_computed"]`` counts the runs
