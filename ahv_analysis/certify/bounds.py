@@ -33,12 +33,15 @@ import dataclasses
 import heapq
 import itertools
 import math
+from collections.abc import Iterable, Mapping, Sequence
+from typing import Any
 
 import cvxpy as cp
 import numpy as np
 import scipy.optimize
 import sympy as sp
 from flint import arb
+from numpy.typing import ArrayLike, NDArray
 
 from ahv_analysis.certify.interval import (compile_arb, compile_numpy, interval,
                                            lower_float, upper_float)
@@ -106,7 +109,7 @@ class Bracket:
     lp_value: float | None
     bounding: str = "interval"
 
-    def to_dict(self):
+    def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
 
 
@@ -136,8 +139,9 @@ class Objective:
         ``candidates`` for the found side.
     """
 
-    def __init__(self, expr, sense, box, coefficients, fractions, *,
-                 split_coefficients=False, bounding="interval"):
+    def __init__(self, expr: sp.Expr, sense: str, box: Mapping[str, Sequence[float]],
+                 coefficients: Mapping[str, Sequence[float]], fractions: Mapping[str, float], *,
+                 split_coefficients: bool = False, bounding: str = "interval") -> None:
         if sense not in ("max_abs", "min_abs"):
             raise ValueError(f"sense = {sense!r} must be 'max_abs' or 'min_abs'")
         if bounding not in BOUNDING:
@@ -192,7 +196,7 @@ class Objective:
         return len(self.state_names)
 
     # --- found side --------------------------------------------------------------
-    def values(self, points):
+    def values(self, points: ArrayLike) -> NDArray[np.float64]:
         """Worst case over the coefficient box at each row of ``points`` (N x dim).
 
         Returns ``|f|max`` per point (``max_abs``) or ``|g|min`` (``min_abs``).
@@ -216,7 +220,8 @@ class Objective:
         v = self.values(points)
         return v if self.sense == "max_abs" else -v
 
-    def affine_parts(self, point):
+    def affine_parts(self,
+                     point: Sequence[float] | np.ndarray) -> tuple[NDArray[np.float64], float]:
         """``(a, b)`` of ``f = a^T c + b`` at one point."""
         cols = [np.atleast_1d(float(v)) for v in point[:self.n_states]]
         out = self._affine(*cols)
@@ -225,7 +230,7 @@ class Objective:
         return a, b
 
     # --- certified side ----------------------------------------------------------
-    def enclosure_score(self, lo, hi):
+    def enclosure_score(self, lo: np.ndarray, hi: np.ndarray) -> float:
         """Sound upper bound of the score over the box ``[lo, hi]``.
 
         The coefficients range over their whole box, or over the box's coefficient
@@ -428,7 +433,7 @@ def branch_and_bound(objective, found_score, found_point, *, tolerance=0.01,
             "converged": bool(converged), "tree": _preorder(splits), "history": history}
 
 
-def replay_tree(objective, tree):
+def replay_tree(objective: Objective, tree: Iterable[int]) -> tuple[float, int]:
     """Re-evaluate a saved split tree; returns ``(worst leaf score, number of leaves)``.
 
     The boxes are rebuilt by the same float bisections, so the leaves cover the
@@ -463,8 +468,8 @@ def replay_tree(objective, tree):
     return worst, count
 
 
-def bracket(objective, *, tolerance=0.01, max_boxes=20000, seed=0, progress=False,
-            label=""):
+def bracket(objective: Objective, *, tolerance: float = 0.01, max_boxes: int = 20000,
+            seed: int = 0, progress: bool = False, label: str = "") -> Bracket:
     """Search, then branch-and-bound, then the LP at the witness: a :class:`Bracket`."""
     score, point = search(objective, seed=seed)
     bb = branch_and_bound(objective, score, point, tolerance=tolerance, max_boxes=max_boxes,
@@ -485,7 +490,7 @@ def bracket(objective, *, tolerance=0.01, max_boxes=20000, seed=0, progress=Fals
         bounding=objective.bounding)
 
 
-def _gap(found, certified):
+def _gap(found: float, certified: float) -> float:
     if found == 0.0:
         return 0.0 if certified == 0.0 else math.inf
     return abs(certified - found) / abs(found)

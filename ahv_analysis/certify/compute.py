@@ -107,8 +107,8 @@ def certify(envelope: Envelope, *, tolerance: float = 0.01, max_boxes: int = 200
     start = time.perf_counter()
     expr = derive_expressions(envelope.to_scenario())
     boxes, coefs, fractions = _boxes(expr, envelope)
-    opts = {"tolerance": tolerance, "max_boxes": max_boxes, "seed": seed,
-            "progress": progress}
+    opts: dict[str, Any] = {"tolerance": tolerance, "max_boxes": max_boxes, "seed": seed,
+                            "progress": progress}
 
     def run(loop: str, quantity: str, box: Mapping[str, tuple[float, float]]) -> Bracket:
         e = expr.g(loop) if quantity.startswith("g") else expr.f(loop)

@@ -149,11 +149,11 @@ class BoundExpressions:
     implied: types.MappingProxyType = dataclasses.field(
         default_factory=lambda: types.MappingProxyType({}))
 
-    def f(self, loop):
+    def f(self, loop: str) -> sp.Expr:
         """``f_x`` of loop ``gamma``, ``alpha`` or ``Q``."""
         return self._loop(loop)[0]
 
-    def g(self, loop):
+    def g(self, loop: str) -> sp.Expr:
         """``g_x`` of loop ``gamma``, ``alpha`` or ``Q``."""
         return self._loop(loop)[1]
 
