@@ -61,7 +61,7 @@ with slycot (optional) non-square choices work too.
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, cast
 import dataclasses
 import itertools
 
@@ -199,7 +199,7 @@ class ZeroSet:
     @property
     def rhp(self) -> np.ndarray:
         """The right-half-plane zeros."""
-        return self.zeros[_is_rhp(self.zeros)]
+        return cast(np.ndarray, self.zeros[_is_rhp(self.zeros)])
 
 
 @dataclasses.dataclass(frozen=True)
@@ -239,22 +239,22 @@ class Linearization:
     @property
     def A(self) -> np.ndarray:
         """State matrix."""
-        return self.sys.A
+        return cast(np.ndarray, self.sys.A)
 
     @property
     def B(self) -> np.ndarray:
         """Input matrix."""
-        return self.sys.B
+        return cast(np.ndarray, self.sys.B)
 
     @property
     def C(self) -> np.ndarray:
         """Output matrix."""
-        return self.sys.C
+        return cast(np.ndarray, self.sys.C)
 
     @property
     def D(self) -> np.ndarray:
         """Feedthrough matrix."""
-        return self.sys.D
+        return cast(np.ndarray, self.sys.D)
 
     @property
     def poles(self) -> np.ndarray:
@@ -264,7 +264,7 @@ class Linearization:
     @property
     def unstable_poles(self) -> np.ndarray:
         """Poles in the right half-plane [1/s]."""
-        return self.poles[_is_rhp(self.poles)]
+        return cast(np.ndarray, self.poles[_is_rhp(self.poles)])
 
     @property
     def zeros(self) -> dict[str, np.ndarray]:
@@ -682,7 +682,7 @@ def _check_names(names: Any, known: Sequence[str], label: str) -> tuple[str, ...
                          f"known: {', '.join(known)}")
     if len(set(names)) != len(names):
         raise ValueError(f"{label} = {list(names)} repeats a signal")
-    return names
+    return cast(tuple[str, ...], names)
 
 
 def _check_channels(channels: Any) -> dict[str, tuple[str, str]]:
@@ -720,12 +720,12 @@ def _pencil_is_singular(a: np.ndarray, b: np.ndarray, c: np.ndarray, d: np.ndarr
 
 def _sorted(values: Any) -> np.ndarray:
     values = np.asarray(values, dtype=complex)
-    return values[np.lexsort((-values.imag, -np.round(values.real, 9)))]
+    return cast(np.ndarray, values[np.lexsort((-values.imag, -np.round(values.real, 9)))])
 
 
 def _is_rhp(values: Any) -> np.ndarray:
     values = np.asarray(values, dtype=complex)
-    return values.real > RHP_TOL * np.maximum(1.0, np.abs(values))
+    return cast(np.ndarray, values.real > RHP_TOL * np.maximum(1.0, np.abs(values)))
 
 
 def _pair(value: Any) -> list[float]:

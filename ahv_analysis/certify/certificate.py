@@ -12,7 +12,7 @@ import json
 import math
 from collections.abc import Mapping
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 
@@ -47,16 +47,16 @@ class Certificate:
     wall_time_s : float
     """
 
-    envelope: dict
-    brackets: dict
-    chain: dict
-    assumptions: dict
+    envelope: dict[str, Any]
+    brackets: dict[str, Any]
+    chain: dict[str, Any]
+    assumptions: dict[str, Any]
     method: str
-    solver: dict
+    solver: dict[str, Any]
     tolerance: float
     max_boxes: int
     wall_time_s: float
-    closure: dict | None = None
+    closure: dict[str, Any] | None = None
 
     def to_dict(self) -> dict[str, Any]:
         """Every field of the certificate as a dictionary.
@@ -163,7 +163,7 @@ class Certificate:
         out["bound_e_nor"] = {x: ch["bound_e_nor"][x]["certified"] for x in LOOPS + ("V",)}
         out["assumptions"] = self.assumptions
         out["wall_time_s"] = self.wall_time_s
-        return _jsonable(out)
+        return cast(dict[str, Any], _jsonable(out))
 
     @property
     def boxes(self) -> int:
@@ -173,7 +173,8 @@ class Certificate:
     @property
     def max_gap(self) -> float:
         """The largest relative gap of the ``f_max`` and ``g_min`` brackets."""
-        return max(self.brackets[x][q]["gap"] for x in LOOPS for q in ("f_max", "g_min"))
+        return cast(float, max(self.brackets[x][q]["gap"] for x in LOOPS
+                               for q in ("f_max", "g_min")))
 
 
 def _first_difference(saved: Any, derived: Any, path: str) -> str | None:

@@ -32,7 +32,7 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Mapping, Sequence
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, cast
 
 from flint import arb
 
@@ -201,7 +201,7 @@ def _chain(expr: BoundExpressions, envelope: Envelope, coefs: Mapping[str, Any],
                                 "unit": _UNITS[loop]}
     out["v_Q_dot_max"] = _v_Q_dot(expr, envelope, pairs)
     out["velocity"] = velocity
-    return _jsonable(out)
+    return cast(dict[str, Any], _jsonable(out))
 
 
 def _boxes(expr: BoundExpressions, envelope: Envelope) -> tuple[

@@ -8,7 +8,7 @@ study observed.
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, cast
 import dataclasses
 import json
 import math
@@ -183,13 +183,13 @@ class RunCheck:
         The conditions checked (:data:`~ahv_analysis.certify.hypothesis_trace.CONDITIONS`).
     """
 
-    items: dict
+    items: dict[str, Any]
     respected: bool
-    broken: list
-    observed_e_nor: dict
+    broken: list[str]
+    observed_e_nor: dict[str, float]
     observed_v_Q_dot: float
-    first_exit: dict | None = None
-    conditions: list = dataclasses.field(default_factory=list)
+    first_exit: dict[str, Any] | None = None
+    conditions: list[str] = dataclasses.field(default_factory=list)
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
@@ -422,7 +422,7 @@ def compare_with_run(certificate: Certificate,
     checked = check_run(envelope, run)
     bound = {x: certificate.chain["bound_e_nor"][x]["certified"] for x in LOOPS + ("V",)}
     observed = checked.observed_e_nor
-    return _jsonable({
+    return cast(dict[str, Any], _jsonable({
         "observed_e_nor": observed, "bound_e_nor": bound,
         "dominates_observed": {x: bool(bound[x] >= observed[x]) for x in bound},
         "ratio": {x: (bound[x] / observed[x] if observed[x] > 0 else math.inf)
@@ -431,7 +431,7 @@ def compare_with_run(certificate: Certificate,
         "first_exit": checked.first_exit,
         "observed_v_Q_dot": checked.observed_v_Q_dot,
         "items": checked.items,
-    })
+    }))
 
 
 def _compare_with_study(certificate: Certificate, envelope: Envelope,
@@ -473,7 +473,7 @@ def _compare_with_study(certificate: Certificate, envelope: Envelope,
         out["broken"] = sorted(set(broken) | set(out["broken_in_runs"]))
         out["assumptions_respected"] = not out["broken"]
         out["unchecked"] = []
-    return _jsonable(out)
+    return cast(dict[str, Any], _jsonable(out))
 
 
 def _study_hypothesis(envelope: Envelope, frame: Any) -> dict[str, Any]:

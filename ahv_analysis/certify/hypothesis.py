@@ -116,7 +116,7 @@ class Envelope:
     description: str
     boxes: Mapping[str, tuple[float, float]]
     uncertainty: Mapping[str, float]
-    time: tuple
+    time: tuple[float, float]
     initial: Mapping[str, float]
     scenario: Mapping[str, Any] = dataclasses.field(
         default_factory=lambda: types.MappingProxyType({}))

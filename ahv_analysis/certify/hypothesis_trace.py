@@ -30,7 +30,7 @@ import dataclasses
 import json
 import math
 from collections.abc import Callable, Mapping
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
 
@@ -79,7 +79,7 @@ def _rate(view: Any, name: str) -> Signal:
         a = np.clip(t - h, traj.t_start, traj.t_end)
         b = np.clip(t + h, traj.t_start, traj.t_end)
         width = np.where(b > a, b - a, 1.0)
-        return (traj.outputs(b)[index] - traj.outputs(a)[index]) / width
+        return cast(np.ndarray, (traj.outputs(b)[index] - traj.outputs(a)[index]) / width)
     return fn
 
 
@@ -117,7 +117,8 @@ def _elastic(plant_set: Any) -> tuple[Signal, Signal]:
 
 
 def _fer_gap(t: np.ndarray, y: Callable[[str], np.ndarray]) -> np.ndarray:
-    return np.asarray(y("Phi_com"), dtype=float) - np.asarray(y("Phi"), dtype=float)
+    return cast(np.ndarray,
+                np.asarray(y("Phi_com"), dtype=float) - np.asarray(y("Phi"), dtype=float))
 
 
 def _located(view: Any, fn: Signal, lo: float, hi: float

@@ -52,7 +52,7 @@ class RecheckResult:
     """
 
     ok: bool
-    checks: dict
+    checks: dict[str, Any]
     first_difference: str | None = None
 
 

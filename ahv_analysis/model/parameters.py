@@ -501,7 +501,7 @@ def _parse_entry(key: str, entry: Any, *, origin: str,
     return coef
 
 
-def _as_float(value: Any, key: str, *, origin: str) -> float:
+def _as_float(value: object, key: str, *, origin: str) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)):
         raise ParameterError(f"{origin}: coefficient {key!r} = {value!r} is not a number")
     value = float(value)

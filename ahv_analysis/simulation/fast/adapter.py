@@ -11,7 +11,7 @@ compiled system, the parameter vector and the initial state;
 from __future__ import annotations
 
 from collections.abc import Callable
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
 
@@ -171,7 +171,7 @@ def compiled_iosys(closed_loop: ClosedLoop, *, monitor: bool = True,
             if params != current["params"]:
                 current["vector"] = fast.params_vector(params)
             current["params"] = params
-        return current["vector"]
+        return cast(np.ndarray, current["vector"])
 
     counter = getattr(closed_loop, "counter", None)
 
