@@ -32,7 +32,7 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Mapping, Sequence
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, cast
 
 from flint import arb
 
@@ -107,8 +107,8 @@ def certify(envelope: Envelope, *, tolerance: float = 0.01, max_boxes: int = 200
     start = time.perf_counter()
     expr = derive_expressions(envelope.to_scenario())
     boxes, coefs, fractions = _boxes(expr, envelope)
-    opts = {"tolerance": tolerance, "max_boxes": max_boxes, "seed": seed,
-            "progress": progress}
+    opts: dict[str, Any] = {"tolerance": tolerance, "max_boxes": max_boxes, "seed": seed,
+                            "progress": progress}
 
     def run(loop: str, quantity: str, box: Mapping[str, tuple[float, float]]) -> Bracket:
         e = expr.g(loop) if quantity.startswith("g") else expr.f(loop)
@@ -201,7 +201,7 @@ def _chain(expr: BoundExpressions, envelope: Envelope, coefs: Mapping[str, Any],
                                 "unit": _UNITS[loop]}
     out["v_Q_dot_max"] = _v_Q_dot(expr, envelope, pairs)
     out["velocity"] = velocity
-    return _jsonable(out)
+    return cast(dict[str, Any], _jsonable(out))
 
 
 def _boxes(expr: BoundExpressions, envelope: Envelope) -> tuple[
