@@ -119,3 +119,27 @@ def test_study_reports_the_fraction_held(tmp_path):
     assert cmp["hypothesis_items"]["V"]["observed"] == [5990.0, 8000.0]
     assert cmp["assumptions_respected"] is False
     assert "eta1_dot" in cmp["broken"]
+
+
+def test_montecarlo_checks_the_hypothesis_only_when_given_an_envelope(tmp_path):
+    """``montecarlo --envelope paper`` fills the hypothesis columns; without it they are null.
+
+    Expected: the 1-s run from the zero-error start (at which the law commands
+    ``Phi_com(0) = 0``, below the FER's lower limit 0.01) is outside the default
+    envelope's hypothesis from t = 0 (the condition ``fer_not_saturated``, as
+    ``test_against_a_simulation`` of ``tests/test_certify.py`` finds on a longer run).
+    """
+    from ahv_analysis.cli import main
+    from ahv_analysis.simulation.montecarlo import read_results
+
+    base = ["montecarlo", "--runs", "1", "--duration", "1", "--workers", "1",
+            "--engine", "fast", "--no-progress", "--no-rerun", "--set", "start=zero-error"]
+    assert main(base + ["--out", str(tmp_path / "off")]) == 0
+    assert main(base + ["--envelope", "paper", "--out", str(tmp_path / "on")]) == 0
+    off = read_results(tmp_path / "off")
+    on = read_results(tmp_path / "on")
+    assert off["hypothesis_held"].isna().all()
+    assert on["hypothesis_envelope"].tolist() == ["paper-default"]
+    assert on["hypothesis_held"].tolist() == [False]
+    assert on["hypothesis_first_exit_box"].tolist() == ["fer_not_saturated"]
+    assert on["hypothesis_first_exit_s"].tolist() == [0.0]

@@ -76,13 +76,9 @@ def _results(table):
 @pytest.fixture(scope="module")
 def uninterrupted():
     """The study's rows flown here without any fault (the independent expectation)."""
-    from ahv_analysis.certify.hypothesis import default_envelope
-    from ahv_analysis.certify.hypothesis_trace import StudyCheck
-
     seeds = [int(s) for s in run_seeds(SEED, RUNS)]
-    # the command checks each run against the default envelope (montecarlo --envelope)
-    rows = run_chunk(CLI_SCENARIO.to_dict(), list(range(RUNS)), seeds, "reference",
-                     run_check=StudyCheck.of(default_envelope()))
+    # the command checks no hypothesis unless given --envelope: those columns are null
+    rows = run_chunk(CLI_SCENARIO.to_dict(), list(range(RUNS)), seeds, "reference")
     table = pa.Table.from_pylist(rows, schema=result_columns(CLI_SCENARIO.params))
     return _results(table.to_pandas())
 

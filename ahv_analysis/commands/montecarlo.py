@@ -65,9 +65,11 @@ def add_arguments(parser):
     study.add_argument("--quick", action="store_true",
                        help=f"a small study: {QUICK_RUNS} runs of {QUICK_DURATION_S:g} s "
                             "(unless --runs / --duration say otherwise)")
-    study.add_argument("--envelope", metavar="FILE",
-                       help="certificate hypothesis (envelope TOML/JSON) each run is checked "
-                            "against on its trajectory (default: the paper's)")
+    study.add_argument("--envelope", metavar="FILE|paper",
+                       help="check each run against this certificate hypothesis on its "
+                            "trajectory (an envelope TOML/JSON file, or 'paper' for the "
+                            "default envelope); off unless given: the check costs about "
+                            "ten flights' time per run")
     add_engine_argument(study, default="auto")
     study.add_argument("--out", default="out/montecarlo", metavar="DIR",
                        help="study folder (default out/montecarlo); must be empty "
@@ -102,17 +104,26 @@ def run(args):
     target = getattr(args, "target_p", None)
     if target is not None and not (math.isfinite(target) and 0.0 < target < 1.0):
         raise ValueError(f"--target-p {target!r}: must be a probability in (0, 1)")
-    if args.envelope is not None and not Path(args.envelope).is_file():
-        raise ValueError(f"--envelope {args.envelope!r}: the file does not exist")
+    if args.envelope not in (None, "paper") and not Path(args.envelope).is_file():
+        raise ValueError(f"--envelope {args.envelope!r}: the file does not exist (give an "
+                         "envelope file, or 'paper' for the default envelope)")
     with hold_study_folder(args.out, "montecarlo", resume=args.resume, force=args.force):
         return _run_locked(args)
+
+
+def _run_check(envelope):
+    """The per-run hypothesis check of ``--envelope`` (None: no check, null columns)."""
+    if envelope is None:
+        return None
+    from ahv_analysis.certify.hypothesis import default_envelope, load_envelope
+    from ahv_analysis.certify.hypothesis_trace import StudyCheck
+
+    return StudyCheck.of(default_envelope() if envelope == "paper" else load_envelope(envelope))
 
 
 def _run_locked(args):
     study = _existing_study(args.out) if args.resume else None
     scenario = _scenario(args, study)      # a refused scenario is said before the imports
-    from ahv_analysis.certify.hypothesis import default_envelope, load_envelope
-    from ahv_analysis.certify.hypothesis_trace import StudyCheck
     from ahv_analysis.reporting.robustness import write_robustness_report
     from ahv_analysis.simulation.montecarlo import run_montecarlo
 
@@ -132,9 +143,7 @@ def _run_locked(args):
                                 resume=args.resume, engine=args.engine,
                                 chunk_size=args.chunk_size, progress=not args.no_progress,
                                 connect_timeout=args.connect_timeout,
-                                run_check=StudyCheck.of(load_envelope(args.envelope)
-                                                        if args.envelope
-                                                        else default_envelope()))
+                                run_check=_run_check(args.envelope))
     except KeyboardInterrupt as exc:
         what = "terminated (SIGTERM)" if isinstance(exc, status.Terminated) \
             else "interrupted"

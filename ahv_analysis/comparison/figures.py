@@ -4,19 +4,34 @@ None calls ``plt.show()``; they render headless (Agg) in tests and CI.
 """
 
 import math
-from typing import TYPE_CHECKING
+from collections.abc import Sequence
+from typing import Any, Protocol
 
 import matplotlib.pyplot as plt
 import numpy as np
 from matplotlib.figure import Figure
 
-if TYPE_CHECKING:
-    from ahv_analysis.comparison.study import ComparisonResult
+from ahv_analysis.controllers.scenario import Scenario
 
 __all__ = ["trajectories_figure", "complexity_figure", "perturbed_figure"]
 
 
-def trajectories_figure(result: "ComparisonResult") -> Figure:
+class ComparisonResult(Protocol):
+    """What the figures read of a comparison
+    (:class:`ahv_analysis.comparison.study.ComparisonResult`, which imports this module).
+    """
+
+    @property
+    def scenario(self) -> Scenario: ...
+
+    @property
+    def seeds(self) -> Sequence[int]: ...
+
+    @property
+    def controllers(self) -> Sequence[Any]: ...
+
+
+def trajectories_figure(result: ComparisonResult) -> Figure:
     """Nominal runs overlaid: normalized errors, AoA in its band, FER, surfaces, altitude.
 
     Parameters
@@ -76,7 +91,7 @@ def trajectories_figure(result: "ComparisonResult") -> Figure:
     return fig
 
 
-def complexity_figure(result: "ComparisonResult") -> Figure:
+def complexity_figure(result: ComparisonResult) -> Figure:
     """Operations per control evaluation, dynamic order and update laws per controller."""
     names = [c.spec.name for c in result.controllers]
     fig, axes = plt.subplots(1, 3, figsize=(11, 3.5))
@@ -90,7 +105,7 @@ def complexity_figure(result: "ComparisonResult") -> Figure:
     return fig
 
 
-def perturbed_figure(result: "ComparisonResult") -> Figure:
+def perturbed_figure(result: ComparisonResult) -> Figure:
     """Worst normalized errors and AoA margin of every perturbed run, by controller."""
     fig, axes = plt.subplots(1, 3, figsize=(11, 3.5))
     keys = (("max_ratio_eV_betaV", r"max $|e_V|/\beta_V$ [-]"),

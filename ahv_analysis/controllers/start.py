@@ -61,7 +61,7 @@ from __future__ import annotations
 from collections.abc import Callable, Mapping, Sequence
 import dataclasses
 import math
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Protocol
 
 import numpy as np
 
@@ -72,7 +72,22 @@ if TYPE_CHECKING:
     from ahv_analysis.controllers.scenario import Scenario
     from ahv_analysis.model.aliases import ChokingLike
     from ahv_analysis.model.parameters import ParameterSet
-    from ahv_analysis.simulation.fast.system import FastSystem
+
+
+
+class CompiledOutputs(Protocol):
+    """What :func:`compiled_start` reads of a compiled closed loop
+    (:class:`ahv_analysis.simulation.fast.FastSystem`, one layer up): its labels and its
+    output function."""
+
+    @property
+    def state_labels(self) -> Sequence[str]: ...
+
+    @property
+    def output_labels(self) -> Sequence[str]: ...
+
+    def outputs(self, t: float, x: np.ndarray, params: np.ndarray) -> np.ndarray: ...
+
 
 __all__ = ["START_MODES", "START_TOLERANCE", "Start", "plant_trim", "initial_values",
            "trim_targets", "run_start", "compiled_start", "solve_start"]
@@ -231,7 +246,7 @@ def run_start(scenario, state_labels: Sequence[str], output_labels: Sequence[str
     return dataclasses.replace(start, x0=start.x0 + shift, initial=user)
 
 
-def compiled_start(scenario: Scenario, fast: FastSystem, params: np.ndarray,
+def compiled_start(scenario: Scenario, fast: CompiledOutputs, params: np.ndarray,
                    plant_set: ParameterSet, *, template: np.ndarray,
                    choking: ChokingLike = "rayleigh",
                    initial: Mapping[str, float] | None = None) -> Start:
