@@ -379,15 +379,16 @@ def test_against_a_simulation(certificate, tmp_path):
     assert all(cmp["dominates_observed"].values())
     assert all(r >= 1.0 for r in cmp["ratio"].values())
     assert not cmp["assumptions_respected"]
-    assert set(cmp["broken"]) == {"fer_not_saturated", "eta1_ddot", "eta2_ddot", "delta_e"}
-    assert cmp["first_exit"]["box"] == "fer_not_saturated"
-    assert cmp["first_exit"]["time_s"] == 0.0
+    # the saturated FER is reported, not a condition (the governor (14) keeps (33))
+    assert set(cmp["broken"]) == {"eta1_ddot", "eta2_ddot", "delta_e"}
+    assert cmp["choked"] == {"saturated": True, "first_s": 0.0}
+    assert cmp["first_exit"]["box"] == "eta1_ddot"
     assert cmp["items"]["eta1_ddot"]["first_exit_s"] < 0.01
     assert cmp["items"]["eta1_ddot"]["observed"][0] == pytest.approx(-42.6, abs=0.5)
     run = run_scenario(paper_scenario(duration=30.0, n_points=301))
     cmp = compare_with_run(certificate, run)
     assert not cmp["assumptions_respected"]
-    assert set(cmp["broken"]) == {"eta1_dot", "eta1_ddot", "fer_not_saturated",
+    assert set(cmp["broken"]) == {"eta1_dot", "eta1_ddot",
                                   "initial_e_gamma_nor", "initial_e_alpha_nor",
                                   "initial_e_Q_nor"}
     assert cmp["items"]["initial_e_gamma_nor"]["observed"][0] == pytest.approx(0.1208,
@@ -396,6 +397,7 @@ def test_against_a_simulation(certificate, tmp_path):
                                  "value": cmp["items"]["initial_e_gamma_nor"]["observed"][0],
                                  "limit": 0.0}
     assert cmp["items"]["fer_not_saturated"]["first_exit_s"] == pytest.approx(8.83, abs=0.05)
+    assert cmp["choked"]["first_s"] == cmp["items"]["fer_not_saturated"]["first_exit_s"]
 
 
 def _fake_study(tmp_path):

@@ -44,12 +44,25 @@ def test_located_ranges_contain_the_samples(flight, traced):
         assert traced["items"][name]["observed"] is not None
 
 
-def test_a_choked_flight_is_outside_and_says_when(flight, traced):
+def test_a_choked_flight_says_when_and_is_judged_by_its_boxes(flight, traced):
+    """A saturated FER is reported (``choked``), not a condition: (33) holds through it.
+
+    Source: the governor (14) cancels ``V_adj`` from ``e_V_dot``
+    (``test_the_governor_keeps_the_velocity_error_dynamics``); what the saturation moves
+    is ``V_adj``, whose box the envelope states and the check holds like any other.
+    """
     from ahv_analysis.metrics import RunView
 
     item = traced["items"]["fer_not_saturated"]
-    assert item["respected"] is False
-    assert "fer_not_saturated" in traced["broken"]
+    assert item["respected"] is False and item["informational"] is True
+    assert "fer_not_saturated" not in traced["broken"]
+    assert traced["choked"] == {"saturated": True, "first_s": item["first_exit_s"]}
+    assert "V_adj" in traced["items"] and traced["items"]["V_adj"]["informational"] \
+        if "informational" in traced["items"]["V_adj"] else True
+    lo, hi = traced["items"]["V_adj"]["observed"]
+    assert traced["items"]["V_adj"]["respected"] is (default_envelope().box("V_adj")[0]
+                                                      <= lo and hi
+                                                      <= default_envelope().box("V_adj")[1])
     # from the zero-error start the law commands Phi_com(0) = 0 below the FER's lower
     # limit 0.01 (saturated at t = 0); the climb then chokes (Phi_com above Phi)
     assert item["first_exit_s"] == 0.0
@@ -105,14 +118,24 @@ def test_study_reports_the_fraction_held(tmp_path):
                  hypothesis_first_exit_s=0.05, hypothesis_first_exit_box="eta1_dot",
                  hypothesis_first_exit_value=-0.25, hypothesis_first_exit_limit=-0.2,
                  hypothesis_observed=observed),
-            dict(base, run=2)]                           # a run without the check
+            dict(base, run=2),                           # a run without the check
+            # written when fer_not_saturated was a condition: only that one "broken"
+            dict(base, run=3, hypothesis_envelope="paper-default", hypothesis_held=False,
+                 hypothesis_broken="fer_not_saturated",
+                 hypothesis_observed=json.dumps({"V": [5995.0, 7995.0]})),
+            # written now: held, its FER saturated from 8.8 s (informational)
+            dict(base, run=4, hypothesis_envelope="paper-default", hypothesis_held=True,
+                 hypothesis_choked_at_s=8.8,
+                 hypothesis_observed=json.dumps({"V": [5995.0, 7995.0]}))]
     write_chunk(tmp_path / "chunks", pa.Table.from_pylist(rows, schema=schema))
     cert = certify(default_envelope(), tolerance=0.05, max_boxes=200)
     cmp = compare_with_run(cert, tmp_path)
-    assert cmp["fraction_hypothesis_held"] == 0.5
-    assert cmp["fraction_boxes_held"] == 0.5             # run 1 broke eta1_dot too
-    assert cmp["runs_checked"] == 2
-    assert cmp["fraction_held_by_condition"] == {"eta1_dot": 0.5, "fer_not_saturated": 0.5}
+    # held: runs 0, 3 (only an informational name), 4; not: run 1 (eta1_dot)
+    assert cmp["fraction_hypothesis_held"] == 0.75
+    assert cmp["fraction_boxes_held"] == 0.75
+    assert cmp["fraction_choked"] == 0.75                # runs 1, 3 (recorded) and 4
+    assert cmp["runs_checked"] == 4
+    assert cmp["fraction_held_by_condition"] == {"eta1_dot": 0.75}
     assert cmp["first_exit"] == {"run": 1, "time_s": 0.05, "box": "eta1_dot",
                                  "value": -0.25, "limit": -0.2}
     assert cmp["hypothesis_matches_certificate"] is True
@@ -125,9 +148,10 @@ def test_montecarlo_checks_the_hypothesis_only_when_given_an_envelope(tmp_path):
     """``montecarlo --envelope paper`` fills the hypothesis columns; without it they are null.
 
     Expected: the 1-s run from the zero-error start (at which the law commands
-    ``Phi_com(0) = 0``, below the FER's lower limit 0.01) is outside the default
-    envelope's hypothesis from t = 0 (the condition ``fer_not_saturated``, as
-    ``test_against_a_simulation`` of ``tests/test_certify.py`` finds on a longer run).
+    ``Phi_com(0) = 0``, below the FER's lower limit 0.01) is saturated from t = 0
+    (``hypothesis_choked_at_s`` = 0, informational) and leaves the default envelope
+    through the boxes the check finds on the trajectory itself (``trace`` of the same
+    run, flown again in the test: the two formulations must agree).
     """
     from ahv_analysis.cli import main
     from ahv_analysis.simulation.montecarlo import read_results
@@ -140,6 +164,68 @@ def test_montecarlo_checks_the_hypothesis_only_when_given_an_envelope(tmp_path):
     on = read_results(tmp_path / "on")
     assert off["hypothesis_held"].isna().all()
     assert on["hypothesis_envelope"].tolist() == ["paper-default"]
-    assert on["hypothesis_held"].tolist() == [False]
-    assert on["hypothesis_first_exit_box"].tolist() == ["fer_not_saturated"]
-    assert on["hypothesis_first_exit_s"].tolist() == [0.0]
+    assert on["hypothesis_choked_at_s"].tolist() == [0.0]
+    assert off["hypothesis_choked_at_s"].isna().all()
+    from ahv_analysis.controllers.scenario import paper_scenario
+    from ahv_analysis.simulation.run import fly
+
+    # the same draw flown again: the study's scenario with the run's seed
+    study = json.loads((tmp_path / "on" / "study.json").read_text())["scenario"]
+    scenario = paper_scenario(**{k: study[k] for k in ("duration", "start", "uncertainty")},
+                              seed=int(on["seed"].iloc[0]))
+    again = trace(default_envelope(), fly(scenario, engine="fast"))
+    assert on["hypothesis_held"].tolist() == [again["respected"]]
+    assert on["hypothesis_first_exit_box"].tolist() == [again["first_exit"]["box"]]
+    assert on["hypothesis_first_exit_s"].tolist() == pytest.approx(
+        [again["first_exit"]["time_s"]], abs=1e-9)
+
+
+def test_the_governor_keeps_the_velocity_error_dynamics():
+    """Why a saturated FER is not a condition of the hypothesis: proved on the formulation.
+
+    The plant's ``V_dot`` (``plant_equations``), the FER law (29) and the governor (14)
+    (``velocity_law``, ``velocity_governor_rate``), all on sympy symbols: with
+    ``V_ref = V_des + V_adj`` and ``e_V = V - V_ref``,
+    ``e_V_dot = V_dot - V_des_dot - V_adj_dot``.  Expected (analytic): ``V_adj`` cancels
+    (``d e_V_dot / d V_adj = 0`` at fixed ``e_V``), and the applied FER ``Phi`` enters
+    only through ``(Theta_Phi - Theta_Phi_hat)^T Psi_Phi Phi`` -- the term the update
+    law (31), fed the applied ``Phi``, cancels in (33)'s Lyapunov function -- so with
+    the estimate at the true ``Theta_Phi``, ``d e_V_dot / d Phi = 0``: whatever
+    ``Sat(Phi_com)`` does, the error obeys the unsaturated loop's equation.
+    """
+    import sympy as sp
+
+    from ahv_analysis.controllers.laws import velocity_governor_rate, velocity_law
+    from ahv_analysis.controllers.scenario import controller_params, paper_scenario
+    from ahv_analysis.model.dynamics import INPUTS, STATES, flight_condition, plant_equations
+    from ahv_analysis.model.parameters import load_parameters
+    from ahv_analysis.model.propulsion import CONSTANT, fer_saturation
+    from ahv_analysis.ops import SYMBOLIC
+    from ahv_analysis.symbolic.expressions import THETA_PHI_NAMES
+
+    s = paper_scenario()
+    nominal = load_parameters(s.params)
+    c = nominal.to_params()
+    t = sp.Symbol("t", real=True)
+    x = [sp.Symbol(n, real=True) for n in STATES]
+    phi, dc, de = (sp.Symbol(n, real=True) for n in ("Phi", "delta_c", "delta_e"))
+    choke = sp.Symbol("Phi_choke", positive=True)
+    # the plant's first input is Phi_com, which it saturates; it is fed the applied Phi
+    assert INPUTS[:3] == ("Phi_com", "delta_c", "delta_e")
+    cond = flight_condition(t, x, dict(c, choke_const=choke), SYMBOLIC, choking=CONSTANT)
+    xdot, _ = plant_equations(t, x, (phi, dc, de, 0.0), c, SYMBOLIC, condition=cond)
+    # the plant is fed the applied FER: Sat(Phi) of an applied Phi is Phi
+    v_dot = sp.sympify(xdot[0]).xreplace(
+        {fer_saturation(phi, c["Phi_cool"], choke, SYMBOLIC): phi})
+    e_V, v_adj, v_des_dot, theta_hat = sp.symbols("e_V V_adj V_des_dot theta_hat", real=True)
+    est = sp.symbols("th0:4", real=True)
+    p = controller_params(s, nominal)["velocity"]
+    law = velocity_law(t, x[0], x[0] - e_V, v_des_dot, v_adj, x[2], x[3], dc, de,
+                       cond["qbar"], phi, theta_hat, est, p, SYMBOLIC)
+    v_adj_dot = velocity_governor_rate(v_adj, law["Phi_com"], phi, law["thetaphi_psi"],
+                                       p["vel_k_V"])
+    e_V_dot = v_dot - v_des_dot - v_adj_dot
+    assert v_adj in e_V_dot.free_symbols                    # it is there before cancelling
+    assert sp.simplify(sp.diff(e_V_dot, v_adj)) == 0
+    true = {e: c[n] for e, n in zip(est, THETA_PHI_NAMES)}
+    assert sp.simplify(sp.diff(e_V_dot, phi).subs(true)) == 0

@@ -360,9 +360,10 @@ def _assumptions(envelope: Envelope, expr: BoundExpressions, ch: Mapping[str, An
         "envelope": envelope.name,
         "stated": ("states, inputs, elastic accelerations, normalized errors and "
                    "gamma_ref_dot stay in their boxes; coefficients stay in their box at "
-                   "every time; t in time_s; the FER is not saturated, Sat(Phi_com) = "
-                   "Phi_com, so V_adj only decays (V_adj = 0 from a zero-error start: "
-                   "not choked); the initial normalized errors are the envelope's"),
+                   "every time; t in time_s; the governor state V_adj stays in its box "
+                   "(the FER may saturate: the governor (14) cancels V_adj from "
+                   "e_V_dot, so (33) holds through it); the initial normalized errors "
+                   "are the envelope's"),
         "v_Q_dot": ch["v_Q_dot_max"]["source"],
         "velocity_theta_phi_constant": bool(d_lo == 0.0 and d_hi == 0.0),
         "velocity_note": ("the paper's (33) assumes a constant Theta_Phi; the thrust "

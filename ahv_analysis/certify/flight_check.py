@@ -19,6 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from ahv_analysis.certify.certificate import LOOPS, Certificate, _jsonable
+from ahv_analysis.certify.hypothesis_trace import FER_TOLERANCE
 from ahv_analysis.certify.hypothesis import VARIABLES, Envelope, _json_float
 from ahv_analysis.controllers.scenario import Scenario
 
@@ -181,6 +182,11 @@ class RunCheck:
         extreme reached beyond the limit on that side), ``limit``; ``None`` inside.
     conditions : list of str
         The conditions checked (:data:`~ahv_analysis.certify.hypothesis_trace.CONDITIONS`).
+    choked : dict or None
+        ``{"saturated": bool, "first_s": float or None}``: whether and from when the
+        FER saturated (informational: the governor (14) keeps (33) through it);
+        ``None`` when the run does not carry ``Phi_com`` (a ``reproduce`` folder's
+        samples are read for it when they do).
     """
 
     items: dict[str, Any]
@@ -190,6 +196,7 @@ class RunCheck:
     observed_v_Q_dot: float
     first_exit: dict[str, Any] | None = None
     conditions: list[str] = dataclasses.field(default_factory=list)
+    choked: dict[str, Any] | None = None
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
@@ -287,7 +294,12 @@ def check_run(envelope: Envelope, run: RunResult | PathLike) -> RunCheck:
                       "value": float(np.max(values) if above else np.min(values)),
                       "limit": hi if above else lo})
     exits.sort(key=lambda e: e["time_s"])
-    return RunCheck(items=items, respected=not broken,
+    choked = None
+    if "Phi_com" in data and "Phi" in data:
+        gap = np.abs(np.asarray(data["Phi_com"]) - np.asarray(data["Phi"])) > FER_TOLERANCE
+        choked = {"saturated": bool(gap.any()),
+                  "first_s": float(t[int(np.argmax(gap))]) if gap.any() else None}
+    return RunCheck(items=items, respected=not broken, choked=choked,
                     broken=[e["box"] for e in exits], observed_e_nor=observed,
                     observed_v_Q_dot=float(np.max(np.abs(derived["v_Q_dot"]))),
                     first_exit=exits[0] if exits else None)
@@ -310,7 +322,8 @@ def _check_trajectory(envelope: Envelope, run: RunResult) -> RunCheck:
     data = _run_data(run)[0]
     return RunCheck(items=out["items"], respected=out["respected"], broken=out["broken"],
                     observed_e_nor=_observed_e_nor(run, data), observed_v_Q_dot=float(vq),
-                    first_exit=out["first_exit"], conditions=out["conditions"])
+                    first_exit=out["first_exit"], conditions=out["conditions"],
+                    choked=out["choked"])
 
 
 def _observed_e_nor(run: RunResult | PathLike,
@@ -413,8 +426,9 @@ def compare_with_run(certificate: Certificate,
     dict
         ``observed_e_nor`` and ``bound_e_nor`` per loop, ``dominates_observed``
         (bound >= observed), ``ratio`` (bound / observed: how conservative),
-        ``assumptions_respected`` (bool), ``broken`` (names) and ``items`` (every
-        assumption with its box and the observed range).
+        ``assumptions_respected`` (bool), ``broken`` (names), ``first_exit``,
+        ``choked`` (whether and from when the FER saturated, informational) and
+        ``items`` (every assumption with its box and the observed range).
     """
     envelope = Envelope.from_dict(certificate.envelope, origin="certificate")
     if isinstance(run, (str, os.PathLike)) and (Path(run) / "study.json").is_file():
@@ -428,7 +442,7 @@ def compare_with_run(certificate: Certificate,
         "ratio": {x: (bound[x] / observed[x] if observed[x] > 0 else math.inf)
                   for x in bound},
         "assumptions_respected": checked.respected, "broken": checked.broken,
-        "first_exit": checked.first_exit,
+        "first_exit": checked.first_exit, "choked": checked.choked,
         "observed_v_Q_dot": checked.observed_v_Q_dot,
         "items": checked.items,
     }))
@@ -480,22 +494,33 @@ def _study_hypothesis(envelope: Envelope, frame: Any) -> dict[str, Any]:
     """The hypothesis columns of a study's runs (checked in the workers) summed up.
 
     ``fraction_hypothesis_held`` (runs inside the hypothesis at every time / runs
-    checked), ``fraction_boxes_held`` (the same for every condition but
-    ``fer_not_saturated``), ``fraction_held_by_condition`` (per condition a run broke, the fraction
+    checked; a run whose only "broken" names are informational, as a study written
+    when ``fer_not_saturated`` was a condition records, is held),
+    ``fraction_boxes_held`` (kept for studies of that time: the same fraction),
+    ``fraction_choked`` (runs whose FER saturated, informational),
+    ``fraction_held_by_condition`` (per condition a run broke, the fraction
     of runs that kept it), ``first_exit`` (the earliest over the runs, with its
     ``run``), ``first_exit_boxes`` (how many runs left first through each box),
     ``hypothesis_envelope`` (the names of the envelopes the runs were checked against;
     ``hypothesis_matches_certificate`` whether that is the certificate's) and
     ``items`` per box (the range over every run's located extremes).
     """
+    from ahv_analysis.certify.hypothesis_trace import INFORMATIONAL
+
     n = int(len(frame))
-    held = frame["hypothesis_held"].astype(bool)
     runs_broken = [str(b).split(",") if isinstance(b, str) and b else []
                    for b in frame["hypothesis_broken"]]
+    held = sum(1 for names in runs_broken if set(names) <= set(INFORMATIONAL))
+    choked_at = frame["hypothesis_choked_at_s"] if "hypothesis_choked_at_s" in frame \
+        else [None] * n
+    choked = sum(1 for names, at in zip(runs_broken, choked_at)
+                 if "fer_not_saturated" in names
+                 or (at is not None and not (isinstance(at, float) and math.isnan(at))))
     counts: dict[str, int] = {}
     for names in runs_broken:
         for name in names:
-            counts[name] = counts.get(name, 0) + 1
+            if name not in INFORMATIONAL:
+                counts[name] = counts.get(name, 0) + 1
     exits = frame[frame["hypothesis_first_exit_s"].notna()]
     first = None
     if len(exits):
@@ -516,10 +541,11 @@ def _study_hypothesis(envelope: Envelope, frame: Any) -> dict[str, Any]:
             box = list(envelope.boxes[name])
             item.update(box=box, unit=VARIABLES[name][2])
         item["respected"] = counts.get(name, 0) == 0
+        if name in INFORMATIONAL:
+            item["informational"] = True
     names = sorted(set(frame["hypothesis_envelope"].dropna()))
-    boxes_held = sum(1 for names in runs_broken if set(names) <= {"fer_not_saturated"})
-    return {"fraction_hypothesis_held": float(held.sum()) / n, "runs_checked": n,
-            "fraction_boxes_held": boxes_held / n,
+    return {"fraction_hypothesis_held": held / n, "runs_checked": n,
+            "fraction_boxes_held": held / n, "fraction_choked": choked / n,
             "fraction_held_by_condition": {k: 1.0 - v / n for k, v in
                                            sorted(counts.items(), key=lambda kv: -kv[1])},
             "first_exit": first,

@@ -6,6 +6,12 @@ The paper proves its bounds from quantities it only says exist (``|f_x|max``,
 
 * boxes for the states, the inputs, the elastic accelerations, the normalized errors
   (the paper's ``(-1, 1)`` or tighter) and the FPA reference rate ``gamma_ref_dot``;
+* a box for the velocity governor's state ``V_adj`` of (14).  The FER may saturate
+  (choke): the governor moves the reference to ``V_ref = V_des + V_adj`` and the
+  velocity error ``e_V = V - V_ref`` keeps the dynamics of the unsaturated loop, so
+  the bound (33) does not depend on it (``docs/guide-certify.md``, "Saturation and the
+  governor"); what depends on it is where ``V`` can be, ``V_des + V_adj + e_V``.
+  ``[0, 0]`` (the default when a file gives none) states a run that never chokes;
 * the relative uncertainty of each coefficient group (``+-20 %`` of the aerodynamic
   groups by default, as the paper's Sect. 4 and the scenario's draw);
 * the time interval (``t >= 0``), which bounds the time-varying terms ``beta_x(t)``,
@@ -69,6 +75,7 @@ VARIABLES = {
     "eta2_dot": ("eta2_dot", 1.0, "ft*slug^0.5/ft/s", "its rate"),
     "eta2_ddot": ("eta2_ddot", 1.0, "ft*slug^0.5/ft/s^2", "its acceleration (Fact 5)"),
     "Phi": ("Phi", 1.0, "-", "applied FER Sat(Phi_com), eq. (13)"),
+    "V_adj": ("V_adj", 1.0, "ft/s", "velocity governor state (14), V_ref = V_des + V_adj"),
     "delta_c": ("delta_c_deg", _DEG, "rad", "canard deflection"),
     "delta_e": ("delta_e_deg", _DEG, "rad", "elevator deflection"),
     "thrust_dist": ("thrust_dist", 1.0, "-", "relative thrust disturbance"),
@@ -79,6 +86,8 @@ VARIABLES = {
     "e_Q_nor": ("e_Q_nor", 1.0, "-", "normalized pitch-rate error (38)"),
 }
 NORMALIZED = ("e_V_nor", "e_gamma_nor", "e_alpha_nor", "e_Q_nor")
+# the governor state's box when an envelope does not state one: the FER never saturated
+_UNSATURATED = (0.0, 0.0)
 _DEFAULT_FILE = "paper-default.toml"
 
 
@@ -96,7 +105,9 @@ class Envelope:
     name, description : str
     boxes : mapping of str to (float, float)
         ``[lower, upper]`` per variable of :data:`VARIABLES`, in native units (rad,
-        rad/s, ft, ft/s).  Every variable must be given.
+        rad/s, ft, ft/s).  Every variable must be given, but ``V_adj``: without it the
+        box is ``[0, 0]`` (the FER never saturated), the only case files written
+        before it existed describe.
     uncertainty : mapping of str to float
         Relative half-width of the coefficient box per group (``lift``, ``drag``,
         ``moment``, ``thrust``, ``generalized_force``), in ``[0, 1)``.  A coefficient
@@ -123,8 +134,9 @@ class Envelope:
     v_Q_dot_max: float | None = None
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "boxes", types.MappingProxyType(
-            {k: _box(k, v) for k, v in dict(self.boxes).items()}))
+        boxes = {k: _box(k, v) for k, v in dict(self.boxes).items()}
+        boxes.setdefault("V_adj", _UNSATURATED)
+        object.__setattr__(self, "boxes", types.MappingProxyType(boxes))
         object.__setattr__(self, "uncertainty", types.MappingProxyType(
             dict(self.uncertainty)))
         object.__setattr__(self, "initial", types.MappingProxyType(dict(self.initial)))

@@ -12,10 +12,13 @@ whether and when the flight leaves it.  Its conditions (:data:`CONDITIONS`):
   the elastic accelerations ``eta_i_ddot`` (recomputed from the plant at each time with
   the run's own coefficients), ``gamma_ref_dot`` (a central difference of the
   interpolant, step ``1e-5`` s), the normalized errors;
-* the FER not saturated, ``Sat(Phi_com) = Phi_com`` (to ``1e-9``): the governor (14) then
-  only lets ``V_adj`` decay (``V_adj = 0`` from a zero-error start), the velocity bound
-  (33) has no saturation term; a choked run (``Phi_com`` above the choking limit) is
-  outside the hypothesis, and says so (``fer_not_saturated``);
+* the governor state ``V_adj`` within its box (a box of the envelope like the others).
+  The FER may saturate: the governor (14) then moves the reference, and the velocity
+  error keeps the unsaturated loop's dynamics (``V_adj`` cancels from ``e_V_dot``), so
+  (33) holds through saturation; where ``V`` can be, ``V_des + V_adj + e_V``, is what
+  the box states.  Whether and when the FER saturated (``Sat(Phi_com) != Phi_com`` by
+  more than ``1e-9``) is reported, informational, as ``choked`` and the item
+  ``fer_not_saturated``; it is not a condition of the hypothesis;
 * the initial normalized errors within the envelope's ``initial`` (``|e(0)| <= |stated|``);
 * each drawn coefficient (with its time-varying amplitude) within its group's box;
 * ``t`` within ``time_s``, and ``|v_Q_dot|`` within ``v_Q_dot_max`` when it is assumed.
@@ -39,15 +42,17 @@ from ahv_analysis.certify.hypothesis import VARIABLES, Envelope, _json_float
 if TYPE_CHECKING:
     from ahv_analysis.controllers.result import RunResult
 
-__all__ = ["trace", "StudyCheck", "CONDITIONS", "FER_TOLERANCE", "DIFFERENCE_STEP_S"]
+__all__ = ["trace", "StudyCheck", "CONDITIONS", "INFORMATIONAL", "FER_TOLERANCE",
+           "DIFFERENCE_STEP_S"]
 
-CONDITIONS = ("every box of the envelope (states, surfaces, FER, thrust disturbance, "
-              "eta_ddot, gamma_ref_dot, normalized errors) at every time of the flight",
-              "fer_not_saturated: Sat(Phi_com) = Phi_com, so V_adj only decays (V_adj = 0 "
-              "from a zero-error start; not choked)",
+CONDITIONS = ("every box of the envelope (states, surfaces, FER, governor state V_adj, "
+              "thrust disturbance, eta_ddot, gamma_ref_dot, normalized errors) at every "
+              "time of the flight",
               "initial normalized errors within the envelope's initial values",
               "every coefficient within its group's box at every time",
               "t within time_s")
+# reported, not conditions: a saturated FER leaves (33) intact (the governor (14))
+INFORMATIONAL = ("fer_not_saturated",)
 # |Phi_com - Phi| at or below this is "not saturated" (the FER is dimensionless)
 FER_TOLERANCE = 1e-9
 # step of the central difference of gamma_ref and v_Q on the interpolant [s]
@@ -155,7 +160,10 @@ def trace(envelope: Envelope, run: RunResult) -> dict[str, Any]:
         trajectory, ``respected``, ``unit``, ``first_exit_s``), ``respected`` (bool),
         ``broken`` (names, earliest exit first), ``first_exit`` (``{"time_s", "box",
         "value", "limit"}`` of the earliest exit: ``value`` the extreme reached beyond
-        ``limit`` on that side; ``None`` when the run stays inside) and ``conditions``.
+        ``limit`` on that side; ``None`` when the run stays inside), ``conditions`` and
+        ``choked`` (``{"saturated", "first_s"}``: whether and from when the FER was
+        saturated, informational; ``None`` without ``Phi_com``).  Informational items
+        carry ``"informational": True`` and never enter ``respected`` or ``broken``.
     """
     from ahv_analysis.metrics import RunView
 
@@ -172,22 +180,27 @@ def trace(envelope: Envelope, run: RunResult) -> dict[str, Any]:
     items: dict[str, dict[str, Any]] = {}
     exits: list[dict[str, Any]] = []
 
-    def record(name: str, fn: Signal | None, lo: float, hi: float, unit: str) -> None:
+    def record(name: str, fn: Signal | None, lo: float, hi: float, unit: str, *,
+               condition: bool = True) -> None:
+        extra = {} if condition else {"informational": True}
         if fn is None:
             items[name] = {"box": [lo, hi], "observed": None, "respected": None,
-                           "unit": unit, "first_exit_s": None}
+                           "unit": unit, "first_exit_s": None, **extra}
             return
         vmin, vmax, first = _located(view, fn, lo, hi)
         items[name] = {"box": [lo, hi], "observed": [vmin, vmax],
                        "respected": first is None, "unit": unit,
-                       "first_exit_s": None if first is None else first["time_s"]}
-        if first is not None:
+                       "first_exit_s": None if first is None else first["time_s"], **extra}
+        if first is not None and condition:
             exits.append(dict(first, box=name))
 
     for name, (lo, hi) in envelope.boxes.items():
         record(name, signals.get(name), lo, hi, VARIABLES[name][2])
     record("fer_not_saturated", _fer_gap if view.has("Phi_com", "Phi") else None,
-           -FER_TOLERANCE, FER_TOLERANCE, "-")
+           -FER_TOLERANCE, FER_TOLERANCE, "-", condition=False)
+    fer = items["fer_not_saturated"]
+    choked = None if fer["respected"] is None else {
+        "saturated": not fer["respected"], "first_s": fer["first_exit_s"]}
     if envelope.v_Q_dot_max is not None:
         vq = envelope.v_Q_dot_max
         record("v_Q_dot_max", _rate(view, "v_Q") if view.has("v_Q") else None, -vq, vq,
@@ -234,7 +247,7 @@ def trace(envelope: Envelope, run: RunResult) -> dict[str, Any]:
                                                             "limit")}
     return {"items": items, "respected": not exits,
             "broken": list(dict.fromkeys(e["box"] for e in exits)),
-            "first_exit": first, "conditions": list(CONDITIONS)}
+            "first_exit": first, "conditions": list(CONDITIONS), "choked": choked}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -247,8 +260,9 @@ class StudyCheck:
     (:data:`~ahv_analysis.simulation.montecarlo.HYPOTHESIS_COLUMNS`):
     ``hypothesis_envelope`` (its name), ``hypothesis_held``, ``hypothesis_broken``
     (comma-separated, earliest first), ``hypothesis_first_exit_s``, ``_box``,
-    ``_value``, ``_limit``, and ``hypothesis_observed`` (JSON: ``{box: [min, max]}``
-    located on the run's trajectory).
+    ``_value``, ``_limit``, ``hypothesis_observed`` (JSON: ``{box: [min, max]}``
+    located on the run's trajectory) and ``hypothesis_choked_at_s`` (when the FER first
+    saturated, informational; null if it never did).
 
     Attributes
     ----------
@@ -286,4 +300,5 @@ class StudyCheck:
                 "hypothesis_first_exit_box": first.get("box"),
                 "hypothesis_first_exit_value": first.get("value"),
                 "hypothesis_first_exit_limit": first.get("limit"),
-                "hypothesis_observed": json.dumps(observed)}
+                "hypothesis_observed": json.dumps(observed),
+                "hypothesis_choked_at_s": (out["choked"] or {}).get("first_s")}

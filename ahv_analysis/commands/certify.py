@@ -14,13 +14,16 @@ JSON output (``--json``), stable keys (issue 4, item 6; nothing else):
 ``assumptions``
     Conditions of validity and self-consistency checks; with ``--from-run`` also
     ``run``: ``{"respected": bool, "broken": [...], "ratio": {...}, "first_exit":
-    {...}}`` (which envelope assumptions the run broke, earliest first, bound /
-    observed per loop, and the earliest leaving of the hypothesis: ``time_s``, ``box``,
-    ``value``, ``limit``, located on the run's trajectory); of a Monte Carlo study
+    {...}, "choked": {...}}`` (which envelope assumptions the run broke, earliest
+    first, bound / observed per loop, the earliest leaving of the hypothesis:
+    ``time_s``, ``box``, ``value``, ``limit``, located on the run's trajectory, and
+    whether and from when the FER saturated, ``saturated`` and ``first_s``:
+    informational, the governor (14) keeps (33) through it); of a Monte Carlo study
     also ``fraction_hypothesis_held`` (runs that stayed inside at every time, as their
-    workers checked them), ``fraction_boxes_held`` (every condition but the FER's),
-    ``runs_checked``, ``fraction_held_by_condition``,
-    ``first_exit_boxes`` and ``hypothesis_matches_certificate``.
+    workers checked them), ``fraction_boxes_held`` (the same fraction; it excluded the
+    FER condition when there was one), ``fraction_choked``, ``runs_checked``,
+    ``fraction_held_by_condition``, ``first_exit_boxes`` and
+    ``hypothesis_matches_certificate``.
 ``wall_time_s``
     Wall time of the command [s].
 
@@ -197,11 +200,13 @@ def run(args):
         summary["assumptions"]["run"] = {"respected": comparison["assumptions_respected"],
                                          "broken": comparison["broken"],
                                          "ratio": comparison["ratio"],
-                                         "first_exit": comparison.get("first_exit")}
+                                         "first_exit": comparison.get("first_exit"),
+                                         "choked": comparison.get("choked")}
         if "fraction_hypothesis_held" in comparison:
             summary["assumptions"]["run"].update(
                 {k: comparison.get(k) for k in (
-                    "fraction_hypothesis_held", "fraction_boxes_held", "runs_checked",
+                    "fraction_hypothesis_held", "fraction_boxes_held", "fraction_choked",
+                    "runs_checked",
                     "fraction_held_by_condition",
                     "first_exit_boxes", "hypothesis_matches_certificate")})
         if not all(comparison["dominates_observed"].values()):
@@ -382,7 +387,11 @@ def _print_human(summary, cert, out):
                   f"against {e['limit']:.6g})")
         if run_ok.get("fraction_hypothesis_held") is not None:
             print(f"hypothesis held in {run_ok['fraction_hypothesis_held']:.1%} of "
-                  f"{run_ok['runs_checked']} runs")
+                  f"{run_ok['runs_checked']} runs (FER saturated in "
+                  f"{run_ok['fraction_choked']:.1%}, informational)")
+        elif (run_ok.get("choked") or {}).get("saturated"):
+            print(f"FER saturated from t = {run_ok['choked']['first_s']:.6g} s "
+                  "(informational: the governor (14) keeps the velocity bound)")
     if "closed" in summary:
         if summary["closed"]:
             print(f"closed after {summary['iterations']} iteration(s): the envelope is "

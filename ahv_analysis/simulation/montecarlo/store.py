@@ -52,7 +52,11 @@ HYPOTHESIS_COLUMNS = {"hypothesis_envelope": "string", "hypothesis_held": "bool_
                       "hypothesis_first_exit_box": "string",
                       "hypothesis_first_exit_value": "float64",
                       "hypothesis_first_exit_limit": "float64",
-                      "hypothesis_observed": "string"}
+                      "hypothesis_observed": "string",
+                      "hypothesis_choked_at_s": "float64"}
+# the columns a sound chunk of an earlier version may lack (they read as null): all of
+# the hypothesis columns (before they existed), or only the ones added after them
+_EARLIER_LACKS = (tuple(HYPOTHESIS_COLUMNS), ("hypothesis_choked_at_s",))
 TIMING_COLUMNS = ("wall_time_s", "worker_rss_mb")
 
 
@@ -255,8 +259,9 @@ def _checked_chunk(path: Path, schema: pa.Schema) -> tuple[bytes | None, str | N
     if version != str(CHUNK_SCHEMA):
         return None, (f"has chunk schema version {version or 'none'!r}, not "
                       f"{str(CHUNK_SCHEMA)!r}")
-    if not found.remove_metadata().equals(schema) and \
-            not found.remove_metadata().equals(_before_hypothesis(schema)):
+    if not found.remove_metadata().equals(schema) and not any(
+            found.remove_metadata().equals(_before_hypothesis(schema, lacks))
+            for lacks in _EARLIER_LACKS):
         missing = [n for n in schema.names if n not in found.names]
         extra = [n for n in found.names if n not in schema.names]
         return None, ("does not have the study's columns (missing: "
@@ -265,15 +270,17 @@ def _checked_chunk(path: Path, schema: pa.Schema) -> tuple[bytes | None, str | N
     return data, None
 
 
-def _before_hypothesis(schema: pa.Schema) -> pa.Schema:
-    """``schema`` as chunks written before the hypothesis columns had it.
+def _before_hypothesis(schema: pa.Schema,
+                       lacks: tuple[str, ...] = tuple(HYPOTHESIS_COLUMNS)) -> pa.Schema:
+    """``schema`` as chunks written before the columns ``lacks`` existed had it.
 
-    Such a chunk is sound: its runs were flown without a certificate's check, so its
-    :data:`HYPOTHESIS_COLUMNS` read as null (nothing a resume must fly again).
+    Such a chunk is sound: its runs were flown without a certificate's check (or
+    before ``hypothesis_choked_at_s``), so the columns it lacks read as null (nothing a
+    resume must fly again).
     """
     import pyarrow as pa
 
-    return pa.schema([f for f in schema if f.name not in HYPOTHESIS_COLUMNS])
+    return pa.schema([f for f in schema if f.name not in lacks])
 
 
 def _set_aside(path: Path, problem: str) -> None:
