@@ -229,3 +229,32 @@ def test_the_governor_keeps_the_velocity_error_dynamics():
     assert sp.simplify(sp.diff(e_V_dot, v_adj)) == 0
     true = {e: c[n] for e, n in zip(est, THETA_PHI_NAMES)}
     assert sp.simplify(sp.diff(e_V_dot, phi).subs(true)) == 0
+
+
+def test_the_restated_envelope_holds_on_other_draws():
+    """The shipped ``consistent-start`` envelope, restated from seed-2024 flights, on others.
+
+    Expected (measured, ``docs/guide-certify.md``): 49 of 50 seed-2025 study runs keep
+    it; here three more draws (scenario seeds 1-3, not the study's), full 250 s climbs
+    from the consistent start at +-20 %, each saturating its FER (informational) and
+    keeping every box, checked on the trajectory.  The default envelope, which states
+    zero initial errors, is left by the same runs at t = 0 (``initial_e_gamma_nor``).
+    """
+    from importlib import resources
+
+    from ahv_analysis.certify.hypothesis import load_envelope
+    from ahv_analysis.controllers.scenario import paper_scenario
+    from ahv_analysis.simulation.run import fly
+
+    path = resources.files("ahv_analysis.certify") / "data" / "consistent-start.toml"
+    env = load_envelope(str(path))
+    assert env.box("V_adj")[0] < -700.0            # the nominal climb reaches -762 ft/s
+    for seed in (1, 2, 3):
+        run = fly(paper_scenario(seed=seed, uncertainty=0.2), engine="fast")
+        assert run.completed
+        out = trace(env, run)
+        assert out["respected"] is True, (seed, out["broken"])
+        assert out["choked"]["saturated"] is True and 5.0 < out["choked"]["first_s"] < 20.0
+        default = trace(default_envelope(), run)
+        assert default["first_exit"]["box"] == "initial_e_gamma_nor"
+        assert default["first_exit"]["time_s"] == 0.0

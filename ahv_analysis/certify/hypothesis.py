@@ -229,6 +229,46 @@ class Envelope:
                 "boxes": boxes, "initial": dict(self.initial),
                 "v_Q_dot_max": self.v_Q_dot_max}
 
+    def to_toml(self) -> str:
+        """The envelope as the text of an envelope file (inverse of :func:`load_envelope`).
+
+        Returns
+        -------
+        str
+            An ``[envelope]`` table with its ``scenario``, ``uncertainty``, ``boxes``
+            and ``initial`` tables; every float as its shortest round-trip form, so
+            the file loads back to exactly these boxes.
+
+        Examples
+        --------
+        >>> import tomllib
+        >>> from ahv_analysis import default_envelope
+        >>> from ahv_analysis.certify.hypothesis import Envelope
+        >>> env = default_envelope()
+        >>> Envelope.from_dict(tomllib.loads(env.to_toml())["envelope"]) == env
+        True
+        """
+        d = self.to_dict()
+
+        def value(v: Any) -> str:
+            if isinstance(v, bool):
+                return "true" if v else "false"
+            if isinstance(v, (int, float)):
+                return "inf" if v == math.inf else repr(float(v)) if isinstance(v, float) \
+                    else str(v)
+            if isinstance(v, (list, tuple)):
+                return "[" + ", ".join(value(x) for x in v) + "]"
+            return json.dumps(str(v))
+        lines = ["[envelope]", f"name = {value(d['name'])}",
+                 f"description = {value(d['description'])}",
+                 f"time_s = {value([self.time[0], self.time[1]])}"]
+        if d["v_Q_dot_max"] is not None:
+            lines.append(f"v_Q_dot_max = {value(d['v_Q_dot_max'])}")
+        for table in ("scenario", "uncertainty", "boxes", "initial"):
+            lines += ["", f"[envelope.{table}]"]
+            lines += [f"{k} = {value(v)}" for k, v in d[table].items()]
+        return "\n".join(lines) + "\n"
+
     @classmethod
     def from_dict(cls, data: Mapping[str, Any], *, origin: str = "envelope") -> Envelope:
         """Build from the dictionary of a file's ``[envelope]`` table or :meth:`to_dict`.
