@@ -7,6 +7,14 @@ repeats the same deterministic ball computations and compares exactly, so an unt
 certificate re-checks (exit 0) and any edit, down to one unit in the last place, is a
 difference (exit 3, ``RECHECK_FAILED``); a file that is not a certificate is refused
 (exit 2).  The fields are the ones an earlier re-check let pass (issue 24).
+
+A third certificate is bounded by the LP relaxation (``bounding="both"``): it stores the
+LP duals of every node of every split tree, and its re-check evaluates the
+Neumaier--Shcherbina bounds from them in balls with no LP solver (the tests make the
+solver raise).  Expected values there: the same exactness (each node's stored
+``bound`` is the float the stored duals give), and the bound's validity for any
+multipliers ``y >= 0``, ``z`` (weak duality), checked against the found value, a value
+``f_gamma`` takes in the box.
 """
 
 import copy
@@ -14,16 +22,19 @@ import json
 import math
 from pathlib import Path
 
+import cvxpy as cp
+import numpy as np
 import pytest
 import sympy as sp
 
 from ahv_analysis.certify import closure as closure_mod
+from ahv_analysis.certify.bounds import Objective
 from ahv_analysis.certify.certificate import Certificate
-from ahv_analysis.certify.compute import certify
+from ahv_analysis.certify.compute import _boxes, certify
 from ahv_analysis.certify.hypothesis import Envelope, default_envelope
 from ahv_analysis.certify.interval import interval
-from ahv_analysis.certify.recheck import INFORMATIONAL, recheck_certificate
-from ahv_analysis.certify.relaxation import Relaxation
+from ahv_analysis.certify.recheck import INFORMATIONAL, TOLERANCES, recheck_certificate
+from ahv_analysis.certify.relaxation import Relaxation, build_relaxation
 from ahv_analysis.cli import main
 from ahv_analysis.commands.certify import RECHECK_FAILED
 from ahv_analysis.symbolic.expressions import derive_expressions
@@ -43,6 +54,24 @@ def closed():
     data = json.loads(cert.to_json())
     assert data["closure"]["closed"] is True
     return data
+
+
+@pytest.fixture(scope="module")
+def relaxed():
+    """A certificate bounded by the relaxation too (``both``), with its LP duals."""
+    data = json.loads(certify(default_envelope(), tolerance=0.05, max_boxes=400,
+                              bounding="both").to_json())
+    assert all(len(b["duals"]) == len(b["tree"]) for d in data["brackets"].values()
+               for b in d.values())
+    return data
+
+
+@pytest.fixture
+def no_lp_solver(monkeypatch):
+    """Every LP solve raises: a re-check must not need one."""
+    def refuse(*args, **kwargs):
+        raise AssertionError("the re-check called an LP solver")
+    monkeypatch.setattr(cp.Problem, "solve", refuse)
 
 
 def _recheck(data):
@@ -112,6 +141,15 @@ def test_plain_tamper_is_refused(plain, name):
         assert result.first_difference == field
 
 
+def test_old_interval_certificate_without_duals_rechecks(plain):
+    """Interval brackets have no LP bound: written before ``duals`` existed, they pass."""
+    data = copy.deepcopy(plain)
+    for d in data["brackets"].values():
+        for b in d.values():
+            assert b.pop("duals") is None
+    assert recheck_certificate(data).ok
+
+
 def test_tolerance_switched_everywhere_is_refused(plain):
     """A tolerance the refinement contradicts (it went on below a gap of 0.5)."""
     data = copy.deepcopy(plain)
@@ -124,15 +162,20 @@ def test_tolerance_switched_everywhere_is_refused(plain):
     assert ".history[" in result.first_difference
 
 
-def test_bounding_switched_everywhere_is_refused(plain):
-    """The root's enclosure is recomputed by the named bounding (interval -> relaxation)."""
-    data = copy.deepcopy(plain)
-    for d in data["brackets"].values():
-        for b in d.values():
-            b["bounding"] = "relaxation"
-    result = recheck_certificate(data)
-    assert not result.ok
-    assert result.first_difference.endswith("history[0][2]")
+def test_bounding_switched_everywhere_is_refused(plain, relaxed):
+    """A switched bounding shows: interval -> relaxation has no duals to evaluate,
+    both -> relaxation re-derives other bounds (the root's enclosure of the g brackets
+    loses the interval part), both -> interval stores duals no interval bracket has."""
+    for data, new, field in ((plain, "relaxation", "brackets.gamma.g_min.duals"),
+                             (relaxed, "relaxation", "brackets.alpha.g_min.certified"),
+                             (relaxed, "interval", "brackets.gamma.g_min.duals")):
+        data = copy.deepcopy(data)
+        for d in data["brackets"].values():
+            for b in d.values():
+                b["bounding"] = new
+        result = recheck_certificate(data)
+        assert not result.ok
+        assert result.first_difference == field
 
 
 def _implied_again(data, eta0):
@@ -229,3 +272,170 @@ def test_relaxation_of_a_square_of_one_variable(lo, hi, top):
                                  {x: interval(lo, hi)}).maximize(1)
     assert bound >= top
     assert bound == pytest.approx(top, rel=1e-6)      # McCormick is exact at the vertices
+
+
+# --- the stored LP duals: a re-check in ball arithmetic alone ---------------------------
+
+def test_relaxed_certificate_rechecks_without_an_lp_solver(relaxed, no_lp_solver, tmp_path):
+    result = _recheck(relaxed)
+    assert result.ok, result.first_difference
+    path = tmp_path / "relaxed.json"
+    path.write_text(json.dumps(relaxed))
+    assert main(["certify", "--recheck", str(path)]) == 0
+
+
+def _root_relaxation(data, loop="gamma", quantity="f_max"):
+    """The relaxation of a bracket's root box, rebuilt as the re-check does."""
+    env = Envelope.from_dict(data["envelope"], origin="test")
+    expr = derive_expressions(env.to_scenario())
+    boxes, coefs, fractions = _boxes(expr, env)
+    e = expr.f(loop) if quantity == "f_max" else expr.g(loop)
+    obj = Objective(e, "max_abs", boxes, coefs, fractions, bounding="both")
+    relax, _ = build_relaxation(e, obj.var_names, obj.coef_names, obj.lo, obj.hi,
+                                obj._coef_balls)
+    return relax
+
+
+def _y(node):
+    return lambda d: d["brackets"]["gamma"]["f_max"]["duals"][node]["max"]["y"]
+
+
+def _scale(get, factor):
+    def edit(d):
+        v = get(d)
+        v[:] = [factor * x for x in v]
+    return edit
+
+
+# (edit of the relaxed certificate, first field named); gamma f_max has a 3-node tree
+RELAXED = {
+    "y doubled": (_scale(_y(1), 2.0), "brackets.gamma.f_max.duals[1].max.bound"),
+    "z doubled": (_scale(lambda d: d["brackets"]["gamma"]["f_max"]["duals"][1]["max"]["z"],
+                         2.0), "brackets.gamma.f_max.duals[1].max.bound"),
+    "y of the min side doubled": (_scale(
+        lambda d: d["brackets"]["gamma"]["f_max"]["duals"][0]["min"]["y"], 2.0),
+        "brackets.gamma.f_max.duals[0].min.bound"),
+    "bound 1 ulp": (lambda d: d["brackets"]["alpha"]["f_max"]["duals"][2]["max"].__setitem__(
+        "bound", _up(d["brackets"]["alpha"]["f_max"]["duals"][2]["max"]["bound"])),
+        "brackets.alpha.f_max.duals[2].max.bound"),
+    "y negative": (lambda d: _y(0)(d).__setitem__(3, -1.0),
+                   "brackets.gamma.f_max.duals[0].max.y[3]"),
+    "y not a number": (lambda d: _y(0)(d).__setitem__(3, "0.5"),
+                       "brackets.gamma.f_max.duals[0].max.y[3]"),
+    "y one entry short": (lambda d: _y(0)(d).pop(), "brackets.gamma.f_max.duals[0].max.y"),
+    "y null, z kept": (lambda d: d["brackets"]["gamma"]["f_max"]["duals"][0]["max"]
+                       .__setitem__("y", None), "brackets.gamma.f_max.duals[0].max.y"),
+    "duals of one node dropped": (lambda d: d["brackets"]["gamma"]["f_max"]["duals"].pop(),
+                                  "brackets.gamma.f_max.duals"),
+    "duals null": (lambda d: d["brackets"]["Q"]["g_min"].__setitem__("duals", None),
+                   "brackets.Q.g_min.duals"),
+    # a certificate written before the duals were stored: refused, not re-solved
+    "duals missing": (lambda d: d["brackets"]["Q"]["g_min"].pop("duals"),
+                      "brackets.Q.g_min.duals"),
+    "key in a duals entry": (lambda d: d["brackets"]["gamma"]["f_max"]["duals"][0]["max"]
+                             .update(note=1), "brackets.gamma.f_max.duals[0].max.note"),
+    "key in a bracket": (lambda d: d["brackets"]["gamma"]["f_max"].update(note=1),
+                         "brackets.gamma.f_max.note"),
+}
+
+
+@pytest.mark.parametrize("name", list(RELAXED))
+def test_relaxed_tamper_is_refused(relaxed, no_lp_solver, name):
+    edit, field = RELAXED[name]
+    data = copy.deepcopy(relaxed)
+    edit(data)
+    result = recheck_certificate(data)
+    assert not result.ok
+    assert result.first_difference == field
+
+
+def test_duals_missing_says_why(relaxed):
+    data = copy.deepcopy(relaxed)
+    del data["brackets"]["gamma"]["f_max"]["duals"]
+    check = recheck_certificate(data).checks["f_max gamma"]
+    assert not check["ok"] and "written before" in check["detail"]
+
+
+def test_duals_on_an_interval_bracket_are_refused(plain):
+    data = copy.deepcopy(plain)
+    data["brackets"]["gamma"]["f_max"]["duals"] = []
+    assert recheck_certificate(data).first_difference == "brackets.gamma.f_max.duals"
+
+
+def test_cli_names_a_tampered_dual(relaxed, no_lp_solver, tmp_path, capsys):
+    data = copy.deepcopy(relaxed)
+    _scale(_y(1), 2.0)(data)
+    path = tmp_path / "cert.json"
+    path.write_text(json.dumps(data))
+    assert main(["certify", "--recheck", str(path)]) == RECHECK_FAILED
+    assert "brackets.gamma.f_max.duals[1].max.bound" in capsys.readouterr().out
+
+
+def test_a_1e12_perturbation_of_a_stored_dual(relaxed, no_lp_solver):
+    """A stored multiplier times (1 + 1e-12): the bound it gives is still valid (any
+    y >= 0), so the re-check passes exactly when that bound is bitwise the stored one,
+    and otherwise names the node's ``bound``.  Which one happens is decided here by an
+    independent evaluation of the root node's bound: the bound is piecewise linear in
+    ``y`` with slope ``b_j - A_j x`` at the box vertex ``x`` it picks, about 0 for a row
+    the LP holds active, so a relative 1e-12 there can stay below one unit in the last
+    place, and elsewhere it does not."""
+    relax = _root_relaxation(relaxed)
+    stored = relaxed["brackets"]["gamma"]["f_max"]["duals"][0]["max"]
+    seen = set()
+    for key in ("y", "z"):
+        values = stored[key]
+        picks = {int(np.argmax(np.abs(values))), 0, len(values) // 2, len(values) - 1}
+        for j in sorted(picks):
+            data = copy.deepcopy(relaxed)
+            entry = data["brackets"]["gamma"]["f_max"]["duals"][0]["max"]
+            entry[key][j] *= 1.0 + 1e-12
+            again = relax.bound_from_duals(1, entry)["bound"]
+            assert again >= relaxed["brackets"]["gamma"]["f_max"]["found"]   # still valid
+            result = recheck_certificate(data)
+            if again == stored["bound"]:
+                assert result.ok, (key, j, result.first_difference)
+                seen.add("unchanged")
+            else:
+                assert result.first_difference == "brackets.gamma.f_max.duals[0].max.bound"
+                seen.add("changed")
+    assert seen      # at least one perturbation was held to its outcome
+
+
+def test_any_dual_gives_a_valid_bound(relaxed):
+    """Neumaier--Shcherbina holds for every ``y >= 0`` and ``z``: random multipliers
+    never give a bound below a value ``f_gamma`` takes in the box (the found value)."""
+    relax = _root_relaxation(relaxed)
+    found = relaxed["brackets"]["gamma"]["f_max"]["found"]
+    stored = relaxed["brackets"]["gamma"]["f_max"]["duals"][0]["max"]
+    assert relax.bound_from_duals(1, stored)["bound"] == stored["bound"]   # bit for bit
+    rng = np.random.default_rng(0)
+    for scale in (1e-3, 1.0, 1e3):
+        y = list(scale * rng.exponential(size=len(relax.rows)))
+        z = list(scale * rng.normal(size=len(relax.eqs)))
+        assert relax.bound_from_duals(1, {"y": y, "z": z})["bound"] >= found
+    zero = relax.bound_from_duals(1, {"y": [0.0] * len(relax.rows),
+                                      "z": [0.0] * len(relax.eqs)})["bound"]
+    assert found <= stored["bound"] < zero    # the LP's dual is the tight one
+
+
+def test_forged_valid_duals_are_caught_by_the_exact_comparison(relaxed, no_lp_solver):
+    """Duals replaced by valid ones (y = 0, z = 0) with the bound they really give: the
+    forgery is sound but not what was certified -- the root's enclosure changes
+    (the interval bound is then the smaller), and the history's first step names it."""
+    relax = _root_relaxation(relaxed)
+    data = copy.deepcopy(relaxed)
+    b = data["brackets"]["gamma"]["f_max"]
+    forged = relax.bound_from_duals(1, {"y": [0.0] * len(relax.rows),
+                                        "z": [0.0] * len(relax.eqs)})
+    assert forged["bound"] >= b["found"]
+    b["duals"][0]["max"] = forged
+    result = recheck_certificate(data)
+    assert not result.ok
+    assert result.first_difference == "brackets.gamma.f_max.history[0][2]"
+
+
+def test_tolerances_are_documented():
+    text = (Path(__file__).resolve().parents[1] / "docs" / "guide-certify.md").read_text()
+    for key in TOLERANCES:
+        assert f"`{key}`" in text
+    assert "duals" in text

@@ -26,7 +26,10 @@ uncertain coefficients at fixed states, ``f = a(x)^T c + b(x)``.  Two sides:
     coefficient box is not lost to the dependency problem of interval arithmetic.
 
 The split tree is kept (pre-order list of split variables, ``-1`` for a leaf), so a
-saved certificate can be re-checked by replaying it (:func:`replay_tree`).
+saved certificate can be re-checked by replaying it (:func:`replay_tree`).  With the
+relaxation bounding, the LP duals of every node of the tree are kept too (``duals``):
+the replay evaluates each node's Neumaier--Shcherbina bound from them in balls, with
+no LP solver, and gets the search's bound bit for bit (``docs/guide-certify.md``).
 """
 
 import dataclasses
@@ -91,6 +94,13 @@ class Bracket:
         Its optimum (equals ``found`` up to the solver's tolerance).
     bounding : str
         The bounding function of the branch-and-bound (:class:`Objective`).
+    duals : list or None
+        ``None`` for the ``interval`` bounding.  Otherwise one entry per node of
+        ``tree`` (same pre-order): ``{"max": {"y", "z", "bound"}, "min": {...}}``, the
+        LP duals of the relaxation of ``max f`` and of ``max -f`` over the node's box
+        (``y`` per inequality row, ``z`` per equality, lists of floats; ``None`` when
+        there was no LP solution) and the verified bound they give (``>= f``, resp.
+        ``>= -f``, over the box; ``inf`` without an LP solution).
     """
 
     quantity: str
@@ -108,6 +118,7 @@ class Bracket:
     lp_status: str
     lp_value: float | None
     bounding: str = "interval"
+    duals: list | None = None
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
@@ -149,6 +160,8 @@ class Objective:
         self.bounding = bounding
         self.expr = expr
         self.candidates = []
+        # the relaxation's duals of the last box evaluated (None for interval bounding)
+        self.last_duals: dict | None = None
         free = {s.name: s for s in expr.free_symbols}
         self.sense = sense
         self.coef_names = tuple(sorted(n for n in free if n in coefficients))
@@ -230,17 +243,29 @@ class Objective:
         return a, b
 
     # --- certified side ----------------------------------------------------------
-    def enclosure_score(self, lo: np.ndarray, hi: np.ndarray) -> float:
+    def enclosure_score(self, lo: np.ndarray, hi: np.ndarray,
+                        duals: Mapping[str, Any] | None = None) -> float:
         """Sound upper bound of the score over the box ``[lo, hi]``.
 
         The coefficients range over their whole box, or over the box's coefficient
-        components when they are split.
+        components when they are split.  The relaxation's duals are left in
+        ``last_duals`` (:attr:`Bracket.duals`'s entry for this box).
+
+        Parameters
+        ----------
+        lo, hi : numpy.ndarray
+        duals : mapping, optional
+            Stored duals of this box (``{"max", "min"}``, as ``last_duals``): the
+            relaxation's bound is then evaluated from them in balls, no LP is solved
+            (the re-check).  A :class:`~ahv_analysis.certify.relaxation.DualsError`
+            names an unusable entry.
         """
         score = math.inf
+        self.last_duals = None
         if self.bounding in ("interval", "both"):
             score = self._interval_score(lo, hi)
         if self.bounding in ("relaxation", "both"):
-            score = min(score, self._relaxation_score(lo, hi))
+            score = min(score, self._relaxation_score(lo, hi, duals))
         return score
 
     def _interval_score(self, lo, hi):
@@ -254,21 +279,35 @@ class Objective:
             return upper_float(value.abs_upper())
         return -lower_float(value.abs_lower())
 
-    def _relaxation_score(self, lo, hi):
-        from ahv_analysis.certify.relaxation import relaxation_bound
+    def _relaxation_score(self, lo, hi, duals=None):
+        from ahv_analysis.certify.relaxation import (DualsError, build_relaxation,
+                                                     failed_duals)
 
         coef_balls = [] if self.split_coefficients else self._coef_balls
         coef_names = () if self.split_coefficients else self.coef_names
+        if duals is not None and not isinstance(duals, Mapping):
+            raise DualsError("", f"must be an object {{max, min}}, got {duals!r:.60}")
         try:
-            up, _, p_up = relaxation_bound(self.expr, self.var_names, coef_names, lo, hi,
-                                           coef_balls, 1)
-            down, _, p_down = relaxation_bound(self.expr, self.var_names, coef_names, lo,
-                                               hi, coef_balls, -1)
+            relax, index = build_relaxation(self.expr, self.var_names, coef_names, lo, hi,
+                                            coef_balls)
         except ValueError:
+            self.last_duals = {"max": failed_duals(), "min": failed_duals()}
             return math.inf
-        for p in (p_up, p_down):
-            if p is not None:
-                self.candidates.append(np.clip(p, lo, hi))
+        entries = {}
+        for key, sense in (("max", 1), ("min", -1)):
+            if duals is None:
+                _, _, x, entries[key] = relax.solve(sense)
+                if x is not None:
+                    point = np.array([x[i] for i in index], dtype=float)
+                    self.candidates.append(np.clip(point, lo, hi))
+                continue
+            try:
+                entries[key] = relax.bound_from_duals(sense, duals.get(key))
+            except DualsError as exc:
+                raise DualsError(f"{key}.{exc.field}".rstrip("."),
+                                 str(exc)[len(exc.field):].strip()) from None
+        self.last_duals = entries
+        up, down = entries["max"]["bound"], entries["min"]["bound"]
         if self.sense == "max_abs":
             return max(up, down)
         # min |g| >= max(0, min g, min -g) = max(0, -max(-g), -max(g))
@@ -362,6 +401,9 @@ def branch_and_bound(objective, found_score, found_point, *, tolerance=0.01,
     counter = itertools.count()
     boxes = 1
     root_score = objective.enclosure_score(lo0, hi0)
+    # the relaxation's duals of every node of the tree (the chosen children's)
+    record = objective.bounding != "interval"
+    node_duals = {0: objective.last_duals} if record else {}
     splits = {}
     heap = [(-root_score, next(counter), 0, lo0, hi0)]
     history = [(boxes, found_score, root_score)]
@@ -389,20 +431,24 @@ def branch_and_bound(objective, found_score, found_point, *, tolerance=0.01,
             hi_a, lo_b = hi.copy(), lo.copy()
             hi_a[k], lo_b[k] = mid, mid
             s_a = objective.enclosure_score(lo, hi_a)
+            d_a = objective.last_duals if record else None
             s_b = objective.enclosure_score(lo_b, hi)
+            d_b = objective.last_duals if record else None
             boxes += 2
             # ties (an enclosure no split improves, e.g. one stuck at |g| >= 0) go to
             # the variable that is widest relative to its initial range
             key = (max(s_a, s_b), -(hi[k] - lo[k]) / width0[k])
             if best is None or key < best[0]:
-                best = (key, k, (lo, hi_a, s_a), (lo_b, hi, s_b))
+                best = (key, k, (lo, hi_a, s_a, d_a), (lo_b, hi, s_b, d_b))
         if best is None:
             # a box too small to split: its enclosure is final
             heapq.heappush(heap, (neg, next(counter), node, lo, hi))
             break
         _, k, child_a, child_b = best
         splits[node] = k
-        for j, (clo, chi, cs) in ((2 * node + 1, child_a), (2 * node + 2, child_b)):
+        for j, (clo, chi, cs, dual) in ((2 * node + 1, child_a), (2 * node + 2, child_b)):
+            if record:
+                node_duals[j] = dual
             # a child lies inside its parent, so the parent's bound holds for it too;
             # ball arithmetic is not inclusion-monotone, and this keeps refinement so
             cs = min(cs, top)
@@ -430,28 +476,68 @@ def branch_and_bound(objective, found_score, found_point, *, tolerance=0.01,
     history.append((boxes, found_score, certified))
     return {"certified_score": certified, "found_score": found_score,
             "found_point": found_point, "boxes": boxes, "leaves": _count_leaves(splits),
-            "converged": bool(converged), "tree": _preorder(splits), "history": history}
+            "converged": bool(converged), "tree": _preorder(splits), "history": history,
+            "duals": [node_duals[n] for n in _preorder_nodes(splits)] if record else None}
 
 
-def replay_tree(objective: Objective, tree: Iterable[int]) -> tuple[float, int]:
+def replay_tree(objective: Objective, tree: Iterable[int],
+                duals: Sequence[Any] | None = None,
+                rederived: list[Any] | None = None) -> tuple[float, int]:
     """Re-evaluate a saved split tree; returns ``(worst leaf score, number of leaves)``.
 
     The boxes are rebuilt by the same float bisections, so the leaves cover the
     state box exactly.  Each node's bound is its own ball enclosure or its parent's,
     whichever is lower (a child lies inside its parent), as in
     :func:`branch_and_bound`; the worst leaf bound is a sound bound of the score.
+
+    Parameters
+    ----------
+    objective : Objective
+    tree : iterable of int
+    duals : sequence, optional
+        The bracket's stored duals (:attr:`Bracket.duals`, one entry per node): each
+        node's relaxation bound is evaluated from them, no LP is solved.
+    rederived : list, optional
+        Receives each node's duals entry as evaluated (the stored multipliers and the
+        bound they give), to compare with the stored one.
+
+    Raises
+    ------
+    ValueError
+        A tree that does not match the box; a
+        :class:`~ahv_analysis.certify.relaxation.DualsError` (its ``field`` such as
+        ``duals[3].max.y[7]``) for unusable stored duals.
     """
+    from ahv_analysis.certify.relaxation import DualsError
+
+    if duals is not None and not isinstance(duals, list):
+        raise DualsError("duals", f"must be a list (one entry per node of the tree), got "
+                         f"{type(duals).__name__}")
     it = iter(tree)
     worst = -math.inf
     stack = [(objective.lo.copy(), objective.hi.copy(), math.inf)]
     count = 0
+    node = 0
     while stack:
         lo, hi, parent = stack.pop()
         try:
             k = next(it)
         except StopIteration:
             raise ValueError("split tree ends before every box is a leaf") from None
-        score = min(objective.enclosure_score(lo, hi), parent)
+        if duals is None:
+            own = objective.enclosure_score(lo, hi)
+        elif node >= len(duals):
+            raise DualsError("duals", f"has {len(duals)} entries; the tree has more nodes")
+        else:
+            try:
+                own = objective.enclosure_score(lo, hi, duals[node])
+            except DualsError as exc:
+                field = f"duals[{node}].{exc.field}".rstrip(".")
+                raise DualsError(field, str(exc)[len(exc.field):].strip()) from None
+        if rederived is not None:
+            rederived.append(objective.last_duals)
+        node += 1
+        score = min(own, parent)
         if k < 0:
             worst = max(worst, score)
             count += 1
@@ -465,6 +551,8 @@ def replay_tree(objective: Objective, tree: Iterable[int]) -> tuple[float, int]:
         stack.append((lo, hi_a, score))
     if next(it, None) is not None:
         raise ValueError("split tree has entries after its last leaf")
+    if duals is not None and len(duals) != node:
+        raise DualsError("duals", f"has {len(duals)} entries; the tree has {node} nodes")
     return worst, count
 
 
@@ -487,7 +575,7 @@ def bracket(objective: Objective, *, tolerance: float = 0.01, max_boxes: int = 2
         boxes=bb["boxes"], leaves=bb["leaves"], converged=bb["converged"],
         tolerance=tolerance, tree=bb["tree"], variables=objective.var_names,
         history=history, lp_status=status, lp_value=lp_value,
-        bounding=objective.bounding)
+        bounding=objective.bounding, duals=bb["duals"])
 
 
 def _gap(found: float, certified: float) -> float:
@@ -503,6 +591,18 @@ def _preorder(splits):
         k = splits.get(node, -1)
         out.append(k)
         if k >= 0:
+            stack.append(2 * node + 2)
+            stack.append(2 * node + 1)
+    return out
+
+
+def _preorder_nodes(splits):
+    """The node numbers of the tree in the order of :func:`_preorder`."""
+    out, stack = [], [0]
+    while stack:
+        node = stack.pop()
+        out.append(node)
+        if splits.get(node, -1) >= 0:
             stack.append(2 * node + 2)
             stack.append(2 * node + 1)
     return out

@@ -24,6 +24,7 @@ from ahv_analysis.certify.certificate import (LOOPS, Certificate, _first_differe
 from ahv_analysis.certify.compute import METHOD
 from ahv_analysis.certify.compute import QUANTITIES as _QUANTITIES
 from ahv_analysis.certify.compute import _assumptions, _boxes, _chain, _v_Q_dot
+from ahv_analysis.certify.relaxation import DualsError
 from ahv_analysis.certify.hypothesis import NORMALIZED, VARIABLES, Envelope
 from ahv_analysis.controllers.scenario import Scenario
 from ahv_analysis.model.parameters import PERTURBABLE_GROUPS
@@ -58,6 +59,10 @@ class RecheckResult:
 
 # the witness's coefficients come from an interior-point LP (solver tolerance)
 _LP_REL = 1e-6
+# a relaxation-bounded bracket written before its duals were stored
+_NO_DUALS = ("duals missing: a relaxation-bounded bracket is re-checked from its stored LP "
+             "duals in ball arithmetic, and this certificate (written before they were "
+             "stored) has none; compute it again (ahv-analysis certify --bounding ... --out)")
 
 
 def recheck_certificate(certificate: Certificate | Mapping[str, Any] | PathLike
@@ -71,7 +76,9 @@ def recheck_certificate(certificate: Certificate | Mapping[str, Any] | PathLike
       coefficients in their box) and its value is the saved ``found``; the LP's
       coefficients attain it; the split tree replayed in ball arithmetic gives the
       saved ``certified`` (``max(worst leaf, found)``), with ``found <= certified``
-      (``>=`` for ``g_min``); ``gap``, ``converged`` and ``leaves`` follow;
+      (``>=`` for ``g_min``); ``gap``, ``converged`` and ``leaves`` follow; with the
+      relaxation bounding, each node's LP bound is evaluated from the stored
+      ``duals`` in balls (no LP solver) and compared with the stored ``bound``;
     * the chain (every lambda, normalized and absolute bound, ``|v_Q_dot|max``, the
       velocity loop's ``Theta``, ``a_V``, ``b_V``, ``L_V0``) from the re-derived
       brackets;
@@ -254,8 +261,23 @@ def _recheck_bracket(expr: BoundExpressions, loop: str, quantity: str, b: Mappin
     if outside:
         return ({"ok": False, "field": "witness", "detail": "witness outside the envelope: "
                  + ", ".join(outside)}, None, None)
+    # the relaxation's bounds come from the stored duals, evaluated in balls: no LP is
+    # solved here, and each node's bound comes out as the search's, bit for bit
+    saved_duals = b.get("duals", _MISSING)
+    relaxed = bounding != "interval"
+    if relaxed and saved_duals is _MISSING:
+        return ({"ok": False, "field": "duals", "detail": _NO_DUALS}, None, None)
+    duals: list[Any] | None = None
+    rederived: list[Any] = []
+    if relaxed:
+        if not isinstance(saved_duals, list):
+            return ({"ok": False, "field": "duals", "detail": "duals must be a list, one "
+                     "entry per node of the tree"}, None, None)
+        duals = saved_duals
     try:
-        worst, leaves = replay_tree(obj, b.get("tree", []))
+        worst, leaves = replay_tree(obj, b.get("tree", []), duals, rederived)
+    except DualsError as exc:
+        return ({"ok": False, "field": exc.field, "detail": str(exc)}, None, None)
     except (ValueError, TypeError) as exc:
         return ({"ok": False, "field": "tree", "detail": str(exc)}, None, None)
     sign = 1.0 if sense == "max_abs" else -1.0
@@ -263,19 +285,15 @@ def _recheck_bracket(expr: BoundExpressions, loop: str, quantity: str, b: Mappin
     a, b0 = obj.affine_parts(point)
     at_coefs = abs(float(a @ c) + b0) if obj.coef_names else abs(b0)
     certified = sign * max(worst, sign * found)
-    if bounding != "interval":
-        # the relaxation's duals come from a solver run again here: the bound they give
-        # is verified whatever they are, so the saved value stands if the replay
-        # supports it (is at or inside it)
-        saved = b.get("certified")
-        if isinstance(saved, (int, float)) and sign * certified <= sign * saved:
-            certified = float(saved)
     tol = float(b.get("tolerance", 0.0))
     score_gap = sign * certified - sign * found
     converged = bool(obj.dim == 0 or score_gap <= tol * abs(found))
     splits = sum(1 for k in b.get("tree", []) if k >= 0)
     boxes_evaluated = 1 + 2 * obj.dim * splits
     values = _jsonable({"quantity": "f_max" if sense == "max_abs" else "g_min",
+                        # the stored multipliers and the bounds they give, re-derived
+                        **({"duals": rederived if relaxed else None}
+                           if relaxed or saved_duals is not _MISSING else {}),
                         "found": found, "certified": certified,
                         "gap": _gap(found, certified), "converged": converged,
                         "leaves": leaves, "boxes": boxes_evaluated,
@@ -286,7 +304,7 @@ def _recheck_bracket(expr: BoundExpressions, loop: str, quantity: str, b: Mappin
                          f"the budget max_boxes = {max_boxes}"))
     # the root box's enclosure by the bounding the bracket names (so a switched bounding
     # shows), and the tolerance: every step followed by a split had a gap above it
-    root = sign * obj.enclosure_score(obj.lo, obj.hi)
+    root = sign * obj.enclosure_score(obj.lo, obj.hi, duals[0] if duals else None)
     history_diff = _history_difference(b.get("history"), boxes_evaluated, obj.dim, splits,
                                        root, found, certified, tol)
     lp_value = b.get("lp_value")
@@ -323,7 +341,10 @@ INFORMATIONAL = {
     "closure.iterations[*].error": "the message of an iteration that stopped",
 }
 # Where a re-derived number is compared with a tolerance, and why: the witness's
-# coefficients and lp_value come from an interior-point LP (cvxpy, Clarabel).
+# coefficients and lp_value come from an interior-point LP (cvxpy, Clarabel) on the
+# found side -- a value the expression takes, not a bound.  No certified bound needs a
+# tolerance: the relaxation's bounds are evaluated from the stored duals in balls and
+# compared exactly (each node's ``bound`` and every number derived from it).
 TOLERANCES = {"brackets.*.*.witness (coefficients)": _LP_REL,
               "brackets.*.*.lp_value": _LP_REL}
 # The command's limits on the settings (``ahv-analysis certify``, and ``close``'s defaults).

@@ -14,11 +14,18 @@ for every point of the box (the auxiliary-variable method of factorable programm
   tangents at both ends and the middle below (above); otherwise only its bounds.
 
 The LP ``max w_root`` is solved by cvxpy (Clarabel).  The solver's number is not
-trusted: with its dual ``y >= 0`` the bound of Neumaier and Shcherbina,
-``w_root <= y^T b + sum_i sup((c - A^T y)_i [l_i, u_i])``, is evaluated in ball
-arithmetic with the constraint data as balls, so it holds for any ``y`` and any
-rounding in the solver.  The LP's maximiser is returned too: its state part is a
-candidate point for the found side.
+trusted: with its dual ``y >= 0`` of the inequalities ``A x <= b`` and ``z`` (any sign)
+of the equalities ``E x = e``, the bound of Neumaier and Shcherbina,
+``w_root <= y^T b + z^T e + sum_i sup((c - A^T y - E^T z)_i [l_i, u_i])``, is evaluated
+in ball arithmetic with the constraint data as balls, so it holds for any ``y >= 0``,
+any ``z`` and any rounding in the solver.  The LP's maximiser is returned too: its
+state part is a candidate point for the found side.
+
+The duals are kept (:meth:`Relaxation.solve`): a certificate stores them, and its
+re-check rebuilds the rows from the expression and the box and evaluates the same
+bound from the stored duals (:meth:`Relaxation.bound_from_duals`) in balls, with no LP
+solver -- ball arithmetic is deterministic, so the bound comes out bit for bit
+(``docs/guide-certify.md``).
 
 Every coefficient of the constraints is computed in ``arb``: the LP receives their
 midpoints, the verification their balls.
@@ -38,7 +45,8 @@ from flint import arb
 
 from ahv_analysis.certify.interval import interval, ipow, upper_float
 
-__all__ = ["Relaxation", "relaxation_bound"]
+__all__ = ["Relaxation", "relaxation_bound", "build_relaxation", "DualsError",
+           "failed_duals"]
 
 LP_SOLVER = cp.CLARABEL
 
@@ -173,10 +181,27 @@ class Relaxation:
         box (Neumaier--Shcherbina with the LP dual); the maximiser is the LP's point
         (all variables, in their order).
         """
+        bound, value, x, _ = self.solve(sense)
+        return bound, value, x
+
+    def solve(self, sense=1):
+        """:meth:`maximize` and the duals of its bound.
+
+        Returns
+        -------
+        tuple
+            ``(bound, lp_value, maximiser, duals)``; ``duals`` is ``{"y", "z",
+            "bound"}``: ``y`` (one per inequality row, ``>= 0``) and ``z`` (one per
+            equality, the sign that gave the smaller bound) as lists of floats, and the
+            bound they give; ``y`` and ``z`` are ``None`` when there is no LP (a
+            constant expression: the bound is its ball's) or the LP failed (the bound
+            is ``inf``).
+        """
         root, ball = self.root, self.root_ball
         if root is None:
-            top = (ball if sense > 0 else -ball).upper()
-            return upper_float(arb(top)), float(top), None
+            bound = self._constant_bound(sense)
+            top = float((ball if sense > 0 else -ball).upper())
+            return bound, top, None, {"y": None, "z": None, "bound": bound}
         nv = len(self.lo)
         lo = np.array([float(x) for x in self.lo])
         hi = np.array([float(x) for x in self.hi])
@@ -201,22 +226,76 @@ class Relaxation:
             cons.append((Es / re[:, None]) @ xi == es / re)
         obj = sense * (mid[root] + rad[root] * xi[root])
         prob = cp.Problem(cp.Maximize(obj), cons)
+        failed = math.inf, math.inf, None, failed_duals()
         try:
             with warnings.catch_warnings():
                 # "solution may be inaccurate": the bound below is verified anyway
                 warnings.simplefilter("ignore")
                 prob.solve(solver=LP_SOLVER)
         except cp.error.SolverError:
-            return math.inf, math.inf, None
+            return failed
         if prob.status not in ("optimal", "optimal_inaccurate"):
-            return math.inf, math.inf, None
+            return failed
         y = np.maximum(np.asarray(cons[2].dual_value, dtype=float), 0.0) / ra \
             if len(b) else np.zeros(0)
         z = np.asarray(cons[-1].dual_value, dtype=float) / re if len(e) else np.zeros(0)
-        # any multiplier of an equality is valid; the sign convention only changes tightness
-        bound = min(self._verified(sense, y, z), self._verified(sense, y, -z))
+        if not (np.all(np.isfinite(y)) and np.all(np.isfinite(z))):
+            return failed
+        # any multiplier of an equality is valid; the sign convention only changes
+        # tightness: the better sign is kept (and stored)
+        plus, minus = self._verified(sense, y, z), self._verified(sense, y, -z)
+        if minus < plus:
+            z, plus = -z, minus
         x = mid + rad * np.asarray(xi.value, dtype=float)
-        return bound, float(prob.value), x
+        duals = {"y": [float(v) for v in y], "z": [float(v) for v in z], "bound": plus}
+        return plus, float(prob.value), x, duals
+
+    def bound_from_duals(self, sense, duals):
+        """The Neumaier--Shcherbina bound of ``max sense * w_root`` from given duals.
+
+        No LP is solved: the bound is evaluated in balls from ``duals["y"]`` and
+        ``duals["z"]`` (as :meth:`solve` returns and a certificate stores), so it is
+        the same float as the solver run's for the same duals, and it holds for any
+        ``y >= 0`` and any ``z``.
+
+        Parameters
+        ----------
+        sense : {1, -1}
+        duals : mapping
+            ``{"y", "z", ...}``: lists of finite numbers, one per inequality row
+            (``>= 0``) and per equality, or both ``None`` (no LP: the constant's bound,
+            or ``inf``).
+
+        Returns
+        -------
+        dict
+            ``{"y", "z", "bound"}``: the duals as used and the bound they give.
+
+        Raises
+        ------
+        DualsError
+            Duals of the wrong form, length or sign (``field`` names the entry).
+        """
+        if not isinstance(duals, dict):
+            raise DualsError("", f"must be an object {{y, z, bound}}, got {duals!r:.60}")
+        y, z = duals.get("y"), duals.get("z")
+        if y is None and z is None:
+            bound = self._constant_bound(sense) if self.root is None else math.inf
+            return {"y": None, "z": None, "bound": bound}
+        if self.root is None:
+            raise DualsError("y", "the expression is constant over the box: no LP, so no "
+                             "duals (y and z null)")
+        y = _numbers(y, len(self.rows), "y", "inequality rows")
+        z = _numbers(z, len(self.eqs), "z", "equalities")
+        negative = [i for i, v in enumerate(y) if v < 0.0]
+        if negative:
+            raise DualsError(f"y[{negative[0]}]", f"= {y[negative[0]]!r} is negative: the "
+                             "bound holds for multipliers y >= 0 of the inequalities")
+        return {"y": y, "z": z, "bound": self._verified(sense, y, z)}
+
+    def _constant_bound(self, sense):
+        top = (self.root_ball if sense > 0 else -self.root_ball).upper()
+        return upper_float(arb(top))
 
     def _verified(self, sense, y, z):
         """``y^T b + z^T e + sum_i sup((c - A^T y - E^T z)_i [l_i, u_i])`` in balls."""
@@ -236,6 +315,31 @@ class Relaxation:
             box = arb(lo).union(arb(hi)) if hi > lo else arb(lo)
             total += _mul(ri, box)
         return upper_float(total)
+
+
+def build_relaxation(expr: sp.Expr, var_names: Sequence[str], coef_names: Sequence[str],
+                     lo: Sequence[float], hi: Sequence[float],
+                     coef_balls: Sequence[arb]) -> tuple[Relaxation, list[int]]:
+    """The relaxation of ``expr`` over a box, and the LP indices of ``var_names``.
+
+    Parameters as :func:`relaxation_bound`.  Deterministic: the same expression and
+    box give the same rows in the same order (the re-check relies on it).
+
+    Raises
+    ------
+    ValueError
+        An operation with no rule, or a node not finite over the box.
+    """
+    free = {s.name: s for s in expr.free_symbols}
+    boxes = {}
+    names = list(var_names)
+    for n, a, b in zip(names, lo, hi):
+        boxes[free[n]] = interval(a, b)
+    for n, ball in zip(coef_names, coef_balls):
+        if free[n] not in boxes:
+            boxes[free[n]] = ball
+    relax = Relaxation(expr, boxes)
+    return relax, [relax.symbols[free[n]] for n in names]
 
 
 def relaxation_bound(expr: sp.Expr, var_names: Sequence[str], coef_names: Sequence[str],
@@ -259,20 +363,35 @@ def relaxation_bound(expr: sp.Expr, var_names: Sequence[str], coef_names: Sequen
         ``(bound, lp_value, point)``: ``point`` holds the states (``None`` if the LP
         failed).
     """
-    free = {s.name: s for s in expr.free_symbols}
-    boxes = {}
-    names = list(var_names)
-    for n, a, b in zip(names, lo, hi):
-        boxes[free[n]] = interval(a, b)
-    for n, ball in zip(coef_names, coef_balls):
-        if free[n] not in boxes:
-            boxes[free[n]] = ball
-    relax = Relaxation(expr, boxes)
+    relax, index = build_relaxation(expr, var_names, coef_names, lo, hi, coef_balls)
     bound, value, x = relax.maximize(sense)
-    point = None
-    if x is not None:
-        point = np.array([x[relax.symbols[free[n]]] for n in names], dtype=float)
+    point = None if x is None else np.array([x[i] for i in index], dtype=float)
     return bound, value, point
+
+
+class DualsError(ValueError):
+    """Stored duals that cannot be used: ``field`` names the entry (``"y[3]"``)."""
+
+    def __init__(self, field: str, message: str) -> None:
+        super().__init__(f"{field} {message}".strip())
+        self.field = field
+
+
+def failed_duals() -> dict:
+    """The duals entry of a bound without an LP solution: ``inf``, no multipliers."""
+    return {"y": None, "z": None, "bound": math.inf}
+
+
+def _numbers(values, n, name, what):
+    if not isinstance(values, list) or len(values) != n:
+        got = len(values) if isinstance(values, list) else type(values).__name__
+        raise DualsError(name, f"must be a list of {n} numbers (one per {what}), got {got}")
+    out = []
+    for i, v in enumerate(values):
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+            raise DualsError(f"{name}[{i}]", f"= {v!r:.40} is not a finite number")
+        out.append(float(v))
+    return out
 
 
 def _const(e):
