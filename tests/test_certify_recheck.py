@@ -11,6 +11,7 @@ outside that.
 import copy
 import json
 
+import numpy as np
 import pytest
 import sympy as sp
 
@@ -270,3 +271,21 @@ def test_symbolic_layer_does_not_import_certify():
     from ahv_analysis.certify import chain
     assert chain.lambda_loop is sym_chain.lambda_loop
     assert sp.sympify(expressions.derive_expressions().velocity["a_V"]).is_number
+
+
+@pytest.mark.parametrize("loop", ["gamma", "alpha", "Q"])
+def test_found_value_does_not_depend_on_the_batch(loop):
+    """The search scores thousands of points at once, the re-check the witness alone:
+    both must give the same float, or a valid certificate fails on ``found`` (it did on
+    a widened envelope, by one unit in the last place, when the coefficient sum was a
+    matrix product).  Expected: bitwise equality, row by row."""
+    env = default_envelope()
+    expr = derive_expressions(env.to_scenario())
+    boxes, coefs, fractions = _boxes(expr, env)
+    box = dict(boxes, v_Q_dot=(-1.0, 1.0))
+    obj = Objective(expr.f(loop), "max_abs", box, coefs, fractions)
+    rng = np.random.default_rng(1)
+    pts = obj.lo + (obj.hi - obj.lo) * rng.random((4001, obj.dim))
+    batch = obj.values(pts)
+    alone = np.array([obj.values(p[None, :])[0] for p in pts[:200]])
+    assert np.array_equal(batch[:200], alone)

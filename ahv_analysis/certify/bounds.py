@@ -218,12 +218,14 @@ class Objective:
         cols = [points[:, i] for i in range(self.n_states)]
         out = self._affine(*cols) if cols else [np.atleast_1d(v) for v in self._affine()]
         b = np.asarray(out[0], dtype=float).reshape(-1)
-        if self.coef_names:
-            A = np.stack([np.asarray(v, dtype=float).reshape(-1) for v in out[1:]], axis=1)
-            nominal = A @ self.c_mid + b
-            spread = np.abs(A) @ self.c_rad
-        else:
-            nominal, spread = b, np.zeros_like(b)
+        # sums term by term in the coefficients' order, element-wise: a matrix product
+        # (BLAS) rounds one row differently from a batch of rows, and the re-check
+        # evaluates the witness alone what the search evaluated among thousands
+        nominal, spread = b.copy(), np.zeros_like(b)
+        for j, v in enumerate(out[1:]):
+            col = np.asarray(v, dtype=float).reshape(-1)
+            nominal = nominal + col * self.c_mid[j]
+            spread = spread + np.abs(col) * self.c_rad[j]
         if self.sense == "max_abs":
             return np.abs(nominal) + spread
         return np.maximum(np.abs(nominal) - spread, 0.0)
