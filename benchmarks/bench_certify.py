@@ -14,8 +14,11 @@ It also compares the two bounding functions of the branch-and-bound (issue 15, i
 relaxation) and ``both`` -- on the default envelope and on a fixed-point envelope (the
 default widened once by the closure's implied boxes, the wide boxes a fixed point
 produces), each with ``--max-boxes`` per bracket: key ``bounding``, per envelope and
-function ``wall_time_s``, ``boxes``, ``max_gap``, ``certified`` (per bracket).
-``--skip-bounding`` leaves it out.
+function ``wall_time_s``, ``boxes``, ``max_gap``, ``certified`` (per bracket), and the
+re-check of that certificate: ``recheck_ok``, ``recheck_wall_time_s`` (one call, from
+the JSON text; the relaxation's bounds come from the stored LP duals, no solver) and
+``certificate_bytes`` (its JSON text, duals included).  ``--skip-bounding`` leaves it
+out.
 """
 
 import argparse
@@ -83,7 +86,9 @@ def main(argv=None):
             print(f"bounding functions on {env_name}:")
             for mode, row in rows.items():
                 print(f"  {mode:10s} {row['wall_time_s']:7.2f} s {row['boxes']:6d} boxes "
-                      f"largest gap {row['max_gap']:.3%}")
+                      f"largest gap {row['max_gap']:.3%}; re-check "
+                      f"{'ok' if row['recheck_ok'] else 'FAILED'} in "
+                      f"{row['recheck_wall_time_s']:.2f} s")
     return 0 if result["meets_target"] else 1
 
 
@@ -112,7 +117,13 @@ def _bounding_comparison(tolerance, max_boxes):
                 start = time.perf_counter()
                 cert = certify(env, tolerance=tolerance, max_boxes=max_boxes, bounding=mode)
                 wall = time.perf_counter() - start
+                text = cert.to_json()
+                start = time.perf_counter()
+                again = recheck_certificate(json.loads(text))
+                recheck_wall = time.perf_counter() - start
             rows[mode] = {"wall_time_s": wall, "boxes": cert.boxes, "max_gap": cert.max_gap,
+                          "recheck_ok": again.ok, "recheck_wall_time_s": recheck_wall,
+                          "certificate_bytes": len(text.encode()),
                           "certified": {f"{q} {loop}": b["certified"]
                                         for loop, d in cert.brackets.items()
                                         for q, b in d.items()},
