@@ -334,6 +334,12 @@ RELAXED = {
                       "brackets.Q.g_min.duals"),
     "key in a duals entry": (lambda d: d["brackets"]["gamma"]["f_max"]["duals"][0]["max"]
                              .update(note=1), "brackets.gamma.f_max.duals[0].max.note"),
+    "key in a node's entry": (lambda d: d["brackets"]["gamma"]["f_max"]["duals"][0]
+                              .update(note=1), "brackets.gamma.f_max.duals[0].note"),
+    "max side not an object": (lambda d: d["brackets"]["gamma"]["f_max"]["duals"][0]
+                               .__setitem__("max", [1.0]), "brackets.gamma.f_max.duals[0].max"),
+    "node entry not an object": (lambda d: d["brackets"]["gamma"]["f_max"]["duals"]
+                                 .__setitem__(0, 1.0), "brackets.gamma.f_max.duals[0]"),
     "key in a bracket": (lambda d: d["brackets"]["gamma"]["f_max"].update(note=1),
                          "brackets.gamma.f_max.note"),
 }
@@ -378,10 +384,10 @@ def test_a_1e12_perturbation_of_a_stored_dual(relaxed, no_lp_solver):
     independent evaluation of the root node's bound: the bound is piecewise linear in
     ``y`` with slope ``b_j - A_j x`` at the box vertex ``x`` it picks, about 0 for a row
     the LP holds active, so a relative 1e-12 there can stay below one unit in the last
-    place, and elsewhere it does not."""
+    place, and elsewhere it does not (with Clarabel 2026-12-24: 5 of the 8 picks keep
+    the bound, 3 change it, by -2e-16 to 4e-10 relative)."""
     relax = _root_relaxation(relaxed)
     stored = relaxed["brackets"]["gamma"]["f_max"]["duals"][0]["max"]
-    seen = set()
     for key in ("y", "z"):
         values = stored[key]
         picks = {int(np.argmax(np.abs(values))), 0, len(values) // 2, len(values) - 1}
@@ -394,11 +400,8 @@ def test_a_1e12_perturbation_of_a_stored_dual(relaxed, no_lp_solver):
             result = recheck_certificate(data)
             if again == stored["bound"]:
                 assert result.ok, (key, j, result.first_difference)
-                seen.add("unchanged")
             else:
                 assert result.first_difference == "brackets.gamma.f_max.duals[0].max.bound"
-                seen.add("changed")
-    assert seen      # at least one perturbation was held to its outcome
 
 
 def test_any_dual_gives_a_valid_bound(relaxed):
