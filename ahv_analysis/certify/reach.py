@@ -520,6 +520,10 @@ class PitchReach:
     error : str or None
         Why the reach set stopped early.
     wall_time_s : float
+    windows : list of dict
+        Per 0.1 s of ``[0, reached]`` (the last window possibly shorter): ``t0``, ``t1``,
+        ``delta_e_deg`` (``[lo, hi]``, degrees) and ``v_Q_dot`` (``[lo, hi]``, rad/s^2),
+        the certified bounds over the window.
     """
 
     horizon: float
@@ -532,16 +536,18 @@ class PitchReach:
     settings: dict
     error: str | None
     wall_time_s: float
+    windows: list = dataclasses.field(default_factory=list)
 
     def to_dict(self):
         return dataclasses.asdict(self)
 
 
-def pitch_reach(envelope, *, horizon: float = 1.0, steps: int = 2000,
-                max_generators: int = 60, limit_deg: float = 30.0,
+def pitch_reach(envelope, *, horizon: float = 1.0, steps: int | None = None,
+                max_generators: int | None = None, limit_deg: float = 30.0,
                 initial_radius: Mapping[str, float] | None = None,
                 inputs: Mapping[str, Sequence[float]] | None = None,
-                record_every: int = 10, coordinates: str = "errors") -> PitchReach:
+                record_every: int = 10, coordinates: str = "errors",
+                method: str = "flow") -> PitchReach:
     """The relational reach set of the closed loop from the consistent start.
 
     Parameters
@@ -552,9 +558,11 @@ def pitch_reach(envelope, *, horizon: float = 1.0, steps: int = 2000,
     horizon : float, optional
         Seconds (> 0).
     steps : int, optional
-        Steps of the validated integrator (>= 1).
+        Steps of the validated integrator (>= 1); by default one per millisecond for
+        ``method="flow"``, 2000 for ``"euler"``.
     max_generators : int, optional
-        Generators kept (the coefficients' always).
+        Generators kept (the coefficients' always); 80 for ``"flow"``, 60 for
+        ``"euler"`` by default.
     limit_deg : float, optional
         The elevator's limit the bound is compared with.
     initial_radius : mapping, optional
@@ -565,13 +573,26 @@ def pitch_reach(envelope, *, horizon: float = 1.0, steps: int = 2000,
     record_every : int, optional
     coordinates : {"errors", "plant"}, optional
         :func:`pitch_system`'s.
+    method : {"flow", "euler"}, optional
+        ``"flow"`` (the default): the exact flow of the local linearisation in the
+        modal coordinates of the start's Jacobian
+        (:func:`ahv_analysis.certify.reach_flow.flow_reach`, ``docs/certificate-reach.md``);
+        ``"euler"``: the first-order step of :func:`reach` (the earlier method, kept
+        for comparison).
 
     Raises
     ------
     ValueError
-        For a non-positive ``horizon``, ``steps`` or ``max_generators``, or an unknown
-        state in ``initial_radius``.
+        For a non-positive ``horizon``, ``steps`` or ``max_generators``, an unknown
+        state in ``initial_radius`` or an unknown ``method``.
     """
+    if method not in ("flow", "euler"):
+        raise ValueError(f"method = {method!r} must be 'flow' or 'euler'")
+    if steps is None:
+        steps = max(1, round(horizon * 1000)) if method == "flow" and isinstance(
+            horizon, (int, float)) and math.isfinite(horizon) and horizon > 0 else 2000
+    if max_generators is None:
+        max_generators = 80 if method == "flow" else 60
     if not (isinstance(horizon, (int, float)) and math.isfinite(horizon) and horizon > 0):
         raise ValueError(f"horizon = {horizon!r} must be a positive number of seconds")
     for name, value in (("steps", steps), ("max_generators", max_generators),
@@ -598,28 +619,18 @@ def pitch_reach(envelope, *, horizon: float = 1.0, steps: int = 2000,
     z0 = Zonotope(center, gens, keep=npar)
     z0 = z0.add_box(np.array([float(radius.get(k, 0.0)) for k in names] + [0.0] * npar))
     error, reached = None, float(horizon)
-    try:
-        res = reach(system, z0, 0.0, horizon, steps, max_generators=max_generators,
-                    record_every=1)
-    except ArithmeticError as exc:
-        error, res = str(exc), None
-    if res is None:
-        # continue as far as the steps go: halve the horizon until it runs
-        h = horizon / steps
-        k = steps
-        while res is None and k > 1:
-            k //= 2
-            try:
-                res = reach(system, z0, 0.0, k * h, k, max_generators=max_generators,
-                            record_every=1)
-                reached = k * h
-            except ArithmeticError:
-                res = None
-        if res is None:
-            reached = 0.0
+    if method == "flow":
+        res = _flow_run(system, info, names, center, radius, horizon, steps, max_generators)
+        error, reached = res["error"], float(res["reached"])
+    else:
+        res = _euler_run(system, z0, horizon, steps, max_generators)
+        error, reached = res.pop("error"), res.pop("reached")
+        if reached == 0.0:
+            res = None
     bounds, series = {}, {"t": []}
     delta_max, first_over = math.inf, None
-    if res is not None:
+    windows: list[dict] = []
+    if res is not None and len(res["times"]):
         outs = res["outputs"]
         for name, arr in outs.items():
             bounds[name] = [float(arr[:, 0].min()), float(arr[:, 1].max())]
@@ -635,7 +646,8 @@ def pitch_reach(envelope, *, horizon: float = 1.0, steps: int = 2000,
         for i, name in enumerate(names):
             bounds[name] = [float(res["states"][:, i, 0].min()),
                             float(res["states"][:, i, 1].max())]
-    settings = {"steps": int(steps), "step_s": horizon / steps,
+        windows = _windows(res["times"], outs, horizon / steps, reached)
+    settings = {"method": method, "steps": int(steps), "step_s": horizon / steps,
                 "max_generators": int(max_generators), "limit_deg": float(limit_deg),
                 "inputs": {k: list(v) for k, v in info["inputs"].items()},
                 "initial": {k: float(x0[k]) for k in names},
@@ -643,7 +655,66 @@ def pitch_reach(envelope, *, horizon: float = 1.0, steps: int = 2000,
                 "coefficients": {k: [info["nominal"][k], info["halfwidth"][k]]
                                  for k in info["nominal"]}}
     return PitchReach(horizon=float(horizon), reached=float(reached), bounds=bounds,
-                      delta_e_max_deg=delta_max,
+                      delta_e_max_deg=delta_max, windows=windows,
                       within_limit=bool(error is None and delta_max <= limit_deg),
                       first_over=first_over, series=series, settings=settings, error=error,
                       wall_time_s=time.perf_counter() - start_time)
+
+
+def _euler_run(system, z0, horizon, steps, max_generators):
+    """:func:`pitch_reach`'s ``method="euler"``: continue as far as the steps go."""
+    try:
+        res = reach(system, z0, 0.0, horizon, steps, max_generators=max_generators,
+                    record_every=1)
+        return dict(res, error=None, reached=float(horizon))
+    except ArithmeticError as exc:
+        error = str(exc)
+    # halve the horizon until it runs
+    h = horizon / steps
+    k = steps
+    while k > 1:
+        k //= 2
+        try:
+            res = reach(system, z0, 0.0, k * h, k, max_generators=max_generators,
+                        record_every=1)
+            return dict(res, error=error, reached=k * h)
+        except ArithmeticError:
+            pass
+    return {"error": error, "reached": 0.0}
+
+
+def _flow_run(system, info, names, center, radius, horizon, steps, max_generators):
+    """:func:`pitch_reach`'s ``method="flow"``: the modal frame, the initial set, the run."""
+    from ahv_analysis.certify.reach_flow import flow_reach, modal_frame
+
+    n, npar = len(names), len(system.parameters)
+    x0 = center[:n]
+    balls = [arb(float(v)) for v in center]
+    jm, _ = _mid_rad(system.jac(balls, interval(0.0, 0.0)))
+    frame = modal_frame(jm.reshape(n, n + npar)[:, :n], origin=x0)
+    r0 = np.array([float(radius.get(k, 0.0)) for k in names])
+    cy, gy, ry = frame.to_y(x0, np.diag(r0)[:, r0 > 0], np.zeros(n))
+    gens = np.zeros((n + npar, npar + gy.shape[1]))
+    for j, p in enumerate(system.parameters):
+        gens[n + j, j] = info["halfwidth"][p.name] * (1 + 4 * _EPS)
+    gens[:n, npar:] = gy
+    z0 = Zonotope(np.concatenate([cy, center[n:]]), gens, keep=npar).add_box(
+        np.concatenate([ry, np.zeros(npar)]))
+    return flow_reach(system, frame, z0, 0.0, horizon, steps,
+                      max_generators=max_generators, partial=True)
+
+
+def _windows(times, outs, step, reached):
+    """The certified bounds of ``delta_e`` and ``v_Q_dot`` per 0.1 s window."""
+    out, start = [], 0.0
+    while start < reached - 1e-12:
+        end = min(start + 0.1, reached)
+        sel = (times >= start - 1e-12) & (times < end - 1e-12)
+        if np.any(sel):
+            de, vq = outs["delta_e"][sel], outs["v_Q_dot"][sel]
+            out.append({"t0": float(start), "t1": float(end),
+                        "delta_e_deg": [math.degrees(float(de[:, 0].min())),
+                                        math.degrees(float(de[:, 1].max()))],
+                        "v_Q_dot": [float(vq[:, 0].min()), float(vq[:, 1].max())]})
+        start = end
+    return out

@@ -1,0 +1,120 @@
+"""The reach set by the exact flow of the local linearisation (docs/certificate-reach.md).
+
+Independent checks: the closed loop's own equations integrated by LSODA from the
+corners of the initial set (and the thrust disturbance at its corners, held) must lie
+inside the certified per-step bounds; and a linear system, whose exact reach set
+``exp(A T) x0`` is known, must be held with little overestimate.
+"""
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+import sympy as sp
+
+
+def test_flow_reach_of_a_linear_system_holds_the_exact_set():
+    import scipy.linalg
+
+    from ahv_analysis.certify.reach import ReachSystem, Zonotope
+    from ahv_analysis.certify.reach_flow import flow_reach, modal_frame
+
+    # a stiff, non-normal pair like the pitch loop's fast mode (-100 +/- 600j, coupling
+    # 9e4): x' = A x; the exact set at T is exp(A T) x0 (scipy.linalg.expm)
+    a = np.array([[-1800.0, 35.0], [-9.26e4, 1600.0]])
+    syms = sp.symbols("x0:2")
+    rates = [sum(sp.Float(a[i, j]) * syms[j] for j in range(2)) for i in range(2)]
+    system = ReachSystem(rates=rates, states=list(syms), parameters=[], inputs={},
+                         outputs={"x1": syms[1]})
+    frame = modal_frame(a)
+    x0 = Zonotope(np.array([1e-3, 0.0]), np.array([[1e-4, 0.0], [0.0, 1e-3]]))
+    cy, gy, ry = frame.to_y(x0.center, x0.generators, np.zeros(2))
+    z0 = Zonotope(cy, gy).add_box(ry)
+    horizon = 0.02
+    res = flow_reach(system, frame, z0, 0.0, horizon, 20)
+    exact = scipy.linalg.expm(a * horizon)
+    centre, radius = exact @ x0.center, np.abs(exact @ x0.generators).sum(axis=1)
+    assert np.all(res["lo"] <= centre - radius) and np.all(centre + radius <= res["hi"])
+    # the linear flow is exact up to rounding: the hull is the exact one within 1e-6
+    # relative (an explicit step would need h |A| << 1, i.e. microseconds, here)
+    assert np.allclose(res["hi"] - res["lo"], 2 * radius, rtol=1e-6, atol=1e-15)
+    # x1 over each step holds the exact trajectories of the vertices, sampled
+    for signs in ((1, 1), (1, -1), (-1, 1), (-1, -1)):
+        v = x0.center + x0.generators @ np.array(signs, dtype=float)
+        for k, t in enumerate(res["times"]):
+            for s in np.linspace(0.0, horizon / 20, 5):
+                x1 = (scipy.linalg.expm(a * (t + s)) @ v)[1]
+                lo, hi = res["outputs"]["x1"][k]
+                assert lo <= x1 <= hi
+
+
+@pytest.fixture(scope="module")
+def nominal_reach():
+    from ahv_analysis.certify.hypothesis import default_envelope
+    from ahv_analysis.certify.reach import pitch_reach
+
+    env = default_envelope()
+    env = dataclasses.replace(env, uncertainty={k: 0.0 for k in env.uncertainty})
+    radius = {"V": 1.0}
+    res = pitch_reach(env, horizon=0.05, inputs={"Phi": PHI}, initial_radius=radius,
+                      record_every=1)
+    return env, radius, res
+
+
+PHI = (0.3179, 0.3179)       # the trim's FER (the consistent start), held
+
+
+def test_flow_pitch_reach_holds_simulated_corners(nominal_reach):
+    from scipy.integrate import solve_ivp
+
+    from ahv_analysis.certify.reach import consistent_start, pitch_system
+
+    env, radius, res = nominal_reach
+    assert res.error is None and res.reached == pytest.approx(0.05, abs=0)
+    assert res.settings["method"] == "flow" and res.settings["step_s"] == pytest.approx(1e-3)
+    system, _ = pitch_system(env, horizon=0.05, inputs={"Phi": PHI})
+    names = [s.name for s in system.states]
+    x0 = consistent_start(env)
+    args = list(system.states) + list(system.parameters) + system.input_syms + [system.t]
+    rates = sp.lambdify(args, list(system.rates), "math")
+    outs = {k: sp.lambdify(args, system.outputs[k], "math") for k in ("delta_e", "v_Q_dot")}
+    t_steps = np.array(res.series["t"])
+    h = res.settings["step_s"]
+    dist_lo, dist_hi = res.settings["inputs"]["thrust_dist"]
+    extremes = {k: [math.inf, -math.inf] for k in outs}
+    for dv in (-radius["V"], radius["V"]):
+        for dist in (dist_lo, 0.0, dist_hi):
+            start = [x0[n] + (dv if n == "V" else 0.0) for n in names]
+
+            def rhs(t, y, dist=dist):
+                return rates(*y, PHI[0], dist, t)
+
+            sol = solve_ivp(rhs, (0.0, 0.05), start, method="LSODA", rtol=1e-10,
+                            atol=1e-12, dense_output=True)
+            assert sol.success
+            for t in np.linspace(0.0, 0.05, 401):
+                k = min(int(np.searchsorted(t_steps, t, side="right")) - 1, len(t_steps) - 1)
+                y = sol.sol(t)
+                for name, fn in outs.items():
+                    value = fn(*y, PHI[0], dist, t)
+                    lo, hi = res.series[name]["lo"][k], res.series[name]["hi"][k]
+                    assert lo <= value <= hi, (name, t, value, lo, hi)
+                    extremes[name] = [min(extremes[name][0], value),
+                                      max(extremes[name][1], value)]
+            assert t_steps[-1] + h == pytest.approx(0.05)
+    # the simulated extremes lie inside the whole-horizon bounds, and the bounds are
+    # not vacuous: |delta_e| within the 30 deg limit (measured 17.7 deg, nominal plant)
+    for name, (lo, hi) in extremes.items():
+        assert res.bounds[name][0] <= lo and hi <= res.bounds[name][1]
+    assert res.within_limit and res.delta_e_max_deg < 30.0
+    assert res.windows and res.windows[0]["t0"] == 0.0
+    assert res.windows[0]["delta_e_deg"][1] == pytest.approx(res.delta_e_max_deg, rel=1e-12)
+
+
+def test_pitch_reach_rejects_an_unknown_method():
+    from ahv_analysis.certify.hypothesis import default_envelope
+    from ahv_analysis.certify.reach import pitch_reach
+
+    with pytest.raises(ValueError, match="method = 'rk4' must be 'flow' or 'euler'"):
+        pitch_reach(default_envelope(), horizon=0.01, method="rk4")
