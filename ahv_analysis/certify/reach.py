@@ -708,7 +708,7 @@ def _windows(times, outs, step, reached):
     """The certified bounds of ``delta_e`` and ``v_Q_dot`` per 0.1 s window."""
     out, start = [], 0.0
     while start < reached - 1e-12:
-        end = min(start + 0.1, reached)
+        end = min(round(start + 0.1, 9), reached)
         sel = (times >= start - 1e-12) & (times < end - 1e-12)
         if np.any(sel):
             de, vq = outs["delta_e"][sel], outs["v_Q_dot"][sel]

@@ -7,27 +7,28 @@ microseconds, and the remainders pile up.  Here one step ``[t, t + h]`` is the
 linearisation approach of CORA's ``nonlinearSys`` (Althoff 2008) with the linear part
 solved exactly:
 
-1. coordinates ``y = S x`` (``S`` a fixed float matrix: the inverse of the real modal
-   basis of the closed loop's Jacobian at the start, so that the stiff oscillation is
-   a decoupled 2x2 block and boxes taken in ``y`` do not smear it); ``x = T y`` with
+1. coordinates ``y = S (x - x0)`` (``S`` a fixed float matrix: the inverse of the real
+   modal basis of the closed loop's Jacobian at the start ``x0``, so that the stiff
+   oscillation is a decoupled 2x2 block and what is boxed in ``y`` does not smear it);
    ``T = S^-1`` enclosed by an ``arb_mat`` inverse; the coefficients are rows of their
    own (rate 0), never transformed;
-2. at the centre ``c`` the float matrix ``A`` (the midpoint of ``S J(c) T``) and the
-   float vector ``f_m`` (the midpoint of ``S f(c, [t, t + h])``) define
-   ``w' = f_m + A (w - c) + u``, where ``u = S f - f_m - A (w - c)`` is the Lagrange
-   remainder; on a box ``B`` of the step it lies in ``[-l, l]``,
-   ``l = |S f(c) - f_m| + |S J(B) T - A| |B - c|`` (mean value theorem, every product
-   in ``arb`` balls);
-3. ``exp`` of the augmented matrix ``[[A, I, f_m], [0, 0, 0]] h`` (``arb_mat.exp``,
-   rigorous) gives ``Phi = exp(A h)``, ``W = int_0^h exp(A s) ds`` and ``W f_m``; the
-   same with ``h`` replaced by the ball ``[0, h]`` encloses ``exp(A s)`` for every
-   ``s`` in the step;
-4. the a-priori box ``B`` over the step is the linear flow's time-interval hull plus
-   ``h sup|exp(A s)| l(B)``, by iteration until the box the remainder was bounded on
-   strictly holds the set it implies (then no solution leaves it within the step);
-5. the end set: ``c' = c + W f_m``, ``G' = Phi G`` (midpoint product plus the ball's
-   radius and the rounding as a box), plus the box ``h sup|exp(A s)| l``; Girard's
-   reduction of the non-coefficient generators (in ``y``).
+2. at the centre ``c`` the float matrix ``A`` (midpoint of ``S J(c) T``), ``f_m``
+   (midpoint of ``S f(c, t_k)``) and ``a_t`` (midpoint of ``S df/dt``) define
+   ``w' = f_m + A (w - c) + a_t (t - t_k) + S u``; the Lagrange remainder ``u`` lies, on
+   the a-priori box ``B`` of the step, in the box ``[-l, l]`` of ``x`` (mean value
+   theorem in ``arb`` balls: states at the coefficients' box, then the coefficients at
+   the centre), the thrust disturbance's spread ``df/dd`` times its half-width joins it;
+3. ``exp`` of the augmented matrix ``[[A, a_t, f_m], [0, 0, 1], [0, 0, 0]]`` times ``h``
+   (``arb_mat.exp``, rigorous) gives ``Phi = exp(A h)`` and the affine part; the same
+   with the ball ``[0, h]`` encloses ``exp(A s)`` for every ``s`` in the step;
+4. the input set ``U = S (diag(l) + df/dd r_d)`` enters the step as the generators
+   ``h U`` and ``h^2/2 A U`` plus a box for the series' tail (``int_0^h exp(A(h - s))
+   u(s) ds`` for any measurable ``u(s)`` in ``U``); the a-priori box ``B`` is the
+   time-interval hull of all this, iterated until the remainder bounded on ``B`` is
+   strictly below the one ``B`` was built with (then no solution leaves ``B``);
+5. the end set: ``c' = c + v``, ``G' = Phi G`` (midpoint product plus the ball's radius
+   and the rounding as a box), the input generators, the boxes; Girard's reduction of
+   the non-coefficient generators (in ``y``).
 
 Outputs (``delta_e``, ``v_Q_dot``, ...) over each step are bounded by the mean value
 form on the time-interval zonotope (mapped to ``x``), intersected with their direct
@@ -105,8 +106,6 @@ class FlowFrame:
         self.t_mid, self.t_rad = _mat_mid_rad(t_ball)
         if not np.all(np.isfinite(self.t_rad)):
             raise ArithmeticError("the coordinate change S is singular in ball arithmetic")
-        self.s_ball = arb_mat(s.tolist())
-        self.t_ball = arb_mat(self.t_mid.tolist())   # midpoint; radius kept apart
 
     def to_x(self, center: np.ndarray, gens: np.ndarray, box: np.ndarray):
         """``x = origin + T y`` of ``center + gens e + [-box, box]`` (state rows only).
@@ -300,6 +299,12 @@ def _step(system, frame, z, t, h, last, t_end, ctx, names):
     offset = np.abs(vt_m) * _UP
     bc_m = (_mid_rad_list(b_fn(c_balls, u_balls, t_ball))[0].reshape(n, len(wide))
             if wide else np.zeros((n, 0)))
+    # the coefficients' columns of the remainder: along the path x fixed at the centre,
+    # p from p_c to p, so J_p is needed at (c, P) only (exact for f affine in p)
+    p_rad = (np.abs(g[n:]).sum(axis=1) * (1 + _gamma(g.shape[1]))) * _UP
+    p_box = _balls(c[n:] - p_rad, c[n:] + p_rad)
+    jp_m, jp_r = _mid_rad_list(jac_mid(c_balls[:n] + p_box, t_ball))
+    jp_dev = (np.abs(jp_m.reshape(n, rows) - jx) + jp_r.reshape(n, rows))[:, n:]
     # --- the remainder l_x (a box in x) and the small y-box s_y, iterated ------------
     ell = np.zeros(n)
     sy = np.zeros(n)
@@ -325,7 +330,9 @@ def _step(system, frame, z, t, h, last, t_end, ctx, names):
         if not all(v.is_finite() for v in jb):
             raise ArithmeticError(f"the step at t = {t:.6g} s has no finite enclosure")
         jbm, jbr = _mid_rad_list(jb)
-        kabs = (np.abs(jbm.reshape(n, rows) - jx) + jbr.reshape(n, rows)) * (1 + 2 * _EPS)
+        kabs = np.abs(jbm.reshape(n, rows) - jx) + jbr.reshape(n, rows)
+        kabs[:, n:] = jp_dev
+        kabs = kabs * (1 + 2 * _EPS)
         dist_x = np.maximum(x_hi - cx, cx - x_lo) + rcx
         dist = np.concatenate([dist_x, rb[n:]]) * _UP
         ell_new = fcr + ftr * h + (kabs @ dist) * (1 + _gamma(rows))
@@ -380,27 +387,6 @@ def _step(system, frame, z, t, h, last, t_end, ctx, names):
     z = Zonotope(c_new, g_end, z.keep).add_box(np.concatenate([end_box, np.zeros(q)]))
     z = z.reduce(ctx["max_generators"])
     return z, x_lo, x_hi, step_outs
-
-
-def _t_exact(frame):
-    """``T`` as an ``arb_mat`` ball: midpoint with the inverse's radius."""
-    if not hasattr(frame, "_t_exact"):
-        n = frame.t_mid.shape[0]
-        frame._t_exact = arb_mat(n, n, [arb(float(m), float(r)) for m, r in
-                                        zip(frame.t_mid.ravel(), frame.t_rad.ravel())])
-    return frame._t_exact
-
-
-def _cols(m: arb_mat, a: int, b: int) -> arb_mat:
-    rows = m.nrows()
-    return arb_mat(rows, b - a, [m[i, j] for i in range(rows) for j in range(a, b)])
-
-
-def _hstack_arb(x: arb_mat, p: arb_mat, n: int, rows: int) -> arb_mat:
-    out = []
-    for i in range(n):
-        out += [x[i, j] for j in range(n)] + [p[i, j] for j in range(rows - n)]
-    return arb_mat(n, rows, out)
 
 
 def _input_jacobian(system, wide):
