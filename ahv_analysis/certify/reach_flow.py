@@ -316,7 +316,7 @@ def _step(system, frame, z, t, h, last, t_end, ctx, names):
         g1 = h * uy
         g2, g2_err = _product(ayy * (h * h / 2), None, uy)
         uy_abs = (np.abs(uy).sum(axis=1) + uy_err) * _UP
-        in_box = (h * (tail @ uy_abs + uy_err) + g2_err + h * (sup_e @ sy)
+        in_box = (h * (tail @ uy_abs + sup_e @ uy_err) + g2_err + h * (sup_e @ sy)
                   + 4 * _EPS * (np.abs(g1).sum(axis=1))) * (1 + _gamma(n)) * _UP
         u_gen = np.hstack([g1, g2])
         gt_full = np.vstack([np.hstack([gt, u_gen]),
