@@ -134,7 +134,8 @@ def test_filter_range_over_a_window_matches_the_integrated_filter():
     assert np.allclose(np.ravel(unbounded), np.ravel(whole), rtol=1e-12, atol=0)
 
 
-def test_pitch_reach_holds_simulated_trajectories():
+@pytest.mark.parametrize("method", ["flow", "euler"])
+def test_pitch_reach_holds_simulated_trajectories(method):
     from scipy.integrate import solve_ivp
 
     from ahv_analysis.certify.hypothesis import default_envelope
@@ -143,8 +144,10 @@ def test_pitch_reach_holds_simulated_trajectories():
     env = default_envelope()
     phi = (0.3179, 0.3179)            # the trim's FER (consistent start), held
     horizon = 5e-4
-    res = pitch_reach(env, horizon=horizon, steps=50, inputs={"Phi": phi}, record_every=1)
+    res = pitch_reach(env, horizon=horizon, steps=50, inputs={"Phi": phi}, record_every=1,
+                      method=method)
     assert res.error is None and res.reached == horizon
+    assert res.settings["method"] == method
     system, info = pitch_system(env, horizon=horizon, inputs={"Phi": phi})
     names = [s.name for s in system.states]
     x0 = consistent_start(env)
