@@ -211,3 +211,79 @@ def test_closure_reports_the_ratio_and_its_recheck_recomputes_it():
     result = recheck_certificate(Certificate.from_dict(data))
     assert not result.ok
     assert result.first_difference.startswith("closure.surface_ratio")
+
+
+def test_filter_acceleration_range_matches_the_integrated_filter():
+    from scipy.integrate import solve_ivp
+
+    from ahv_analysis.certify.oscillator import filter_acceleration_range
+    from ahv_analysis.controllers.laws import command_filter_rates
+
+    zeta, omega = 0.9, 0.02            # the paper scenario's filter
+    sol = solve_ivp(lambda t, y: command_filter_rates(y[0], y[1], 90000.0, zeta, omega),
+                    (0.0, 600.0), [80000.0, 0.0], rtol=1e-11, atol=1e-9, dense_output=True)
+    for window in ((0.0, 0.05), (0.0, 1.0), (10.0, 60.0), (60.0, 250.0), (250.0, 600.0)):
+        lo, hi = filter_acceleration_range(80000.0, 90000.0, zeta, omega, window)
+        t = np.linspace(*window, 20001)
+        y = sol.sol(t)
+        # x'' from the integrated state by the filter's own law: the closed form holds
+        # every sample and is reached by them (to the grid's miss of an interior peak)
+        acc = np.array([command_filter_rates(a, b, 90000.0, zeta, omega)[1]
+                        for a, b in zip(y[0], y[1])])
+        assert lo - 1e-9 <= acc.min() <= lo + 1e-6 and hi - 1e-6 <= acc.max() <= hi + 1e-9
+
+
+def test_a_short_first_slice_closes_the_canard_and_holds_the_flight():
+    from ahv_analysis.certify.hypothesis import default_envelope
+    from ahv_analysis.certify.ratio import envelope_boxes
+    from ahv_analysis.certify.tube import tube
+    from ahv_analysis.controllers.scenario import paper_scenario
+    from ahv_analysis.extremes import RunView
+    from ahv_analysis.simulation.run import fly
+    from ahv_analysis.symbolic.expressions import derive_expressions
+
+    # the nominal run (the paper's +-20 % draw, seed 2020) from the consistent start:
+    # its e_gamma_nor(0) is the slice's stated initial error
+    run = fly(paper_scenario(duration=0.05), engine="fast")
+    view = RunView(run)
+
+    def out(name):
+        return view.at_steps(lambda t, get: get(name))
+
+    e0 = abs(float(out("e_gamma_nor")[0]))
+    base = default_envelope()
+    base = base.replace(initial={**base.initial, "e_gamma_nor": e0 * (1 + 1e-9)})
+    result = tube(base, slices=[0.0], end=0.05)
+    (first,) = result["slices"]
+    # measured 2026-12-24 (docs/certificate-tube.md): the growth bound over 0.05 s
+    # closes the FPA loop; the pitch loop breaks by delta_e as everywhere
+    assert {"V", "gamma", "alpha"} <= set(first["closed_loops"])
+    assert first["canard_within_limit"]
+    lo, hi = (math.radians(v) for v in first["delta_c_implied_deg"])
+    assert -math.radians(30.0) <= lo and hi <= math.radians(30.0)
+    # the flight itself (every solver step): delta_c and gamma_ref_dot in the slice's
+    # implied / derived boxes
+    dc = out("delta_c")
+    assert np.all((lo <= dc) & (dc <= hi))
+    t = view.t
+    grd = np.gradient(out("gamma_ref"), t)
+    g_lo, g_hi = (math.radians(v) for v in first["gamma_ref_dot_deg_s"])
+    assert np.all((g_lo <= grd[1:-1]) & (grd[1:-1] <= g_hi))
+    # the certified sup |f/g| (43) of the slice's last envelope against a dense sampling
+    # of the ratio over that box (coefficients in theirs): none exceeds it
+    cert = result["certificates"][0]
+    from ahv_analysis.certify.hypothesis import Envelope
+
+    env = Envelope.from_dict(cert.envelope)
+    expr = derive_expressions(env.to_scenario())
+    boxes, coefs, _ = envelope_boxes(expr, env)
+    f, g = expr.f("gamma"), expr.g("gamma")
+    names = sorted({s.name for s in (f.free_symbols | g.free_symbols)})
+    ratio = sp.lambdify([sp.Symbol(n) for n in names], sp.Abs(f / g), "numpy")
+    rng = np.random.default_rng(11)
+    cols = []
+    for n in names:
+        a, b = (coefs[n][1], coefs[n][2]) if n in coefs else boxes[n]
+        cols.append(a + (b - a) * rng.random(50000))
+    certified = cert.closure["surface_ratio"]["delta_c"]["ratio"]["certified"]
+    assert np.all(ratio(*cols) <= certified)

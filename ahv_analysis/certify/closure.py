@@ -52,7 +52,12 @@ from typing import TYPE_CHECKING, Any
 from flint import arb
 
 from ahv_analysis.certify.interval import compile_arb, interval, lower_float, upper_float
-from ahv_analysis.certify.oscillator import filter_ranges, free_response_bound, oscillator_gains
+from ahv_analysis.certify.oscillator import (
+    filter_acceleration_range,
+    filter_ranges,
+    free_response_bound,
+    oscillator_gains,
+)
 from ahv_analysis.symbolic import chain as lambda_chain
 
 if TYPE_CHECKING:
@@ -61,7 +66,8 @@ if TYPE_CHECKING:
     from ahv_analysis.symbolic.expressions import BoundExpressions
 
 __all__ = ["fixed_point", "FixedPoint", "implied_boxes", "close", "recheck_closure",
-           "default_limits", "STATED", "SURFACE_BOUNDS"]
+           "default_limits", "STATED", "SURFACE_BOUNDS", "gamma_ref_rate", "v_adj_box",
+           "evaluate", "representable"]
 
 _DEG = math.pi / 180.0
 # quantities the closure does not imply (see the module docstring)
@@ -147,8 +153,16 @@ def fixed_point(start: Mapping[str, Sequence[float]], implied: Callable[..., Any
         for k in outside:
             lo, hi = boxes[k]["box"]
             pad = inflate * max(hi - lo, 1e-12)
-            new[k] = [min(env[k][0], lo - pad if lo <= env[k][0] else env[k][0]),
-                      max(env[k][1], hi + pad if hi >= env[k][1] else env[k][1])]
+            a, b = lo - pad, hi + pad
+            lim = limits.get(k)
+            # an implied end strictly inside its limit is padded at most up to the limit
+            # (the envelope still holds it strictly, and stays within the limit)
+            if lim is not None and lim[0] < lo and a < lim[0]:
+                a = lim[0]
+            if lim is not None and hi < lim[1] and b > lim[1]:
+                b = lim[1]
+            new[k] = [min(env[k][0], a if lo <= env[k][0] else env[k][0]),
+                      max(env[k][1], b if hi >= env[k][1] else env[k][1])]
         # the first past its limit in the map's own order (the order it computes the
         # boxes in, so the cause comes before what it drives)
         past = [k for k in outside if limits.get(k) is not None
@@ -165,6 +179,43 @@ def fixed_point(start: Mapping[str, Sequence[float]], implied: Callable[..., Any
                                    "box": None, "limit": None, "also": []}, iterations)
 
 
+def representable(boxes: Mapping[str, Sequence[float]]) -> dict[str, list[float]]:
+    """Boxes widened outward (by ulps) to values a saved envelope states exactly.
+
+    An envelope is saved in file units (degrees, :meth:`Envelope.to_dict`) and read back
+    as ``file value * factor``; not every float is such a product, and a certificate must
+    hold the box it was computed on.  Each end moves outward to the nearest product.
+    """
+    from ahv_analysis.certify.hypothesis import VARIABLES
+
+    out = {}
+    for name, (lo, hi) in boxes.items():
+        factor = VARIABLES[name][1] if name in VARIABLES else 1.0
+        lo, hi = float(lo), float(hi)
+        if factor != 1.0:
+            lo, hi = _outward(lo, factor, -math.inf), _outward(hi, factor, math.inf)
+        out[name] = [lo, hi]
+    return out
+
+
+def _outward(x, factor, direction):
+    """``x`` if some file value times ``factor`` gives it, else the next such product out."""
+    v = x / factor
+    candidates, up, down = [v], v, v
+    for _ in range(4):
+        up, down = math.nextafter(up, math.inf), math.nextafter(down, -math.inf)
+        candidates += [up, down]
+    if any(c * factor == x for c in candidates):
+        return x
+    if direction < 0:
+        while v * factor > x:
+            v = math.nextafter(v, -math.inf)
+    else:
+        while v * factor < x:
+            v = math.nextafter(v, math.inf)
+    return v * factor
+
+
 def _strictly_inside(box, env):
     lo, hi = box
     elo, ehi = env
@@ -176,6 +227,57 @@ def _copy(env):
 
 
 # --- the vehicle --------------------------------------------------------------------------
+def v_adj_box(envelope: Envelope) -> tuple[float, float]:
+    """The velocity governor's state ``V_adj`` [ft/s] (14): the envelope's box, else 0.
+
+    ``V_ref = V_des + V_adj``, so ``V = V_des + V_adj + e_V``: the bound (33) on
+    ``e_V`` holds under FER saturation, ``V`` lies in ``V_des``'s range plus this box.
+    An envelope without a ``V_adj`` box states ``V_adj = 0`` (not choked).
+    """
+    return tuple(envelope.boxes.get("V_adj", (0.0, 0.0)))  # type: ignore[return-value]
+
+
+def evaluate(e: Any, envelope: Envelope, expr: BoundExpressions,
+             boxes: Mapping[str, Sequence[float]]) -> arb:
+    """An expression over the envelope's boxes, coefficients as balls (``arb``)."""
+    syms = sorted(e.free_symbols, key=lambda x: x.name)
+    fn = compile_arb([e], syms)
+    args = []
+    for sym in syms:
+        if sym.name in expr.nominal:
+            nom = arb(expr.nominal[sym.name])
+            frac = arb(float(envelope.uncertainty.get(expr.groups[sym.name], 0.0)))
+            args.append((nom * (1 - frac)).union(nom * (1 + frac)))
+        elif sym.name in expr.decay:
+            args.append(interval(*envelope.decay_box(expr.decay[sym.name])))
+        else:
+            args.append(interval(*boxes[sym.name]))
+    (val,) = fn(*args)
+    return val
+
+
+def gamma_ref_rate(V: arb, e_h: arb, gamma_minus_ref: arb, h_ref_dot: arb,
+                   h_ref_ddot: arb, V_dot: arb, k_h: float) -> arb:
+    """``gamma_ref_dot`` of the FPA governor (15) over balls of its arguments.
+
+    ``gamma_ref = asin(u)``, ``u = (-k_h e_h + h_ref_dot) / V`` (``e_h = h - h_ref``),
+    so ``gamma_ref_dot = u_dot / sqrt(1 - u^2)`` with ``u_dot = (-k_h e_h_dot +
+    h_ref_ddot - u V_dot) / V`` and ``e_h_dot = V sin gamma - h_ref_dot = V (sin gamma
+    - sin gamma_ref) - k_h e_h``, ``|sin gamma - sin gamma_ref| <= |gamma - gamma_ref|``
+    (``gamma_minus_ref`` = ``beta_gamma e_gamma_nor``).  Raises ``ValueError`` when
+    ``|u|`` can reach 1.
+    """
+    kh = arb(float(k_h))
+    u = (-kh * e_h + h_ref_dot) / V
+    if not (u.upper() < 1 and u.lower() > -1):
+        err = ValueError("the governor (15) argument can leave [-1, 1]")
+        err.quantity = "gamma_ref_dot"  # type: ignore[attr-defined]
+        raise err
+    e_h_dot = V * interval(-1, 1) * gamma_minus_ref.abs_upper() - kh * e_h
+    u_dot = (-kh * e_h_dot + h_ref_ddot - u * V_dot) / V
+    return u_dot / (1 - u * u).sqrt()
+
+
 def default_limits(envelope: Envelope, *, surface_limit_deg: float = 30.0,
                    limit_factor: float = 4.0) -> dict[str, tuple[float, float]]:
     """The limits a closing envelope must respect (native units).
@@ -200,7 +302,9 @@ def implied_boxes(envelope: Envelope, certificate: Certificate, expr: BoundExpre
                   initial_eta: Mapping[str, Any], *, surface_bound: str = "quotient",
                   initial_e_h: float | None = None,
                   ratio_tolerance: float = 0.01,
-                  ratio_max_boxes: int = 20000) -> tuple[dict, dict]:
+                  ratio_max_boxes: int = 20000,
+                  imply_gamma_ref_dot: bool = False,
+                  growth_bound: bool = False) -> tuple[dict, dict]:
     """The boxes a certificate of ``envelope`` implies (see the module docstring).
 
     With ``surface_bound="ratio"`` the bounds on ``e_gamma_nor`` and ``e_Q_nor`` are
@@ -231,6 +335,13 @@ def implied_boxes(envelope: Envelope, certificate: Certificate, expr: BoundExpre
     surface_bound : {"quotient", "ratio"}, optional
     ratio_tolerance, ratio_max_boxes : optional
         Settings of the ratio's branch-and-bound.
+    imply_gamma_ref_dot : bool, optional
+        Also imply the ``gamma_ref_dot`` box, the rate of the governor (15)
+        (:func:`gamma_ref_rate`), instead of leaving it stated (the tube does).
+    growth_bound : bool, optional
+        Also bound ``|e_gamma_nor|`` by ``|e_gamma_nor(t0)| + (t1 - t0) sup
+        |e_gamma_nor_dot|`` over the envelope (a finite time interval only), where
+        smaller: tight on a short time slice (the tube's first).
 
     Returns
     -------
@@ -261,6 +372,18 @@ def implied_boxes(envelope: Envelope, certificate: Certificate, expr: BoundExpre
                 b[loop] = b_ratio
                 terms_e[loop] = (f"2 arctan(lambda_ratio_{loop}) / pi, lambda from sup "
                                  "|f/g| (43)")
+    t0, t1 = (float(v) for v in envelope.time)
+    if growth_bound and math.isfinite(t1):
+        # on [t0, t1] the trajectory stays in the envelope (the closure's invariance), so
+        # |e_nor(t)| <= |e_nor(t0)| + (t1 - t0) sup |e_nor_dot| over the envelope
+        for loop in ("gamma",):
+            rate = evaluate(expr.e_nor_dot[loop], envelope, expr, envelope.boxes)
+            e0 = arb(abs(float(envelope.initial.get(f"e_{loop}_nor", 0.0))))
+            b_growth = upper_float(e0 + (arb(t1) - arb(t0)) * rate.abs_upper())
+            if b_growth < b[loop]:
+                b[loop] = b_growth
+                terms_e[loop] = (f"|e_{loop}_nor(t0)| + (t1 - t0) sup |e_{loop}_nor_dot| "
+                                 "(growth over the slice)")
     if any(v >= 1.0 for v in b.values()):
         loop = next(x for x, v in b.items() if v >= 1.0)
         err = ValueError(f"the bound on |e_{loop}_nor| reaches 1: lambda_{loop} is infinite")
@@ -347,10 +470,25 @@ def implied_boxes(envelope: Envelope, certificate: Certificate, expr: BoundExpre
         raise err
     put("gamma", arg.asin() + over("gamma_minus_ref"),
         "gamma_ref = asin((-k_h e_h + h_ref_dot) / V) (15) + beta_gamma e_gamma_nor")
+    if imply_gamma_ref_dot:
+        vdot = evaluate(expr.V_dot, envelope, expr, boxes)
+        rate = gamma_ref_rate(V, e_h_box, over("gamma_minus_ref"), interval(hd_lo, hd_hi),
+                              interval(*filter_acceleration_range(
+                                  h_ref0, s.h_cmd, s.filter_zeta, s.filter_omega_n,
+                                  window)), vdot, s.k_h)
+        put("gamma_ref_dot", rate, "d/dt asin((-k_h e_h + h_ref_dot) / V) (15): e_h_dot = "
+            "V (sin gamma - sin gamma_ref) - k_h e_h, h_ref_ddot the filter's range, V_dot "
+            "of the plant")
     beta_v = arb(k["beta_V_w0"]).max(arb(k["beta_V_winf"]))
-    put("V", interval(v_lo, v_hi) + beta_v * err_box["e_V_nor"],
-        "V_des (filter range) + beta_V e_V_nor",
-        conditional="V_adj = 0 (FER not saturated, governor (14))")
+    if "V_adj" in envelope.boxes:
+        put("V", interval(v_lo, v_hi) + interval(*v_adj_box(envelope))
+            + beta_v * err_box["e_V_nor"], "V_des (filter range) + V_adj + beta_V e_V_nor "
+            "(governor (14): V_ref = V_des + V_adj)",
+            conditional="V_adj in its stated box (governor (14))")
+    else:
+        put("V", interval(v_lo, v_hi) + beta_v * err_box["e_V_nor"],
+            "V_des (filter range) + beta_V e_V_nor",
+            conditional="V_adj = 0 (FER not saturated, governor (14))")
 
     # elastic modes: x'' + 2 xi omega x' + omega^2 x = N_i + psi_i' Q_dot
     c = load_parameters(s.params).to_params()
@@ -398,7 +536,8 @@ def close(envelope: Envelope, *, surface_limit_deg: float = 30.0, limit_factor: 
           quantities: Sequence[str] | None = None,
           bounding: str = "interval", surface_bound: str = "quotient",
           initial_eta: Mapping[str, Any] | None = None,
-          initial_e_h: float | None = None, ratio_max_boxes: int = 20000) -> Certificate:
+          initial_e_h: float | None = None, ratio_max_boxes: int = 20000,
+          imply_gamma_ref_dot: bool = False, growth_bound: bool = False) -> Certificate:
     """Iterate the vehicle's envelope to an invariant one, or find what breaks it.
 
     Every iteration certifies the current envelope (the branch-and-bound of
@@ -411,7 +550,10 @@ def close(envelope: Envelope, *, surface_limit_deg: float = 30.0, limit_factor: 
     ``initial_eta`` (numbers or ``[lo, hi]`` pairs) and ``initial_e_h`` replace the
     trim's elastic state and ``|e_h0|`` at the envelope's first time (a later time
     slice starts where the flight is, see :mod:`ahv_analysis.certify.tube`);
-    ``ratio_max_boxes`` is the budget of the ratio's branch-and-bound.
+    ``ratio_max_boxes`` is the budget of the ratio's branch-and-bound;
+    ``imply_gamma_ref_dot`` implies the governor's rate too (:func:`implied_boxes`,
+    recorded as ``closure.gamma_ref_dot_implied``), ``growth_bound`` the error's
+    growth over a finite time interval (recorded as ``closure.growth_bound``).
 
     Returns
     -------
@@ -441,6 +583,7 @@ def close(envelope: Envelope, *, surface_limit_deg: float = 30.0, limit_factor: 
     certs = []
 
     def implied(env_boxes):
+        env_boxes.update(representable(env_boxes))
         env = envelope.replace(boxes={k: tuple(v) for k, v in env_boxes.items()})
         try:
             cert = certify(env, tolerance=tolerance, max_boxes=max_boxes, progress=progress,
@@ -454,7 +597,9 @@ def close(envelope: Envelope, *, surface_limit_deg: float = 30.0, limit_factor: 
 
         boxes, extra = implied_boxes(env, cert, derive_expressions(env.to_scenario()), eta0,
                                      surface_bound=surface_bound, initial_e_h=initial_e_h,
-                                     ratio_max_boxes=ratio_max_boxes)
+                                     ratio_max_boxes=ratio_max_boxes,
+                                     imply_gamma_ref_dot=imply_gamma_ref_dot,
+                                     growth_bound=growth_bound)
         return _only(boxes, quantities), extra
 
     fp = fixed_point(dict(envelope.boxes), implied, limits, max_iterations=max_iterations)
@@ -492,6 +637,8 @@ def close(envelope: Envelope, *, surface_limit_deg: float = 30.0, limit_factor: 
         "surface_bound": surface_bound,
         "initial_e_h": None if initial_e_h is None else float(initial_e_h),
         "ratio_max_boxes": int(ratio_max_boxes),
+        "gamma_ref_dot_implied": bool(imply_gamma_ref_dot),
+        "growth_bound": bool(growth_bound),
         "surface_ratio": _last_ratio(fp.iterations, certs, envelope, surface_bound,
                                      ratio_max_boxes),
     }
@@ -556,6 +703,7 @@ def recheck_closure(cert: Certificate, envelope: Envelope, expr: BoundExpression
     subs: list = []
 
     def implied(env_boxes):
+        env_boxes.update(representable(env_boxes))
         i = len(replay)
         if i >= len(saved_iterations) or "certificate" not in saved_iterations[i]:
             err = ValueError(saved_iterations[i].get("error", "no certificate saved")
@@ -572,7 +720,10 @@ def recheck_closure(cert: Certificate, envelope: Envelope, expr: BoundExpression
         boxes, extra = implied_boxes(sub_env, sub, expr, eta0,
                                      surface_bound=closure.get("surface_bound", "quotient"),
                                      initial_e_h=closure.get("initial_e_h"),
-                                     ratio_max_boxes=int(closure.get("ratio_max_boxes", 20000)))
+                                     ratio_max_boxes=int(closure.get("ratio_max_boxes", 20000)),
+                                     imply_gamma_ref_dot=bool(closure.get(
+                                         "gamma_ref_dot_implied", False)),
+                                     growth_bound=bool(closure.get("growth_bound", False)))
         return _only(boxes, closure.get("quantities")), extra
 
     start = Envelope.from_dict(saved_iterations[0]["certificate"]["envelope"],

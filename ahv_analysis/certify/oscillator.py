@@ -19,7 +19,8 @@ from flint import arb
 
 from ahv_analysis.certify.interval import lower_float, upper_float
 
-__all__ = ["oscillator_gains", "damped_cosine_l1", "free_response_bound", "filter_ranges"]
+__all__ = ["oscillator_gains", "damped_cosine_l1", "free_response_bound", "filter_ranges",
+           "filter_acceleration_range"]
 
 def damped_cosine_l1(sigma: float | arb, wd: float | arb, a: float | arb,
                      b: float | arb) -> arb:
@@ -175,19 +176,59 @@ def _window_ranges(x0, r, d, sigma, wd, w, window):
         return d * w * w / wd * (-sigma * t).exp() * (wd * t).sin()
 
     end = None if math.isinf(t1) else t1
-    pi = arb.pi()
-    pos, vel = [x(t0), x(end)], [rate(t0), rate(end)]
-    for phase, values, fn in ((arb(0), pos, x), (arb.atan2(wd, sigma), vel, rate)):
-        k = max(0, math.floor(float(((wd * t0 - phase) / pi).mid())) - 1)
-        while True:
-            tk = (phase + k * pi) / wd
-            if tk.lower() > t1:
-                break
-            if tk.upper() >= t0:
-                # a stationary point that rounding leaves straddling an end counts too
-                values.append(fn(tk))
-            k += 1
-            if k > 10000:
-                break
+    pos = _extremes(x, arb(0), wd, t0, t1, end)
+    vel = _extremes(rate, arb.atan2(wd, sigma), wd, t0, t1, end)
     return ((min(lower_float(v) for v in pos), max(upper_float(v) for v in pos)),
             (min(lower_float(v) for v in vel), max(upper_float(v) for v in vel)))
+
+
+def _extremes(fn, phase, wd, t0, t1, end):
+    """``fn`` at both ends of ``[t0, t1]`` and at every ``wd t = phase + k pi`` inside."""
+    pi = arb.pi()
+    values = [fn(t0), fn(end)]
+    k = max(0, math.floor(float(((wd * t0 - phase) / pi).mid())) - 1)
+    while True:
+        tk = (phase + k * pi) / wd
+        if tk.lower() > t1:
+            break
+        if tk.upper() >= t0:
+            # a stationary point that rounding leaves straddling an end counts too
+            values.append(fn(tk))
+        k += 1
+        if k > 10000:
+            break
+    return values
+
+
+def filter_acceleration_range(x0: float, command: float, zeta: float, omega: float,
+                              window: Sequence[float]) -> tuple[float, float]:
+    """Exact range of ``x''`` of the command filter's step response over ``window``.
+
+    ``x'' = D omega^2 / wd exp(-sigma t) (wd cos(wd t) - sigma sin(wd t))`` (the
+    derivative of :func:`filter_ranges`' ``x'``); its stationary points are where the
+    jerk ``exp(-sigma t)((sigma^2 - wd^2) sin(wd t) - 2 sigma wd cos(wd t))`` vanishes,
+    ``wd t = atan2(2 sigma wd, sigma^2 - wd^2) + k pi``.  Both ends and every
+    stationary point inside, in ``arb`` balls; returns ``(lo, hi)`` rounded outward
+    (the FPA governor's rate in :func:`ahv_analysis.certify.closure.gamma_ref_rate`).
+    """
+    if not (0.0 < zeta < 1.0) or not omega > 0.0:
+        raise ValueError(f"filter zeta = {zeta!r}, omega = {omega!r}: needs 0 < zeta < 1 "
+                         "and omega > 0")
+    t0, t1 = (float(v) for v in window)
+    if not (0.0 <= t0 <= t1):
+        raise ValueError(f"window = {window!r} must have 0 <= t0 <= t1")
+    z, w = arb(zeta), arb(omega)
+    sigma, wd = z * w, w * (1 - z * z).sqrt()
+    d = arb(command) - arb(x0)
+
+    def acc(t):
+        if t is None:
+            return arb(0)
+        t = t if isinstance(t, arb) else arb(t)
+        return d * w * w / wd * (-sigma * t).exp() * (wd * (wd * t).cos()
+                                                      - sigma * (wd * t).sin())
+
+    end = None if math.isinf(t1) else t1
+    values = _extremes(acc, arb.atan2(2 * sigma * wd, sigma * sigma - wd * wd), wd, t0, t1,
+                       end)
+    return min(lower_float(v) for v in values), max(upper_float(v) for v in values)

@@ -38,15 +38,39 @@ from flint import arb
 
 from ahv_analysis.certify.interval import compile_arb, interval, lower_float, upper_float
 
-__all__ = ["DEFAULT_SLICES", "LOOP_QUANTITIES", "slice_envelope", "tube"]
+__all__ = ["DEFAULT_SLICES", "LOOP_QUANTITIES", "STATED_WINDOWS", "slice_envelope",
+           "stated_boxes", "tube"]
 
 # slice boundaries [s]: short where the transient and the performance functions change
 # fast, long later; the last slice ends at the scenario's duration
-DEFAULT_SLICES = (0.0, 1.0, 5.0, 20.0, 60.0, 120.0)
+DEFAULT_SLICES = (0.0, 0.05, 0.25, 0.5, 1.0, 2.0, 5.0, 10.0, 20.0, 40.0, 60.0, 90.0, 120.0,
+                  180.0)
+# stated boxes per time window [s]: (t0, t1, delta_e [deg], Phi [-], V_adj [ft/s]), the
+# hull of 21 flights of the paper's scenario at +-20 % (seeds 1-20 and 2020, every
+# solver step and the 0.1-s samples of fly(paper_scenario(seed=k), engine="fast"),
+# 2026-12-24) widened by 20 % of the range on each side (rounded outward; V_adj's upper
+# end 0, the governor only lowers V_ref); before 0.05 s (the start's transient) the base
+# envelope's boxes stay.  A hypothesis: stated, checked on flights, not implied
+# (docs/certificate-tube.md).
+STATED_WINDOWS = (
+    (0.05, 0.25, (8.4, 19.2), (0.22, 0.78), (-3.0, 0.0)),
+    (0.25, 0.5, (8.5, 18.6), (0.23, 0.57), (-2.0, 0.0)),
+    (0.5, 1.0, (8.9, 19.3), (0.23, 0.55), (-2.0, 0.0)),
+    (1.0, 2.0, (9.4, 19.5), (0.24, 0.60), (-2.0, 0.0)),
+    (2.0, 5.0, (9.5, 19.6), (0.26, 0.77), (-2.0, 0.0)),
+    (5.0, 10.0, (9.7, 19.7), (0.41, 0.76), (-5.0, 0.0)),
+    (10.0, 20.0, (9.9, 19.7), (0.58, 0.76), (-59.0, 0.0)),
+    (20.0, 40.0, (9.8, 20.4), (0.70, 0.81), (-271.0, 0.0)),
+    (40.0, 60.0, (9.9, 21.6), (0.72, 0.88), (-529.0, 0.0)),
+    (60.0, 90.0, (10.0, 23.8), (0.73, 1.02), (-907.0, 0.0)),
+    (90.0, 120.0, (10.4, 25.7), (0.74, 1.20), (-1251.0, 0.0)),
+    (120.0, 180.0, (8.3, 29.1), (0.22, 1.45), (-1710.0, 0.0)),
+    (180.0, 250.0, (8.4, 32.3), (0.06, 1.55), (-2150.0, 0.0)),
+)
 # the implied boxes that belong to each loop
 LOOP_QUANTITIES = {
     "V": ("V", "e_V_nor"),
-    "gamma": ("h", "gamma", "e_gamma_nor", "delta_c"),
+    "gamma": ("h", "gamma", "e_gamma_nor", "delta_c", "gamma_ref_dot"),
     "alpha": ("alpha", "e_alpha_nor"),
     "Q": ("Q", "e_Q_nor", "delta_e", "eta1", "eta1_dot", "eta1_ddot", "eta2", "eta2_dot",
           "eta2_ddot"),
@@ -65,7 +89,25 @@ def _beta(k, loop, envelope):
 DEFAULT_RHO = {"V": 0.5, "gamma": 0.5, "alpha": 0.1}
 
 
-def slice_envelope(base, t0: float, t1: float, *, initial=None, rho=None):
+def stated_boxes(base, t0: float, t1: float, windows=STATED_WINDOWS) -> dict:
+    """The stated ``delta_e``, ``Phi`` (and ``V_adj``) boxes of the slice ``[t0, t1]``.
+
+    The hull of the rows of ``windows`` that overlap the slice, native units; empty
+    when the slice starts before the first row or runs past the last (then the base
+    envelope's boxes stay).  ``V_adj`` only when the base envelope has such a box.
+    """
+    rows = [r for r in windows if r[0] < t1 and r[1] > t0]
+    if not rows or t0 < rows[0][0] - 1e-12 or t1 > max(r[1] for r in windows) + 1e-12:
+        return {}
+    deg = math.pi / 180.0
+    out = {"delta_e": (min(r[2][0] for r in rows) * deg, max(r[2][1] for r in rows) * deg),
+           "Phi": (min(r[3][0] for r in rows), max(r[3][1] for r in rows))}
+    if "V_adj" in base.boxes:
+        out["V_adj"] = (min(r[4][0] for r in rows), max(r[4][1] for r in rows))
+    return out
+
+
+def slice_envelope(base, t0: float, t1: float, *, initial=None, rho=None, stated=None):
     """The envelope of the slice ``[t0, t1]`` (module docstring).
 
     Parameters
@@ -79,26 +121,32 @@ def slice_envelope(base, t0: float, t1: float, *, initial=None, rho=None):
     rho : mapping, optional
         ``|e_x_nor| <= rho_x`` for ``x`` in V, gamma, alpha: the error boxes and the
         state boxes derived from them (default 1: the widest, ``|e_nor| < 1``).
+    stated : mapping, optional
+        Stated boxes of the slice (native units) over the base's, e.g.
+        :func:`stated_boxes`; ``V_adj``'s enters ``V``.
     """
-    from ahv_analysis.certify.oscillator import filter_ranges
+    from ahv_analysis.certify.closure import evaluate, gamma_ref_rate, v_adj_box
+    from ahv_analysis.certify.oscillator import filter_acceleration_range, filter_ranges
     from ahv_analysis.controllers.scenario import initial_references
     from ahv_analysis.symbolic.expressions import derive_expressions
 
     if not (0.0 <= t0 < t1):
         raise ValueError(f"slice [{t0!r}, {t1!r}] must satisfy 0 <= t0 < t1")
-    env = base.replace(time=(float(t0), float(t1)), name=f"{base.name} [{t0:g}, {t1:g}] s",
-                       initial=dict(initial if initial is not None else base.initial))
+    first = dict(initial if initial is not None else base.initial)
     rho = {x: float((rho or {}).get(x, 1.0)) for x in ("V", "gamma", "alpha")}
     for x, r in rho.items():
         if not 0.0 < r <= 1.0:
             raise ValueError(f"rho[{x!r}] = {r!r} must lie in (0, 1]")
     start = {f"e_{x}_nor": (-r, r) for x, r in rho.items()}
-    for key, value in env.initial.items():
-        if key in start and abs(value) > start[key][1]:
+    for key, value in first.items():
+        box = start.get(key, base.boxes.get(key))
+        if box is not None and not box[0] <= value <= box[1]:
             r = min(abs(value) * 1.05, 1.0)
-            start[key] = (-r, r)
-            rho[key[2:-4]] = r
-    env = env.replace(boxes=start)
+            start[key] = (min(box[0], -r), max(box[1], r))
+            if key in ("e_V_nor", "e_gamma_nor", "e_alpha_nor"):
+                rho[key[2:-4]] = r
+    env = base.replace(time=(float(t0), float(t1)), name=f"{base.name} [{t0:g}, {t1:g}] s",
+                       initial=first, boxes={**start, **dict(stated or {})})
     s = env.to_scenario()
     expr = derive_expressions(s)
     k = expr.constants
@@ -108,7 +156,7 @@ def slice_envelope(base, t0: float, t1: float, *, initial=None, rho=None):
     (h_lo, h_hi), (hd_lo, hd_hi) = filter_ranges(h_ref0, s.h_cmd, s.filter_zeta,
                                                  s.filter_omega_n, window=(t0, t1))
     b_v = _beta(k, "V", env)
-    V = interval(v_lo, v_hi) + interval(-1, 1) * b_v * arb(rho["V"])
+    V = interval(v_lo, v_hi) + interval(*v_adj_box(env)) + interval(-1, 1) * b_v * arb(rho["V"])
     b_g = _beta(k, "gamma", env) * arb(rho["gamma"])
     e_h = (V.abs_upper() * b_g / arb(s.k_h)).max(arb(abs(float(s.e_h0))))
     h = interval(h_lo, h_hi) + interval(-1, 1) * e_h
@@ -130,7 +178,20 @@ def slice_envelope(base, t0: float, t1: float, *, initial=None, rho=None):
     boxes = {"V": (lower_float(V), upper_float(V)), "h": (lower_float(h), upper_float(h)),
              "gamma": (lower_float(gamma), upper_float(gamma)),
              "alpha": (lower_float(alpha), upper_float(alpha))}
-    return env.replace(boxes=boxes)
+    # the governor's rate over these boxes (the closure implies it again each iteration)
+    env = env.replace(boxes=boxes)
+    rate = gamma_ref_rate(V, interval(-1, 1) * e_h, b_g, interval(hd_lo, hd_hi),
+                          interval(*filter_acceleration_range(
+                              h_ref0, s.h_cmd, s.filter_zeta, s.filter_omega_n,
+                              (t0, t1))),
+                          evaluate(expr.V_dot, env, expr, env.boxes), s.k_h)
+    return env.replace(boxes={"gamma_ref_dot": (lower_float(rate), upper_float(rate))})
+
+
+def _file_key(name):
+    from ahv_analysis.certify.hypothesis import VARIABLES
+
+    return VARIABLES[name][0]
 
 
 def _e_h_bound(env, h_box):
@@ -145,6 +206,33 @@ def _e_h_bound(env, h_box):
     # the slice's boxes are h_ref's range +- e (implied and stated alike), so e is the
     # overhang of the h box beyond the range on either side
     return float(max(h_box[1] - r_hi, r_lo - h_box[0], 0.0))
+
+
+def _decayed(cert, e0, bound, duration):
+    """``|e_gamma_nor(t1)|`` from (43) over a slice of length ``duration`` [s].
+
+    With ``delta_c = -k tan(pi e / 2)`` (41), ``e_nor_dot = f + g delta_c``, so above the
+    threshold ``e* = 2 arctan(R / k) / pi`` (``R = sup |f / g|``) ``d|e|/dt <= -g_min (k
+    |e_tan| - R) <= -g_min k pi / 2 (|e| - e*)`` (``tan`` has slope ``>= pi / 2`` in
+    ``pi e / 2``): ``|e(t1)| <= e* + max(0, |e0| - e*) exp(-g_min k pi / 2 duration)``,
+    never above the slice's certified ``bound``.  ``R`` and ``g_min`` are the slice's
+    last certificate's (its final envelope, where the trajectory stays).
+    """
+    from ahv_analysis.certify.hypothesis import Envelope
+    from ahv_analysis.symbolic.expressions import derive_expressions
+
+    ratio = (cert.closure.get("surface_ratio") or {}).get("delta_c")
+    if ratio is None or not math.isfinite(duration):
+        return float(bound)
+    scenario = Envelope.from_dict(cert.envelope, origin="tube slice").to_scenario()
+    k = arb(float(derive_expressions(scenario).constants["k_gamma"]))
+    r = arb(float(ratio["ratio"]["certified"]))
+    g_min = arb(float(cert.brackets["gamma"]["g_min"]["certified"]))
+    e_star = 2 * (r / k).atan() / arb.pi()
+    excess = (arb(abs(float(e0))) - e_star).max(arb(0))
+    rate = g_min * k * arb.pi() / 2
+    end = e_star + excess * (-rate * arb(float(duration))).exp()
+    return min(float(bound), upper_float(end))
 
 
 def _loop_of(quantity):
@@ -168,7 +256,7 @@ def tube(base, *, slices: Sequence[float] | None = None, end: float | None = Non
          tolerance: float = 0.01, max_boxes: int = 20000, max_iterations: int = 8,
          surface_limit_deg: float = 30.0, limit_factor: float = 4.0,
          bounding: str = "interval", progress: bool = False,
-         rho: dict | None = None, ratio_max_boxes: int = 100000) -> dict:
+         rho: dict | None = None, ratio_max_boxes: int = 100000, stated=None) -> dict:
     """Close every time slice of the flight on its own (module docstring).
 
     Parameters
@@ -186,6 +274,9 @@ def tube(base, *, slices: Sequence[float] | None = None, end: float | None = Non
         (:func:`~ahv_analysis.certify.closure.default_limits`).
     ratio_max_boxes : int, optional
         Budget of the ratio's branch-and-bound (43) per surface and iteration.
+    stated : callable, optional
+        ``stated(t0, t1)`` -> the slice's stated boxes (native units); default
+        :func:`stated_boxes` of :data:`STATED_WINDOWS`.
 
     Returns
     -------
@@ -222,9 +313,10 @@ def tube(base, *, slices: Sequence[float] | None = None, end: float | None = Non
     out, certs = [], {}
     for index, (t0, t1) in enumerate(bounds):
         t_slice = time.perf_counter()
+        given = stated_boxes(base, t0, t1) if stated is None else dict(stated(t0, t1))
         env = slice_envelope(base, t0, t1, initial=initial,
-                             rho=DEFAULT_RHO if rho is None else rho)
-        widest = slice_envelope(base, t0, t1, initial=initial)
+                             rho=DEFAULT_RHO if rho is None else rho, stated=given)
+        widest = slice_envelope(base, t0, t1, initial=initial, stated=given)
         limits = default_limits(widest, surface_limit_deg=surface_limit_deg,
                                 limit_factor=limit_factor)
         opts = {"limits": limits, "surface_limit_deg": surface_limit_deg,
@@ -232,7 +324,8 @@ def tube(base, *, slices: Sequence[float] | None = None, end: float | None = Non
                 "max_iterations": max_iterations, "tolerance": tolerance,
                 "max_boxes": max_boxes, "bounding": bounding, "progress": progress,
                 "surface_bound": "ratio", "initial_eta": eta0, "initial_e_h": e_h0,
-                "ratio_max_boxes": ratio_max_boxes}
+                "ratio_max_boxes": ratio_max_boxes, "imply_gamma_ref_dot": True,
+                "growth_bound": True}
         attempts, loops = [], list(LOOP_QUANTITIES)
         cert = close(env, **opts)
         attempts.append({"quantities": None, **_verdict(cert)})
@@ -271,9 +364,17 @@ def tube(base, *, slices: Sequence[float] | None = None, end: float | None = Non
                                              and dc["box"][1] <= limit),
                  "delta_c_implied_deg": None if dc is None else
                  [math.degrees(v) for v in dc["box"]],
-                 "bound_e_nor": bound_e}
-        # the next slice starts where this one leaves the flight
-        initial = {f"e_{x}_nor": min(b, 0.999999) for x, b in bound_e.items()}
+                 "bound_e_nor": bound_e,
+                 "stated_boxes": {q: list(env.to_dict()["boxes"][_file_key(q)])
+                                  for q in given},
+                 "gamma_ref_dot_deg_s": [math.degrees(v) for v in env.box("gamma_ref_dot")]}
+        # the next slice starts where this one leaves the flight: the certified bounds,
+        # the FPA error's decayed by (43) towards its threshold (_decayed)
+        end_e = dict(bound_e)
+        end_e["gamma"] = _decayed(last, initial.get("e_gamma_nor", 0.0), bound_e["gamma"],
+                                  t1 - t0)
+        entry["e_nor_end"] = end_e
+        initial = {f"e_{x}_nor": min(b, 0.999999) for x, b in end_e.items()}
         # elastic state and |e_h| at t1: the implied boxes when their loop closes, else
         # the slice's stated boxes (its hypothesis)
         source = full_implied if "Q" in closed_loops else {}
@@ -283,8 +384,11 @@ def tube(base, *, slices: Sequence[float] | None = None, end: float | None = Non
             else list(env.box("h"))
         e_h0 = _e_h_bound(env, h_box)
         if index + 1 < len(bounds):
-            nxt = slice_envelope(base, *bounds[index + 1], initial=initial,
-                                 rho=DEFAULT_RHO if rho is None else rho)
+            nb = bounds[index + 1]
+            nxt = slice_envelope(base, *nb, initial=initial,
+                                 rho=DEFAULT_RHO if rho is None else rho,
+                                 stated=stated_boxes(base, *nb) if stated is None
+                                 else dict(stated(*nb)))
             entry["hands_off"] = {
                 q: bool(q in full_implied and nxt.box(q)[0] <= full_implied[q]["box"][0]
                         and full_implied[q]["box"][1] <= nxt.box(q)[1])
