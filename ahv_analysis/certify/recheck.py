@@ -337,7 +337,7 @@ _ENVELOPE = {"name", "description", "time_s", "scenario", "uncertainty", "boxes"
 _CLOSURE = {"closed", "invariant_envelope", "broken_by", "limits", "surface_limit_deg",
             "limit_factor", "max_iterations", "initial_eta", "quantities", "stated",
             "conditional", "iterations", "surface_bound", "initial_e_h", "ratio_max_boxes",
-            "surface_ratio", "initial_eta_given"}
+            "surface_ratio", "initial_eta_given", "gamma_ref_dot_implied", "growth_bound"}
 _ITERATION = {"implied", "extra", "certificate", "error"}
 
 
@@ -483,9 +483,9 @@ def _closure_settings(closure: Mapping[str, Any]) -> tuple[str | None, str]:
     if e_h is not None and (not isinstance(e_h, (int, float)) or isinstance(e_h, bool)
                             or not math.isfinite(e_h)):
         return "closure.initial_e_h", f"initial_e_h = {e_h!r} is not a finite number or null"
-    given = closure.get("initial_eta_given", False)
-    if not isinstance(given, bool):
-        return "closure.initial_eta_given", f"initial_eta_given = {given!r} is not a bool"
+    for key in ("initial_eta_given", "gamma_ref_dot_implied", "growth_bound"):
+        if not isinstance(closure.get(key, False), bool):
+            return f"closure.{key}", f"{key} = {closure.get(key)!r} is not a bool"
     return None, "settings allowed by the command"
 
 
