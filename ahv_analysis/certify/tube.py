@@ -50,9 +50,11 @@ DEFAULT_SLICES = (0.0, 0.05, 0.25, 0.5, 1.0, 2.0, 5.0, 10.0, 20.0, 40.0, 60.0, 9
 # solver step and the 0.1-s samples of fly(paper_scenario(seed=k), engine="fast"),
 # 2026-12-24) widened by 20 % of the range on each side (rounded outward; V_adj's upper
 # end 1 ft/s: the governor lowers V_ref, the flights' V_adj reaches +5e-6 ft/s at most);
-# before 0.05 s (the start's transient) the base envelope's boxes stay.  A hypothesis: stated, checked on flights, not implied
+# before 0.05 s (the start's transient) the base envelope's delta_e and Phi boxes stay
+# (None).  A hypothesis: stated, checked on flights, not implied
 # (docs/certificate-tube.md).
 STATED_WINDOWS = (
+    (0.0, 0.05, None, None, (-2.0, 1.0)),
     (0.05, 0.25, (8.4, 19.2), (0.22, 0.78), (-3.0, 1.0)),
     (0.25, 0.5, (8.5, 18.6), (0.23, 0.57), (-2.0, 1.0)),
     (0.5, 1.0, (8.9, 19.3), (0.23, 0.55), (-2.0, 1.0)),
@@ -100,10 +102,14 @@ def stated_boxes(base, t0: float, t1: float, windows=STATED_WINDOWS) -> dict:
     if not rows or t0 < rows[0][0] - 1e-12 or t1 > max(r[1] for r in windows) + 1e-12:
         return {}
     deg = math.pi / 180.0
-    out = {"delta_e": (min(r[2][0] for r in rows) * deg, max(r[2][1] for r in rows) * deg),
-           "Phi": (min(r[3][0] for r in rows), max(r[3][1] for r in rows))}
-    if "V_adj" in base.boxes:
-        out["V_adj"] = (min(r[4][0] for r in rows), max(r[4][1] for r in rows))
+    out = {}
+    for name, col, unit in (("delta_e", 2, deg), ("Phi", 3, 1.0), ("V_adj", 4, 1.0)):
+        if name == "V_adj" and "V_adj" not in base.boxes:
+            continue
+        # a row without a box (None) keeps the base's over the slice
+        if any(r[col] is None for r in rows):
+            continue
+        out[name] = (min(r[col][0] for r in rows) * unit, max(r[col][1] for r in rows) * unit)
     return out
 
 
