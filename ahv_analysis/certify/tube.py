@@ -7,15 +7,26 @@ at ``t = 0``, their widest.  :func:`tube` cuts the flight into time slices
 the controller commands over it:
 
 * ``V``: the velocity filter's exact range over the slice
-  (:func:`~ahv_analysis.certify.oscillator.filter_ranges` with ``window``) ``+- beta_V(t_k)``;
+  (:func:`~ahv_analysis.certify.oscillator.filter_ranges` with ``window``) plus the
+  slice's ``V_adj`` box (the governor (14): ``V = V_des + V_adj + e_V``)
+  ``+- beta_V(t_k)``;
 * ``h``: the altitude filter's range ``+- V_max beta_gamma(t_k) / k_h`` (the governor
   (15) with ``|e_gamma_nor| < 1``, the closure's comparison lemma);
 * ``gamma``: the governor (15) over those boxes, ``asin((-k_h e_h + h_ref_dot) / V)``,
   ``+- beta_gamma(t_k)``;
 * ``alpha``: ``alpha_nom - beta_gamma e_gamma_nor + beta_alpha e_alpha_nor`` (34)-(38)
   over the slice with ``|e_nor| <= 1``;
+* ``gamma_ref_dot``: the governor's rate over those boxes
+  (:func:`~ahv_analysis.certify.closure.gamma_ref_rate`, with the altitude filter's
+  exact acceleration range), implied again by the closure in every iteration;
+* ``delta_e``, ``Phi``, ``V_adj``: stated per slice (:data:`STATED_WINDOWS`, from
+  flights, listed per slice as ``stated_boxes``);
 * every other box as the base envelope states it; the time interval is the slice (so
   every performance function and the nominal AoA are taken over it).
+
+The FPA error's bound also uses its growth over the slice (``growth_bound``, tight on
+the short first slices) and, handed to the next slice, its decay by (43) towards the
+threshold ``2 arctan(R / k_gamma) / pi`` (:func:`_decayed`).
 
 Each slice is then closed on its own (:func:`~ahv_analysis.certify.closure.close`,
 with the ratio bound (43) for the surfaces, ``surface_bound="ratio"``): its initial
@@ -43,8 +54,8 @@ __all__ = ["DEFAULT_SLICES", "LOOP_QUANTITIES", "STATED_WINDOWS", "slice_envelop
 
 # slice boundaries [s]: short where the transient and the performance functions change
 # fast, long later; the last slice ends at the scenario's duration
-DEFAULT_SLICES = (0.0, 0.05, 0.25, 0.5, 1.0, 2.0, 5.0, 10.0, 20.0, 40.0, 60.0, 90.0, 120.0,
-                  180.0)
+DEFAULT_SLICES = (0.0, 0.05, 0.25, 0.5, 1.0, 2.0, 5.0) + tuple(
+    float(t) for t in range(10, 120, 5)) + tuple(float(t) for t in range(120, 250, 10))
 # stated boxes per time window [s]: (t0, t1, delta_e [deg], Phi [-], V_adj [ft/s]), the
 # hull of 21 flights of the paper's scenario at +-20 % (seeds 1-20 and 2020, every
 # solver step and the 0.1-s samples of fly(paper_scenario(seed=k), engine="fast"),
@@ -62,12 +73,29 @@ STATED_WINDOWS = (
     (2.0, 5.0, (9.5, 19.6), (0.26, 0.77), (-2.0, 1.0)),
     (5.0, 10.0, (9.7, 19.7), (0.41, 0.76), (-5.0, 1.0)),
     (10.0, 20.0, (9.9, 19.7), (0.58, 0.76), (-59.0, 1.0)),
-    (20.0, 40.0, (9.8, 20.4), (0.70, 0.81), (-271.0, 1.0)),
-    (40.0, 60.0, (9.9, 21.6), (0.72, 0.88), (-529.0, 1.0)),
-    (60.0, 90.0, (10.0, 23.8), (0.73, 1.02), (-907.0, 1.0)),
-    (90.0, 120.0, (10.4, 25.7), (0.74, 1.20), (-1251.0, 1.0)),
-    (120.0, 180.0, (8.3, 29.1), (0.22, 1.45), (-1710.0, 1.0)),
-    (180.0, 250.0, (8.4, 32.3), (0.06, 1.55), (-2150.0, 1.0)),
+    (20.0, 30.0, (9.8, 19.8), (0.71, 0.77), (-152.0, 1.0)),
+    (30.0, 40.0, (9.8, 20.4), (0.72, 0.80), (-266.0, 1.0)),
+    (40.0, 50.0, (10.0, 20.9), (0.73, 0.84), (-392.0, 1.0)),
+    (50.0, 60.0, (10.2, 21.5), (0.74, 0.88), (-519.0, 1.0)),
+    (60.0, 70.0, (10.3, 22.3), (0.75, 0.92), (-650.0, 1.0)),
+    (70.0, 80.0, (10.5, 22.8), (0.75, 0.97), (-775.0, 1.0)),
+    (80.0, 90.0, (10.6, 23.7), (0.76, 1.02), (-898.0, 1.0)),
+    (90.0, 100.0, (10.7, 24.2), (0.76, 1.07), (-1020.0, 1.0)),
+    (100.0, 110.0, (10.7, 24.9), (0.76, 1.13), (-1136.0, 1.0)),
+    (110.0, 120.0, (10.6, 25.7), (0.75, 1.20), (-1251.0, 1.0)),
+    (120.0, 130.0, (9.4, 26.3), (0.49, 1.30), (-1354.0, 1.0)),
+    (130.0, 140.0, (8.6, 27.2), (0.41, 1.34), (-1436.0, 1.0)),
+    (140.0, 150.0, (9.0, 27.4), (0.37, 1.36), (-1513.0, 1.0)),
+    (150.0, 160.0, (9.0, 28.1), (0.30, 1.41), (-1582.0, 1.0)),
+    (160.0, 170.0, (8.9, 28.6), (0.27, 1.43), (-1649.0, 1.0)),
+    (170.0, 180.0, (8.9, 29.0), (0.22, 1.45), (-1710.0, 1.0)),
+    (180.0, 190.0, (8.8, 29.5), (0.18, 1.49), (-1771.0, 1.0)),
+    (190.0, 200.0, (8.8, 29.8), (0.17, 1.39), (-1830.0, 1.0)),
+    (200.0, 210.0, (8.7, 30.4), (0.13, 1.46), (-1889.0, 1.0)),
+    (210.0, 220.0, (8.7, 30.8), (0.11, 1.53), (-1951.0, 1.0)),
+    (220.0, 230.0, (8.7, 31.2), (0.09, 1.53), (-2013.0, 1.0)),
+    (230.0, 240.0, (8.6, 31.9), (0.07, 1.55), (-2080.0, 1.0)),
+    (240.0, 250.0, (8.6, 32.2), (0.10, 1.31), (-2150.0, 1.0)),
 )
 # the implied boxes that belong to each loop
 LOOP_QUANTITIES = {
@@ -294,7 +322,11 @@ def tube(base, *, slices: Sequence[float] | None = None, end: float | None = Non
         iteration), ``bound_e_nor`` (certified, per loop), ``hands_off`` (whether the
         slice's implied states at its end lie in the next slice's boxes) and
         ``wall_time_s``; ``certificates`` (slice index to the full certificate of the
-        slice's last closure, re-checkable); ``closed_loops_all`` (loops that close in
+        slice's last closure, re-checkable); per slice also ``stated_boxes`` (the
+        slice's stated ``delta_e``, ``Phi``, ``V_adj`` boxes, file units),
+        ``gamma_ref_dot_deg_s`` (the slice's first ``gamma_ref_dot`` box) and
+        ``e_nor_end`` (the error bounds handed to the next slice);
+        ``closed_loops_all`` (loops that close in
         every slice); ``canard_closes`` (``delta_c`` implied inside its limit in every
         slice); ``wall_time_s``.
 
