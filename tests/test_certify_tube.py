@@ -173,10 +173,11 @@ def test_a_tube_slice_breaks_by_the_canard_and_keeps_V_and_alpha():
     from ahv_analysis.certify.hypothesis import default_envelope
     from ahv_analysis.certify.tube import tube
 
-    # the first second of the paper's flight at +-20 %: measured 2026-12-24 (the
-    # docs/certificate-tube.md table): the canard's ratio bound (43) is about 52 deg,
-    # over the 30 deg limit, so the whole closure breaks by delta_c; with the FPA and
-    # pitch loops set aside the V and AoA loops close
+    # the first second of the paper's flight at +-20 % as one slice: the base envelope's
+    # delta_e box (-2..25 deg) holds over it, and the canard's ratio bound (43) stays
+    # over the 30 deg limit (about 39 deg, docs/certificate-tube.md, 2026-12-24), and
+    # one second is too long for the growth bound; the whole closure breaks by delta_c,
+    # with the FPA and pitch loops set aside the V and AoA loops close
     result = tube(default_envelope(), slices=[0.0], end=1.0)
     (first,) = result["slices"]
     assert not first["closed"]
