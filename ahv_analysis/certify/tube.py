@@ -159,7 +159,12 @@ def slice_envelope(base, t0: float, t1: float, *, initial=None, rho=None, stated
         Stated boxes of the slice (native units) over the base's, e.g.
         :func:`stated_boxes`; ``V_adj``'s enters ``V``.
     """
-    from ahv_analysis.certify.closure import evaluate, gamma_ref_rate, v_adj_box
+    from ahv_analysis.certify.closure import (
+        evaluate,
+        gamma_ref_rate,
+        representable,
+        v_adj_box,
+    )
     from ahv_analysis.certify.oscillator import filter_acceleration_range, filter_ranges
     from ahv_analysis.controllers.scenario import initial_references
     from ahv_analysis.symbolic.expressions import derive_expressions
@@ -219,7 +224,9 @@ def slice_envelope(base, t0: float, t1: float, *, initial=None, rho=None, stated
                               h_ref0, s.h_cmd, s.filter_zeta, s.filter_omega_n,
                               (t0, t1))),
                           evaluate(expr.V_dot, env, expr, env.boxes), s.k_h)
-    return env.replace(boxes={"gamma_ref_dot": (lower_float(rate), upper_float(rate))})
+    env = env.replace(boxes={"gamma_ref_dot": (lower_float(rate), upper_float(rate))})
+    # the boxes a saved envelope states exactly (the closure's first iteration keeps them)
+    return env.replace(boxes={k: tuple(v) for k, v in representable(env.boxes).items()})
 
 
 def _file_key(name):
@@ -304,7 +311,7 @@ def tube(base, *, slices: Sequence[float] | None = None, end: float | None = Non
         As for :func:`~ahv_analysis.certify.closure.close`.
     rho : mapping, optional
         Each slice's first error boxes (:func:`slice_envelope`; default
-        :data:`DEFAULT_RHO`); its limits are the ``rho = 1`` slice's
+        :data:`DEFAULT_RHO`); its limits are those of the slice's first envelope
         (:func:`~ahv_analysis.certify.closure.default_limits`).
     ratio_max_boxes : int, optional
         Budget of the ratio's branch-and-bound (43) per surface and iteration.
@@ -354,8 +361,9 @@ def tube(base, *, slices: Sequence[float] | None = None, end: float | None = Non
         given = stated_boxes(base, t0, t1) if stated is None else dict(stated(t0, t1))
         env = slice_envelope(base, t0, t1, initial=initial,
                              rho=DEFAULT_RHO if rho is None else rho, stated=given)
-        widest = slice_envelope(base, t0, t1, initial=initial, stated=given)
-        limits = default_limits(widest, surface_limit_deg=surface_limit_deg,
+        # the limits of the slice's own first envelope: what the closure's default gives
+        # (so that certify --recheck re-derives them from the saved certificate)
+        limits = default_limits(env, surface_limit_deg=surface_limit_deg,
                                 limit_factor=limit_factor)
         opts = {"limits": limits, "surface_limit_deg": surface_limit_deg,
                 "limit_factor": limit_factor,
