@@ -292,3 +292,28 @@ def test_search_on_a_small_grid_reports_the_surface_bound():
 def test_close_options_refused(argv, message, capsys):
     assert main(["certify", "--no-progress"] + argv) == 2
     assert message in capsys.readouterr().err
+
+
+def test_representable_boxes_read_back_exactly_and_only_grow():
+    import random
+
+    from ahv_analysis.certify.closure import representable
+    from ahv_analysis.certify.hypothesis import Envelope, default_envelope
+
+    env = default_envelope()
+    rng = random.Random(5)
+    for _ in range(500):
+        lo = rng.uniform(-0.02, 0.02)
+        hi = lo + rng.uniform(0.0, 0.02)
+        boxes = representable({"gamma_ref_dot": (lo, hi), "alpha": (lo + 0.03, hi + 0.03),
+                               "h": (80000.0 + lo, 80001.0 + hi)})
+        # outward, by a few ulps at most, and idempotent
+        assert boxes["gamma_ref_dot"][0] <= lo and hi <= boxes["gamma_ref_dot"][1]
+        assert math.isclose(boxes["gamma_ref_dot"][0], lo, rel_tol=1e-14, abs_tol=1e-300)
+        assert representable(boxes) == boxes
+        assert boxes["h"] == [80000.0 + lo, 80001.0 + hi]     # a factor of 1: unchanged
+        # the saved envelope (degrees in the file) reads back as the same floats
+        e = env.replace(boxes={k: tuple(v) for k, v in boxes.items()})
+        back = Envelope.from_dict(e.to_dict())
+        for name in boxes:
+            assert back.boxes[name] == e.boxes[name]

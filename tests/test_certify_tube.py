@@ -288,3 +288,17 @@ def test_a_short_first_slice_closes_the_canard_and_holds_the_flight():
         cols.append(a + (b - a) * rng.random(50000))
     certified = cert.closure["surface_ratio"]["delta_c"]["ratio"]["certified"]
     assert np.all(ratio(*cols) <= certified)
+    # the decay (43) handed to the next slice against the slowest admissible error: the
+    # comparison ODE e' = g_min (R - k tan(pi e / 2)) (|f| = R g, g = g_min) integrated
+    # by scipy from e = 0.9 over 2 s ends at or below the bound _decayed gives
+    from scipy.integrate import solve_ivp
+
+    from ahv_analysis.certify.tube import _decayed
+
+    k = float(expr.constants["k_gamma"])
+    g_min = float(cert.brackets["gamma"]["g_min"]["certified"])
+    sol = solve_ivp(lambda t, y: [g_min * (certified - k * math.tan(math.pi * y[0] / 2))],
+                    (0.0, 2.0), [0.9], rtol=1e-10, atol=1e-12)
+    end = _decayed(cert, 0.9, 0.999, 2.0)
+    e_star = 2 * math.atan(certified / k) / math.pi
+    assert e_star < sol.y[0, -1] <= end < 0.9
