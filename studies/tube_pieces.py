@@ -107,21 +107,32 @@ def flown_dc_deg(nominal, seeds, piece, t0, t1):
     return math.degrees(worst)
 
 
+def piece_coefficients(coefs, fractions, piece):
+    """The coefficient box of ``piece`` in the form ``ratio_bracket`` takes.
+
+    ``coefs``/``fractions`` as :func:`~ahv_analysis.certify.ratio.envelope_boxes` gives
+    them (``(nominal, lo, hi)`` and the relative half-width); each coefficient of
+    ``piece`` becomes ``nominal (1 + [a, b])`` as a ball about a shifted nominal,
+    widened by a relative 1e-12 so that the pieces' balls cover the whole box.
+    """
+    coefs, fractions = dict(coefs), dict(fractions)
+    for key, (a, b) in piece.items():
+        if key not in coefs:
+            continue
+        nom, mid, half = float(coefs[key][0]), 0.5 * (a + b), 0.5 * (b - a)
+        centre, frac = nom * (1 + mid), half / (1 + mid) * (1 + 1e-12)
+        coefs[key] = (centre, *sorted((centre * (1 - frac), centre * (1 + frac))))
+        fractions[key] = frac
+    return coefs, fractions
+
+
 def ratio_deg(base, t0, t1, rho_gamma, stated, piece, max_boxes):
     """``[found, certified]`` of ``sup |f_gamma/g_gamma|`` [deg] over the piece."""
     env = slice_envelope(base, t0, t1, rho={"V": 0.5, "gamma": rho_gamma, "alpha": 0.1},
                          stated=stated)
     expr = derive_expressions(env.to_scenario())
     boxes, coefs, fractions = envelope_boxes(expr, env)
-    for key, (a, b) in piece.items():
-        if key not in coefs:
-            continue
-        # the piece nom (1 + [a, b]) as a ball about a shifted nominal, widened by a
-        # relative 1e-12 so that the pieces' balls cover the box
-        nom, mid, half = float(expr.nominal[key]), 0.5 * (a + b), 0.5 * (b - a)
-        centre, frac = nom * (1 + mid), half / (1 + mid) * (1 + 1e-12)
-        coefs[key] = (centre, *sorted((centre * (1 - frac), centre * (1 + frac))))
-        fractions[key] = frac
+    coefs, fractions = piece_coefficients(coefs, fractions, piece)
     br = ratio_bracket(expr.f("gamma"), expr.g("gamma"), boxes, coefs, fractions,
                        max_boxes=max_boxes)
     return math.degrees(br["found"]), math.degrees(br["certified"])

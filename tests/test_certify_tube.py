@@ -305,3 +305,73 @@ def test_a_short_first_slice_closes_the_canard_and_holds_the_flight():
     end = _decayed(cert, 0.9, 0.999, 2.0)
     e_star = 2 * math.atan(certified / k) / math.pi
     assert e_star < sol.y[0, -1] <= end < 0.9
+
+
+def _tube_pieces():
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1] / "studies" / "tube_pieces.py"
+    spec = importlib.util.spec_from_file_location("tube_pieces", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_coefficient_pieces_cover_the_box():
+    # the certificate over the box is the union over its pieces only if the pieces'
+    # rigorous coefficient balls (what the ratio's objective builds in arb from the
+    # centre and the fraction) cover nom (1 +- 0.2) without a gap
+    from flint import arb
+
+    tp = _tube_pieces()
+    coefs = {"CD_de2": (0.81993, 0.81993 * 0.8, 0.81993 * 1.2),
+             "CM_de": (-1.2897, -1.2897 * 1.2, -1.2897 * 0.8)}
+    fractions = {"CD_de2": 0.2, "CM_de": 0.2}
+    for key in coefs:
+        nom = arb(coefs[key][0])
+        # the box's ends as the unpartitioned objective builds them (arb(0.2) is the
+        # float 0.2); a union's radius is rounded up, so compare with the ends
+        ends = sorted((nom * (1 - arb(0.2)), nom * (1 + arb(0.2))), key=lambda x: float(x.mid()))
+        balls = []
+        for piece in tp.pieces([key], 8):
+            c, f = tp.piece_coefficients(coefs, fractions, piece)
+            centre, frac = arb(c[key][0]), arb(f[key])
+            balls.append((centre * (1 - frac)).union(centre * (1 + frac)))
+            # the piece's float box is its own part of the whole box
+            a, b = piece[key]
+            lo, hi = sorted((coefs[key][0] * (1 + a), coefs[key][0] * (1 + b)))
+            assert c[key][1] == pytest.approx(lo, rel=1e-11)
+            assert c[key][2] == pytest.approx(hi, rel=1e-11)
+        balls.sort(key=lambda x: float(x.mid()))
+        assert balls[0].lower() <= ends[0].lower() and balls[-1].upper() >= ends[1].upper()
+        for left, right in zip(balls, balls[1:]):
+            assert left.upper() >= right.lower()  # neighbours overlap: no gap
+
+
+def test_a_draw_of_the_box_flies_the_elevator_past_its_limit():
+    # studies/tube_pieces.py, 2026-12-24 (docs/certificate-tube.md, "Partitioning the
+    # coefficient box"): seed 8's +-20 % draw with C_D,de2 mapped into +10..+20 % and
+    # C_M,de into -20..-10 % flies delta_e to 49.7 deg at 250 s (past 30 deg at 168 s)
+    # and chokes to V_adj = -3,422 ft/s; the 21 flights behind STATED_WINDOWS reach
+    # 32.2 deg at most on 240-250 s
+    from ahv_analysis.certify.tube import STATED_WINDOWS
+    from ahv_analysis.controllers.scenario import paper_scenario, parameter_sets
+    from ahv_analysis.simulation.run import fly
+
+    tp = _tube_pieces()
+    nominal = parameter_sets(paper_scenario())[0]
+    piece = {"CD_de2": (0.1, 0.2), "CM_de": (-0.2, -0.1)}
+    pset = tp.draw(nominal, 8, piece)
+    assert all(abs(d) <= 0.2 for d in pset.perturbation.values())
+    assert 0.1 <= pset.perturbation["CD_de2"] <= 0.2
+    assert -0.2 <= pset.perturbation["CM_de"] <= -0.1
+    resp = fly(paper_scenario(seed=8), engine="fast", plant_set=pset).response
+    labels = list(resp.output_labels)
+    y, t = np.asarray(resp.outputs), np.asarray(resp.t)
+    de = np.degrees(y[labels.index("delta_e")])
+    assert de.max() == pytest.approx(49.7, abs=0.5)
+    assert t[np.argmax(de > 30.0)] == pytest.approx(168.0, abs=1.0)
+    assert y[labels.index("V_adj")].min() == pytest.approx(-3422.0, rel=0.01)
+    last = [r for r in STATED_WINDOWS if r[0] == 240.0][0]
+    assert de[t >= 240.0].max() > last[2][1]
