@@ -6,8 +6,10 @@ Every expected value here is a rule of the project's contract stated in the READ
 runs flown without the fault (``run_chunk`` in this process, seed by seed): a resumed
 study must hold exactly those rows.
 
-Studies are tiny (runs of 0.5 s on the python-control reference path); the external
-Dask scheduler and workers are started by the tests on 127.0.0.1 and stopped by them.
+Studies are tiny (runs of 0.5 s on the python-control reference path, at loose solver
+tolerances: what is checked here is bookkeeping, identical to the same scenario flown
+here, whatever the tolerances); the external Dask scheduler and workers are started by
+the tests on 127.0.0.1 and stopped by them.
 """
 
 import dataclasses
@@ -47,8 +49,11 @@ ROOT = Path(__file__).resolve().parents[1]
 RUNS = 4
 SEED = 7
 DURATION = "0.5"
+# Radau at 1e-3 instead of the scenario's 1e-6: a third of a run's time, the same
+# bookkeeping (the expected rows are this scenario's, flown here).
+TOLERANCES = ["--set", "rtol=1e-3", "--set", "atol=1e-3"]
 # The scenario the CLI flags below describe (--duration 0.5 gives n_points 6).
-CLI_SCENARIO = paper_scenario(duration=0.5, n_points=6)
+CLI_SCENARIO = paper_scenario(duration=0.5, n_points=6, rtol=1e-3, atol=1e-3)
 
 
 def _env():
@@ -65,8 +70,8 @@ def _cli(*args):
 
 def _mc_args(out, *extra):
     return ["montecarlo", "--runs", str(RUNS), "--seed", str(SEED), "--duration", DURATION,
-            "--chunk-size", "1", "--engine", "reference", "--no-progress", "--no-rerun",
-            "--out", str(out), *extra]
+            *TOLERANCES, "--chunk-size", "1", "--engine", "reference", "--no-progress",
+            "--no-rerun", "--out", str(out), *extra]
 
 
 def _results(table):
@@ -1272,9 +1277,9 @@ def test_local_cluster_listens_on_loopback_only_without_dashboard(tmp_path, monk
                 seen["status_page"] = exc.code
 
     monkeypatch.setattr(mc, "LocalCluster", Recording)
-    assert main(["montecarlo", "--runs", "1", "--duration", DURATION, "--workers", "1",
-                 "--engine", "reference", "--no-progress", "--no-rerun", "--out",
-                 str(tmp_path / "mc")]) == status.OK
+    assert main(["montecarlo", "--runs", "1", "--duration", DURATION, *TOLERANCES,
+                 "--workers", "1", "--engine", "reference", "--no-progress", "--no-rerun",
+                 "--out", str(tmp_path / "mc")]) == status.OK
     assert seen["scheduler"].startswith("tcp://127.0.0.1:")
     assert seen["workers"] and all(w.startswith("tcp://127.0.0.1:") for w in seen["workers"])
     # Scheduler, its HTTP server and the worker processes: every socket on loopback.
