@@ -954,17 +954,52 @@ def test_stopped_runs_exit_1_for_reproduce_and_0_for_compare(tmp_path):
     assert data["controllers"][0]["nominal"]["completed"] is False
 
 
+@pytest.fixture(scope="module")
+def compiled_loop_files():
+    """The closed loop of ``CLI_SCENARIO`` compiled (or loaded) in the user's cache: its
+    module, the module's machine code files and its cache index entry.  A test copies
+    them into a cache folder of its own, so its first compile there is a load (the one
+    compile per structure is the suite's, not each test's)."""
+    import ahv_analysis.simulation.fast.index as fast_system
+    from ahv_analysis.controllers.closedloop import build_closed_loop
+    from ahv_analysis.simulation.fast.compiler import machine_code_folder
+    from ahv_analysis.simulation.fast.wiring import structure_key
+
+    system = build_closed_loop(CLI_SCENARIO).system
+    fast = fast_system.compile_closed_loop(system)
+    source = Path(fast.source)
+    machine_code = sorted(machine_code_folder(fast.module, source).glob(f"{source.stem}.*"))
+    index = fast_system._index_path(system, structure_key(system))
+    assert machine_code and index is not None and index.is_file()
+    return source, machine_code, index
+
+
+def _seed_cache(folder, files):
+    """Copy ``compiled_loop_files`` into the cache folder ``folder`` (times kept: numba
+    checks its machine code against the module's modification time and size)."""
+    import shutil
+
+    source, machine_code, index = files
+    (folder / "__pycache__").mkdir(parents=True)
+    for f in (source, index):
+        shutil.copy2(f, folder / f.name)
+    for f in machine_code:
+        shutil.copy2(f, folder / "__pycache__" / f.name)
+
+
 @pytest.mark.parametrize("damage", ["truncated", "garbage"])
 def test_a_damaged_fast_path_cache_module_is_generated_again(tmp_path, monkeypatch,
-                                                             damage):
+                                                             damage, compiled_loop_files):
     """Issue 21: a damaged module in the fast path's cache gave status 70; it is
     written again.  A truncated module fails its SHA-256 seal; garbage without a seal
     (as a module from before seals could become) fails to import.  In a cache folder
-    of this test's own (AHV_ANALYSIS_CACHE): the shared one is not touched."""
+    of this test's own (AHV_ANALYSIS_CACHE), holding a copy of the compiled module:
+    the shared one is not touched."""
     import ahv_analysis.simulation.fast.cache as cache
     import ahv_analysis.simulation.fast.index as fast_system
     from ahv_analysis.controllers.closedloop import build_closed_loop
 
+    _seed_cache(tmp_path / "fast", compiled_loop_files)
     monkeypatch.setenv("AHV_ANALYSIS_CACHE", str(tmp_path))
     system = build_closed_loop(CLI_SCENARIO).system
 
