@@ -1,8 +1,9 @@
 """Monte Carlo on dask.distributed: seeds, determinism, resume, refusals, report.
 
-The studies here are tiny (a few runs of 0.5 s on the python-control reference path)
-so that the file stays near a minute on two cores; what they check does not depend
-on the horizon.
+The studies here are tiny (a few runs of 0.5 s on the python-control reference path,
+Radau at rtol = atol = 1e-3: a third of the time of the scenario's 1e-6) so that the
+file stays near a minute on two cores; what they check does not depend on the horizon
+or the tolerances (each expectation is the same scenario flown another way).
 """
 
 import json
@@ -26,7 +27,7 @@ from ahv_analysis.simulation.montecarlo import (TIMING_COLUMNS, MonteCarloError,
                                                 run_seeds)
 from ahv_analysis.controllers.scenario import paper_scenario
 
-SCENARIO = paper_scenario(duration=0.5, n_points=6)
+SCENARIO = paper_scenario(duration=0.5, n_points=6, rtol=1e-3, atol=1e-3)
 RUNS = 4
 SEED = 31
 
@@ -110,9 +111,9 @@ def test_existing_scheduler_by_address_gives_the_same_runs(two_worker_study, tmp
 def test_interrupted_study_resumed_has_every_run_once(tmp_path):
     out = tmp_path / "interrupted"
     cmd = [sys.executable, "-m", "ahv_analysis.cli", "montecarlo", "--runs", str(RUNS),
-           "--seed", str(SEED), "--duration", "0.5", "--workers", "1",
-           "--chunk-size", "1", "--engine", "reference", "--no-progress", "--no-rerun",
-           "--out", str(out)]
+           "--seed", str(SEED), "--duration", "0.5", "--set", "rtol=1e-3", "--set",
+           "atol=1e-3", "--workers", "1", "--chunk-size", "1", "--engine", "reference",
+           "--no-progress", "--no-rerun", "--out", str(out)]
     proc = subprocess.Popen(cmd, start_new_session=True, stdout=subprocess.DEVNULL,
                             stderr=subprocess.DEVNULL)
     chunks = out / "chunks"
