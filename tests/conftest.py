@@ -18,7 +18,8 @@ NOTEBOOKS = Path(__file__).resolve().parents[1] / "notebooks"
 FAST_PATH_MODULES = {
     "test_actuators", "test_evidence", "test_fast_path", "test_faults", "test_metrics",
     "test_montecarlo", "test_montecarlo_notebook", "test_one_wiring", "test_readme",
-    "test_robustness_map", "test_scale", "test_compare", "test_compile",
+    "test_robustness_map", "test_scale", "test_compare", "test_compile", "test_certify",
+    "test_certify_hypothesis",
 }
 
 

@@ -370,11 +370,15 @@ def test_against_a_simulation(certificate, tmp_path):
     [-40, 10] and delta_e to 26.5 deg against 25 deg within 5 ms.  From the
     consistent start: e_gamma_nor(0) = 0.1208 against the stated 0, eta1_ddot -22.1 at
     5.8 ms, eta1_dot -0.240 against +-0.2, choked from 8.83 s.
+
+    The runs fly on the fast path, where those values were measured (the compiled
+    structure the suite already uses; a tenth of the reference path's time).
     """
-    from ahv_analysis.simulation.run import run_scenario
+    from ahv_analysis.simulation.run import fly
     from ahv_analysis.controllers.scenario import paper_scenario
 
-    run = run_scenario(paper_scenario(duration=30.0, n_points=301, start="zero-error"))
+    run = fly(paper_scenario(duration=30.0, n_points=301, start="zero-error"),
+              engine="fast")
     cmp = compare_with_run(certificate, run)
     assert all(cmp["dominates_observed"].values())
     assert all(r >= 1.0 for r in cmp["ratio"].values())
@@ -384,7 +388,7 @@ def test_against_a_simulation(certificate, tmp_path):
     assert cmp["first_exit"]["time_s"] == 0.0
     assert cmp["items"]["eta1_ddot"]["first_exit_s"] < 0.01
     assert cmp["items"]["eta1_ddot"]["observed"][0] == pytest.approx(-42.6, abs=0.5)
-    run = run_scenario(paper_scenario(duration=30.0, n_points=301))
+    run = fly(paper_scenario(duration=30.0, n_points=301), engine="fast")
     cmp = compare_with_run(certificate, run)
     assert not cmp["assumptions_respected"]
     assert set(cmp["broken"]) == {"eta1_dot", "eta1_ddot", "fer_not_saturated",
