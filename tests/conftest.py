@@ -1,9 +1,12 @@
 """Shared test set-up: figures render headless; notebooks run through one helper; the
 fast path's shipped closed loops are compiled once per session, in parallel, before the
-first test that flies them."""
+first test that flies them (once for all pytest-xdist workers: ``-n 2``)."""
 
+import fcntl
+import json
 import os
 import re
+import time
 from pathlib import Path
 from types import SimpleNamespace
 
@@ -24,7 +27,7 @@ FAST_PATH_MODULES = {
 
 
 @pytest.fixture(scope="session", autouse=True)
-def compiled_structures(request):
+def compiled_structures(request, tmp_path_factory):
     """The shipped closed-loop structures, compiled (or loaded) once for the session.
 
     Only when the session runs two modules of :data:`FAST_PATH_MODULES` or more (the
@@ -34,15 +37,52 @@ def compiled_structures(request):
     with its progress on the terminal, and each test process afterwards loads it.
     Structures the tests build themselves (a replaced block) compile at their first
     use, once per process (``compile_closed_loop`` keeps them).
+
+    Under pytest-xdist the first worker to get here warms, without a progress line
+    (a worker has no terminal); the others wait for it and read its records
+    (:func:`_warm_once`), so two workers never compile one structure twice over.
     """
     stems = {Path(str(item.fspath)).stem for item in request.session.items}
     if len(stems & FAST_PATH_MODULES) < 2:
         return None     # one module (an edit-and-test loop): each compiles at first use
     from ahv_analysis.simulation.fast.warm import warm
 
+    if hasattr(request.config, "workerinput"):          # a pytest-xdist worker
+        # the session's folder, shared by its workers (each has its own below it)
+        return _warm_once(tmp_path_factory.getbasetemp().parent / "warm.json", warm)
     capture = request.config.pluginmanager.getplugin("capturemanager")
     with capture.global_and_fixture_disabled():
         return warm()
+
+
+def _warm_once(records, warm):
+    """``warm()`` run by one process of those sharing ``records``' folder; its records.
+
+    The first to take the lock (``fcntl.flock`` on ``<records>.lock``) warms and writes
+    ``records``; each other, once it has the lock, reads them.  The wait has warm's
+    own deadline for every structure.
+    """
+    from ahv_analysis.simulation.fast.warm import STRUCTURES, WARM_DEADLINE_S
+
+    deadline = time.monotonic() + WARM_DEADLINE_S * len(STRUCTURES)
+    with open(records.with_suffix(".lock"), "w") as lock:
+        while True:
+            try:
+                fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
+                break
+            except BlockingIOError:
+                if time.monotonic() > deadline:
+                    raise RuntimeError(f"another test process held {lock.name} past "
+                                       "warm's deadline") from None
+                time.sleep(0.2)
+        try:
+            if records.is_file():
+                return json.loads(records.read_text())
+            done = warm(progress=False)
+            records.write_text(json.dumps(done))
+            return done
+        finally:
+            fcntl.flock(lock, fcntl.LOCK_UN)
 
 
 @pytest.fixture
