@@ -6,8 +6,10 @@ Every expected value here is a rule of the project's contract stated in the READ
 runs flown without the fault (``run_chunk`` in this process, seed by seed): a resumed
 study must hold exactly those rows.
 
-Studies are tiny (runs of 0.5 s on the python-control reference path); the external
-Dask scheduler and workers are started by the tests on 127.0.0.1 and stopped by them.
+Studies are tiny (runs of 0.5 s on the python-control reference path, at loose solver
+tolerances: what is checked here is bookkeeping, identical to the same scenario flown
+here, whatever the tolerances); the external Dask scheduler and workers are started by
+the tests on 127.0.0.1 and stopped by them.
 """
 
 import dataclasses
@@ -47,8 +49,11 @@ ROOT = Path(__file__).resolve().parents[1]
 RUNS = 4
 SEED = 7
 DURATION = "0.5"
+# Radau at 1e-3 instead of the scenario's 1e-6: a third of a run's time, the same
+# bookkeeping (the expected rows are this scenario's, flown here).
+TOLERANCES = ["--set", "rtol=1e-3", "--set", "atol=1e-3"]
 # The scenario the CLI flags below describe (--duration 0.5 gives n_points 6).
-CLI_SCENARIO = paper_scenario(duration=0.5, n_points=6)
+CLI_SCENARIO = paper_scenario(duration=0.5, n_points=6, rtol=1e-3, atol=1e-3)
 
 
 def _env():
@@ -65,8 +70,8 @@ def _cli(*args):
 
 def _mc_args(out, *extra):
     return ["montecarlo", "--runs", str(RUNS), "--seed", str(SEED), "--duration", DURATION,
-            "--chunk-size", "1", "--engine", "reference", "--no-progress", "--no-rerun",
-            "--out", str(out), *extra]
+            *TOLERANCES, "--chunk-size", "1", "--engine", "reference", "--no-progress",
+            "--no-rerun", "--out", str(out), *extra]
 
 
 def _results(table):
@@ -949,17 +954,52 @@ def test_stopped_runs_exit_1_for_reproduce_and_0_for_compare(tmp_path):
     assert data["controllers"][0]["nominal"]["completed"] is False
 
 
+@pytest.fixture(scope="module")
+def compiled_loop_files():
+    """The closed loop of ``CLI_SCENARIO`` compiled (or loaded) in the user's cache: its
+    module, the module's machine code files and its cache index entry.  A test copies
+    them into a cache folder of its own, so its first compile there is a load (the one
+    compile per structure is the suite's, not each test's)."""
+    import ahv_analysis.simulation.fast.index as fast_system
+    from ahv_analysis.controllers.closedloop import build_closed_loop
+    from ahv_analysis.simulation.fast.compiler import machine_code_folder
+    from ahv_analysis.simulation.fast.wiring import structure_key
+
+    system = build_closed_loop(CLI_SCENARIO).system
+    fast = fast_system.compile_closed_loop(system)
+    source = Path(fast.source)
+    machine_code = sorted(machine_code_folder(fast.module, source).glob(f"{source.stem}.*"))
+    index = fast_system._index_path(system, structure_key(system))
+    assert machine_code and index is not None and index.is_file()
+    return source, machine_code, index
+
+
+def _seed_cache(folder, files):
+    """Copy ``compiled_loop_files`` into the cache folder ``folder`` (times kept: numba
+    checks its machine code against the module's modification time and size)."""
+    import shutil
+
+    source, machine_code, index = files
+    (folder / "__pycache__").mkdir(parents=True)
+    for f in (source, index):
+        shutil.copy2(f, folder / f.name)
+    for f in machine_code:
+        shutil.copy2(f, folder / "__pycache__" / f.name)
+
+
 @pytest.mark.parametrize("damage", ["truncated", "garbage"])
 def test_a_damaged_fast_path_cache_module_is_generated_again(tmp_path, monkeypatch,
-                                                             damage):
+                                                             damage, compiled_loop_files):
     """Issue 21: a damaged module in the fast path's cache gave status 70; it is
     written again.  A truncated module fails its SHA-256 seal; garbage without a seal
     (as a module from before seals could become) fails to import.  In a cache folder
-    of this test's own (AHV_ANALYSIS_CACHE): the shared one is not touched."""
+    of this test's own (AHV_ANALYSIS_CACHE), holding a copy of the compiled module:
+    the shared one is not touched."""
     import ahv_analysis.simulation.fast.cache as cache
     import ahv_analysis.simulation.fast.index as fast_system
     from ahv_analysis.controllers.closedloop import build_closed_loop
 
+    _seed_cache(tmp_path / "fast", compiled_loop_files)
     monkeypatch.setenv("AHV_ANALYSIS_CACHE", str(tmp_path))
     system = build_closed_loop(CLI_SCENARIO).system
 
@@ -1272,9 +1312,9 @@ def test_local_cluster_listens_on_loopback_only_without_dashboard(tmp_path, monk
                 seen["status_page"] = exc.code
 
     monkeypatch.setattr(mc, "LocalCluster", Recording)
-    assert main(["montecarlo", "--runs", "1", "--duration", DURATION, "--workers", "1",
-                 "--engine", "reference", "--no-progress", "--no-rerun", "--out",
-                 str(tmp_path / "mc")]) == status.OK
+    assert main(["montecarlo", "--runs", "1", "--duration", DURATION, *TOLERANCES,
+                 "--workers", "1", "--engine", "reference", "--no-progress", "--no-rerun",
+                 "--out", str(tmp_path / "mc")]) == status.OK
     assert seen["scheduler"].startswith("tcp://127.0.0.1:")
     assert seen["workers"] and all(w.startswith("tcp://127.0.0.1:") for w in seen["workers"])
     # Scheduler, its HTTP server and the worker processes: every socket on loopback.
