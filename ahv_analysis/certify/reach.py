@@ -586,13 +586,13 @@ def pitch_reach(envelope, *, horizon: float = 1.0, steps: int | None = None,
         For a non-positive ``horizon``, ``steps`` or ``max_generators``, an unknown
         state in ``initial_radius`` or an unknown ``method``.
     """
-    if method not in ("flow", "euler"):
-        raise ValueError(f"method = {method!r} must be 'flow' or 'euler'")
+    if method not in ("flow", "euler", "param"):
+        raise ValueError(f"method = {method!r} must be 'flow', 'param' or 'euler'")
     if steps is None:
-        steps = max(1, round(horizon * 1000)) if method == "flow" and isinstance(
+        steps = max(1, round(horizon * 1000)) if method != "euler" and isinstance(
             horizon, (int, float)) and math.isfinite(horizon) and horizon > 0 else 2000
     if max_generators is None:
-        max_generators = 80 if method == "flow" else 60
+        max_generators = 60 if method == "euler" else 80
     if not (isinstance(horizon, (int, float)) and math.isfinite(horizon) and horizon > 0):
         raise ValueError(f"horizon = {horizon!r} must be a positive number of seconds")
     for name, value in (("steps", steps), ("max_generators", max_generators),
@@ -619,8 +619,9 @@ def pitch_reach(envelope, *, horizon: float = 1.0, steps: int | None = None,
     z0 = Zonotope(center, gens, keep=npar)
     z0 = z0.add_box(np.array([float(radius.get(k, 0.0)) for k in names] + [0.0] * npar))
     error, reached = None, float(horizon)
-    if method == "flow":
-        res = _flow_run(system, info, names, center, radius, horizon, steps, max_generators)
+    if method in ("flow", "param"):
+        res = _flow_run(system, info, names, center, radius, horizon, steps, max_generators,
+                        param=method == "param")
         error, reached = res["error"], float(res["reached"])
     else:
         res = _euler_run(system, z0, horizon, steps, max_generators)
@@ -683,25 +684,34 @@ def _euler_run(system, z0, horizon, steps, max_generators):
     return {"error": error, "reached": 0.0}
 
 
-def _flow_run(system, info, names, center, radius, horizon, steps, max_generators):
-    """:func:`pitch_reach`'s ``method="flow"``: the modal frame, the initial set, the run."""
-    from ahv_analysis.certify.reach_flow import flow_reach, modal_frame
+def _flow_run(system, info, names, center, radius, horizon, steps, max_generators,
+              param=False):
+    """:func:`pitch_reach`'s ``method="flow"`` or ``"param"``: the frame, the set, the run.
+
+    With ``param`` the products of the coefficients' factors get zero columns of their
+    own after the coefficients' (kept, like them), and ``max_generators`` counts the
+    free generators beyond both.
+    """
+    from ahv_analysis.certify.reach_flow import flow_reach, modal_frame, param_setup
 
     n, npar = len(names), len(system.parameters)
+    par = param_setup(system) if param else None
+    nq = par["nq"] if par else 0
     x0 = center[:n]
     balls = [arb(float(v)) for v in center]
     jm, _ = _mid_rad(system.jac(balls, interval(0.0, 0.0)))
     frame = modal_frame(jm.reshape(n, n + npar)[:, :n], origin=x0)
     r0 = np.array([float(radius.get(k, 0.0)) for k in names])
     cy, gy, ry = frame.to_y(x0, np.diag(r0)[:, r0 > 0], np.zeros(n))
-    gens = np.zeros((n + npar, npar + gy.shape[1]))
+    gens = np.zeros((n + npar, npar + nq + gy.shape[1]))
     for j, p in enumerate(system.parameters):
         gens[n + j, j] = info["halfwidth"][p.name] * (1 + 4 * _EPS)
-    gens[:n, npar:] = gy
-    z0 = Zonotope(np.concatenate([cy, center[n:]]), gens, keep=npar).add_box(
+    gens[:n, npar + nq:] = gy
+    z0 = Zonotope(np.concatenate([cy, center[n:]]), gens, keep=npar + nq).add_box(
         np.concatenate([ry, np.zeros(npar)]))
     return flow_reach(system, frame, z0, 0.0, horizon, steps,
-                      max_generators=max_generators, partial=True)
+                      max_generators=max_generators + nq,
+                      partial=True, param=par)
 
 
 def _windows(times, outs, step, reached):

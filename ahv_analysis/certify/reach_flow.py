@@ -47,7 +47,7 @@ from flint import arb, arb_mat
 
 from ahv_analysis.certify.interval import interval
 
-__all__ = ["FlowFrame", "modal_frame", "flow_reach"]
+__all__ = ["FlowFrame", "modal_frame", "flow_reach", "param_setup"]
 
 _EPS = float(np.finfo(float).eps)
 _UP = 1.0 + 1e-10          # margin on float sums of non-negative bounds
@@ -167,14 +167,19 @@ def _balls(lo, hi):
 
 
 def flow_reach(system, frame: FlowFrame, z0, t0: float, horizon: float, steps: int, *,
-               max_generators: int = 80, outputs: bool = True, partial: bool = False
-               ) -> dict:
+               max_generators: int = 80, outputs: bool = True, partial: bool = False,
+               param: dict | None = None) -> dict:
     """Propagate ``z0`` (a :class:`~ahv_analysis.certify.reach.Zonotope` in ``(y, p)``).
 
     ``system`` is a :class:`~ahv_analysis.certify.reach.ReachSystem` in ``x`` (its states,
     then its parameters); ``frame`` the coordinates of the states.  Returns the same
     dictionary as :func:`ahv_analysis.certify.reach.reach` (``zonotope`` in ``(y, p)``,
     ``lo``/``hi`` and ``states`` in ``x``) plus ``remainder`` (the largest ``l`` per step).
+
+    ``param`` (from :func:`param_setup`) keeps the coefficients' share of the Jacobian
+    out of the remainder: the products ``e_i e_j`` of the coefficients' factors are then
+    generator columns of their own, right after the coefficients' (``z0`` must carry
+    them, zero at the start, and ``keep`` both), ``docs/certificate-reach.md``.
 
     Raises
     ------
@@ -214,7 +219,7 @@ def flow_reach(system, frame: FlowFrame, z0, t0: float, horizon: float, steps: i
     ctx = {"ft_fn": ft_fn, "b_fn": b_fn, "u_point": u_point, "wide": wide,
            "u_balls": u_balls, "u_r": u_r,
            "s_abs": s_abs, "t_abs": t_abs, "f_mid": f_mid, "jac_mid": jac_mid,
-           "max_generators": int(max_generators)}
+           "max_generators": int(max_generators), "param": param}
     error = None
     for k in range(int(steps)):
         t = t0 + k * h
@@ -305,6 +310,9 @@ def _step(system, frame, z, t, h, last, t_end, ctx, names):
     p_box = _balls(c[n:] - p_rad, c[n:] + p_rad)
     jp_m, jp_r = _mid_rad_list(jac_mid(c_balls[:n] + p_box, t_ball))
     jp_dev = (np.abs(jp_m.reshape(n, rows) - jx) + jp_r.reshape(n, rows))[:, n:]
+    par = ctx.get("param")
+    if par is not None:
+        pq = _param_terms(system, frame, c_balls, g, ayy, tail, h, t_ball, jac_mid, par)
     # --- the remainder l_x (a box in x) and the small y-box s_y, iterated ------------
     ell = np.zeros(n)
     sy = np.zeros(n)
@@ -319,6 +327,9 @@ def _step(system, frame, z, t, h, last, t_end, ctx, names):
         in_box = (h * (tail @ uy_abs + sup_e @ uy_err) + g2_err + h * (sup_e @ sy)
                   + 4 * _EPS * (np.abs(g1).sum(axis=1))) * (1 + _gamma(n)) * _UP
         u_gen = np.hstack([g1, g2])
+        if par is not None:     # the products e_i e_j over the step, as fresh factors
+            u_gen = np.hstack([u_gen, pq["cols1"], pq["cols2"]])
+            in_box = in_box + pq["in_box"]
         gt_full = np.vstack([np.hstack([gt, u_gen]),
                              np.hstack([g[n:], np.zeros((q, u_gen.shape[1]))])])
         box_b = np.concatenate([et_err + vt_r + in_box, np.zeros(q)])
@@ -331,11 +342,19 @@ def _step(system, frame, z, t, h, last, t_end, ctx, names):
             raise ArithmeticError(f"the step at t = {t:.6g} s has no finite enclosure")
         jbm, jbr = _mid_rad_list(jb)
         kabs = np.abs(jbm.reshape(n, rows) - jx) + jbr.reshape(n, rows)
+        dist_x = np.maximum(x_hi - cx, cx - x_lo) + rcx
+        if par is not None:
+            # J_x(xi, p) = J_x(xi, p_c) + sum_i e_i r_i H_i(xi) (f affine in p): the
+            # state columns at p_c, the coefficients' share structured (_param_terms)
+            kabs[:, :n], pq["ell_extra"] = _param_state_columns(
+                b_balls, c, jx, t_ball, jac_mid, par, pq, gt_full, base_center, box_b,
+                t_abs, g, n)
         kabs[:, n:] = jp_dev
         kabs = kabs * (1 + 2 * _EPS)
-        dist_x = np.maximum(x_hi - cx, cx - x_lo) + rcx
         dist = np.concatenate([dist_x, rb[n:]]) * _UP
         ell_new = fcr + ftr * h + (kabs @ dist) * (1 + _gamma(rows))
+        if par is not None:
+            ell_new = ell_new + pq["ell_extra"]
         if wide:
             bb = b_fn(b_balls, u_balls, t_ball)
             if not all(v.is_finite() for v in bb):
@@ -346,6 +365,8 @@ def _step(system, frame, z, t, h, last, t_end, ctx, names):
         ell_new = ell_new * _UP + 1e-300
         dist_y = np.concatenate([rb[:n] + offset, rb[n:]])
         sy_new = (fm_err + at_err * h + (k0 @ dist_y) * (1 + _gamma(rows))) * _UP + 1e-300
+        if par is not None:
+            sy_new = sy_new + pq["sy"]
         if np.all(ell_new * (1 + 1e-9) < ell) and np.all(sy_new * (1 + 1e-9) < sy):
             break
         ell = np.maximum(ell, 1.25 * ell_new + 1e-15 * np.abs(cx))
@@ -382,6 +403,13 @@ def _step(system, frame, z, t, h, last, t_end, ctx, names):
     c_new[:n] = c[:n] + v_m
     c_err = v_r + 2 * _EPS * (np.abs(c[:n]) + np.abs(v_m)) + 1e-300
     end_box = (g_err + c_err + in_box) * _UP
+    if par is not None:
+        # the products e_i e_j are constant factors: their share of the step joins their
+        # own (never reduced) columns; the fresh time-interval copies are dropped
+        k1, kq = par["npar"], par["npar"] + par["nq"]
+        g_new[:, k1:kq] = g_new[:, k1:kq] + pq["cols_end"]
+        u_gen = u_gen[:, :u_gen.shape[1] - 2 * par["nq"]]
+        end_box = end_box + pq["end_err"] * _UP
     g_end = np.vstack([np.hstack([g_new, u_gen]),
                        np.hstack([g[n:], np.zeros((q, u_gen.shape[1]))])])
     z = Zonotope(c_new, g_end, z.keep).add_box(np.concatenate([end_box, np.zeros(q)]))
@@ -419,3 +447,126 @@ def _time_derivative(system):
         fn = compile_arb(exprs, system.rows + system.input_syms + [system.t])
         cache["_flow_time_derivative"] = lambda balls, ub, tb: fn(*balls, *ub, tb)
     return cache["_flow_time_derivative"]
+
+
+# --- the coefficients kept structured (method "param", docs/certificate-reach.md) --------
+def param_setup(system) -> dict:
+    """Check that the rates are affine in the coefficients; the products' layout.
+
+    ``f(x, p) = f(x, p_c) + sum_i (p_i - p_ci) f_i(x)`` holds when no ``df/dp_i`` contains
+    a coefficient (checked on the expressions: sufficient, not necessary).  The
+    products ``e_i e_j`` (``i <= j``) of the coefficients' factors get their own
+    generator columns, right after the coefficients' own.
+
+    Raises
+    ------
+    ValueError
+        When a rate is not affine in the coefficients.
+    """
+    import sympy as sp
+
+    params = list(system.parameters)
+    pset = set(params)
+    for r in system.rates:
+        for p in params:
+            if sp.sympify(r).diff(p).free_symbols & pset:
+                raise ValueError(f"the rates are not affine in {p}: method 'param' needs "
+                                 "f affine in the coefficients")
+    npar = len(params)
+    pairs = [(i, j) for i in range(npar) for j in range(i, npar)]
+    return {"npar": npar, "pairs": pairs, "nq": len(pairs)}
+
+
+def _param_terms(system, frame, c_balls, g, ayy, tail, h, t_ball, jac_mid, par):
+    """The coefficients' share of the Jacobian at the centre, kept as products.
+
+    ``A_i = r_i df_i/dx`` at the centre (the float midpoint of ``J_x(c, p_c + r_i) -
+    J_x(c, p_c)``, exact in reals since ``f`` is affine in ``p``); the state's
+    coefficient columns ``G_c`` (``x - c = T G_c e + D``) give the constant input
+    ``sum_ij e_i e_j S A_i T g_j`` in ``y``.  Returns its columns over the step
+    (``cols1 = h w``, ``cols2 = h^2/2 A w``, and their sum ``cols_end``), a box ``sy``
+    of ``y`` (``T``'s radius and float rounding, an input), ``in_box`` (the series'
+    tail and rounding of the columns) and the float ``A_i`` for the remainder.
+    """
+    n = len(system.states)
+    rows = len(system.rows)
+    npar = par["npar"]
+    j0 = jac_mid(c_balls, t_ball)
+    am = []
+    for i in range(npar):
+        bumped = list(c_balls)
+        bumped[n + i] = c_balls[n + i] + arb(float(g[n + i, i]))
+        ji = jac_mid(bumped, t_ball)
+        diff = [ji[k * rows + j] - j0[k * rows + j] for k in range(n) for j in range(n)]
+        m, r = _mid_rad_list(diff)
+        if not np.all(np.isfinite(r)):
+            raise ArithmeticError("the coefficients' share of the Jacobian is not finite")
+        am.append(m.reshape(n, n))
+    gc = g[:n, :npar]
+    s_abs = np.abs(frame.s)
+    sy = np.zeros(n)
+    w_all = []
+    mats = []
+    for i in range(npar):
+        sa = frame.s @ am[i]
+        mi = sa @ frame.t_mid
+        # |S A_i T - M_i| <= rounding of the two products + |S A_i| rad(T)
+        sa_abs = s_abs @ np.abs(am[i])
+        ki = (_gamma(n) * 2 * sa_abs @ np.abs(frame.t_mid) + sa_abs @ frame.t_rad) * _UP
+        wi, wi_err = _product(mi, ki, gc)
+        mats.append(wi)
+        sy = sy + wi_err
+    for (i, j) in par["pairs"]:
+        if i == j:
+            w_all.append(mats[i][:, i])
+        else:
+            v = mats[i][:, j] + mats[j][:, i]
+            sy = sy + 2 * _EPS * np.abs(v)
+            w_all.append(v)
+    w = np.array(w_all).T if w_all else np.zeros((n, 0))
+    cols1 = h * w
+    cols2, c2_err = _product(ayy * (h * h / 2), None, w)
+    cols_end = cols1 + cols2
+    wabs = np.abs(w).sum(axis=1)
+    in_box = (h * (tail @ wabs) + 2 * _EPS * np.abs(cols1).sum(axis=1) + c2_err
+              + 2 * _EPS * (np.abs(cols1) + np.abs(cols2)).sum(axis=1)) * (1 + _gamma(n))
+    return {"cols1": cols1, "cols2": cols2, "cols_end": cols_end, "sy": sy * _UP,
+            "in_box": in_box * _UP, "end_err": np.zeros(n), "am": am,
+            "ell_extra": np.zeros(n)}
+
+
+def _param_state_columns(b_balls, c, jx, t_ball, jac_mid, par, pq, gt_full, base_center,
+                         box_b, t_abs, g, n):
+    """The state columns of the remainder's Jacobian with the coefficients' share kept out.
+
+    On ``B``: ``|J_x(B, p_c) - J_x(c)| + sum_i |r_i H_i(B) - A_i|`` (both times ``|x -
+    c|``), and the x-box ``sum_i |A_i| |T| |D|`` of ``e_i A_i D`` with ``D = x - c - T G_c
+    e`` over the step (from the time-interval set).
+    """
+    rows = len(b_balls)
+    npar = par["npar"]
+    nominal = list(b_balls[:n]) + [arb(float(v)) for v in c[n:]]
+    j0 = jac_mid(nominal, t_ball)
+    m0, r0 = _mid_rad_list(j0)
+    if not np.all(np.isfinite(r0)):
+        raise ArithmeticError("the Jacobian on the a-priori box is not finite")
+    kx = np.abs(m0.reshape(n, rows)[:, :n] - jx[:, :n]) + r0.reshape(n, rows)[:, :n]
+    for i in range(npar):
+        bumped = list(nominal)
+        bumped[n + i] = nominal[n + i] + arb(float(g[n + i, i]))
+        ji = jac_mid(bumped, t_ball)
+        diff = [ji[k * rows + j] - j0[k * rows + j] for k in range(n) for j in range(n)]
+        m, r = _mid_rad_list(diff)
+        if not np.all(np.isfinite(r)):
+            raise ArithmeticError("the coefficients' share of the Jacobian is not finite")
+        kx = kx + (np.abs(m.reshape(n, n) - pq["am"][i]) + r.reshape(n, n)) * _UP
+    # D over the step: (base - c) + (gt_c - G_c) e + the other columns + the box
+    dy = (np.abs(base_center[:n] - c[:n])
+          + np.abs(gt_full[:n, :npar] - g[:n, :npar]).sum(axis=1)
+          + np.abs(gt_full[:n, npar:]).sum(axis=1) + box_b[:n]) * (1 + _gamma(
+              gt_full.shape[1])) * _UP
+    dx = (t_abs @ dy) * (1 + _gamma(n)) * _UP
+    ell = np.zeros(n)
+    for i in range(npar):
+        ell = ell + np.abs(pq["am"][i]) @ dx
+    return kx * _UP, ell * (1 + _gamma(n)) * _UP
