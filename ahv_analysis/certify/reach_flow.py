@@ -220,6 +220,8 @@ def flow_reach(system, frame: FlowFrame, z0, t0: float, horizon: float, steps: i
            "u_balls": u_balls, "u_r": u_r,
            "s_abs": s_abs, "t_abs": t_abs, "f_mid": f_mid, "jac_mid": jac_mid,
            "max_generators": int(max_generators), "param": param}
+    if param is not None:
+        param["h_call"] = lambda balls, tb: param["h_fn"](*balls, *u_point, tb)
     error = None
     for k in range(int(steps)):
         t = t0 + k * h
@@ -465,16 +467,27 @@ def param_setup(system) -> dict:
     """
     import sympy as sp
 
+    from ahv_analysis.certify.interval import compile_arb
+
     params = list(system.parameters)
     pset = set(params)
+    dfdp = []
     for r in system.rates:
+        row = []
         for p in params:
-            if sp.sympify(r).diff(p).free_symbols & pset:
+            d = sp.sympify(r).diff(p)
+            if d.free_symbols & pset:
                 raise ValueError(f"the rates are not affine in {p}: method 'param' needs "
                                  "f affine in the coefficients")
+            row.append(d)
+        dfdp.append(row)
     npar = len(params)
     pairs = [(i, j) for i in range(npar) for j in range(i, npar)]
-    return {"npar": npar, "pairs": pairs, "nq": len(pairs)}
+    # H_i = d f_i / dx (f_i = df/dp_i, free of p), entry (i, k, j) = d f_i[k] / d x_j
+    exprs = [dfdp[k][i].diff(xj) for i in range(npar) for k in range(len(system.rates))
+             for xj in system.states]
+    h_fn = compile_arb(exprs, system.rows + system.input_syms + [system.t])
+    return {"npar": npar, "pairs": pairs, "nq": len(pairs), "h_fn": h_fn}
 
 
 def _param_terms(system, frame, c_balls, g, ayy, tail, h, t_ball, jac_mid, par):
@@ -489,19 +502,14 @@ def _param_terms(system, frame, c_balls, g, ayy, tail, h, t_ball, jac_mid, par):
     tail and rounding of the columns) and the float ``A_i`` for the remainder.
     """
     n = len(system.states)
-    rows = len(system.rows)
     npar = par["npar"]
-    j0 = jac_mid(c_balls, t_ball)
-    am = []
-    for i in range(npar):
-        bumped = list(c_balls)
-        bumped[n + i] = c_balls[n + i] + arb(float(g[n + i, i]))
-        ji = jac_mid(bumped, t_ball)
-        diff = [ji[k * rows + j] - j0[k * rows + j] for k in range(n) for j in range(n)]
-        m, r = _mid_rad_list(diff)
-        if not np.all(np.isfinite(r)):
-            raise ArithmeticError("the coefficients' share of the Jacobian is not finite")
-        am.append(m.reshape(n, n))
+    hm, hr = _mid_rad_list(par["h_call"](c_balls, t_ball))
+    if not np.all(np.isfinite(hr)):
+        raise ArithmeticError("the coefficients' share of the Jacobian is not finite")
+    radii = np.array([float(g[n + i, i]) for i in range(npar)])
+    hm = hm.reshape(npar, n, n)
+    # A_i = r_i H_i(c) as floats (the remainder bounds |r_i H_i(B) - A_i| in balls)
+    am = [radii[i] * hm[i] for i in range(npar)]
     gc = g[:n, :npar]
     s_abs = np.abs(frame.s)
     sy = np.zeros(n)
@@ -551,15 +559,15 @@ def _param_state_columns(b_balls, c, jx, t_ball, jac_mid, par, pq, gt_full, base
     if not np.all(np.isfinite(r0)):
         raise ArithmeticError("the Jacobian on the a-priori box is not finite")
     kx = np.abs(m0.reshape(n, rows)[:, :n] - jx[:, :n]) + r0.reshape(n, rows)[:, :n]
+    hb = par["h_call"](nominal, t_ball)
     for i in range(npar):
-        bumped = list(nominal)
-        bumped[n + i] = nominal[n + i] + arb(float(g[n + i, i]))
-        ji = jac_mid(bumped, t_ball)
-        diff = [ji[k * rows + j] - j0[k * rows + j] for k in range(n) for j in range(n)]
+        ri = arb(float(g[n + i, i]))
+        diff = [ri * hb[(i * n + k) * n + j] - arb(float(pq["am"][i][k, j]))
+                for k in range(n) for j in range(n)]
         m, r = _mid_rad_list(diff)
         if not np.all(np.isfinite(r)):
             raise ArithmeticError("the coefficients' share of the Jacobian is not finite")
-        kx = kx + (np.abs(m.reshape(n, n) - pq["am"][i]) + r.reshape(n, n)) * _UP
+        kx = kx + (np.abs(m) + r).reshape(n, n) * _UP
     # D over the step: (base - c) + (gt_c - G_c) e + the other columns + the box
     dy = (np.abs(base_center[:n] - c[:n])
           + np.abs(gt_full[:n, :npar] - g[:n, :npar]).sum(axis=1)
