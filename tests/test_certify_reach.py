@@ -116,5 +116,87 @@ def test_pitch_reach_rejects_an_unknown_method():
     from ahv_analysis.certify.hypothesis import default_envelope
     from ahv_analysis.certify.reach import pitch_reach
 
-    with pytest.raises(ValueError, match="method = 'rk4' must be 'flow' or 'euler'"):
+    with pytest.raises(ValueError, match="method = 'rk4' must be 'flow', 'param' or 'euler'"):
         pitch_reach(default_envelope(), horizon=0.01, method="rk4")
+
+
+def _scalar_param_reach(param, steps):
+    from ahv_analysis.certify.reach import ReachSystem, Zonotope
+    from ahv_analysis.certify.reach_flow import flow_reach, modal_frame, param_setup
+
+    # x' = p x, p = a0 + e a1 with e in [-1, 1] constant: x(t) = x0 exp((a0 + e a1) t)
+    x, p = sp.symbols("x p", real=True)
+    system = ReachSystem(rates=[p * x], states=[x], parameters=[p], inputs={},
+                         outputs={"x": x})
+    frame = modal_frame(np.array([[-1.0]]), origin=np.array([1.0]))
+    par = param_setup(system) if param else None
+    nq = par["nq"] if par else 0
+    g = np.zeros((2, 1 + nq))
+    g[1, 0] = 0.2
+    z0 = Zonotope(np.array([0.0, -1.0]), g, keep=1 + nq)
+    return flow_reach(system, frame, z0, 0.0, 1.0, steps, param=par,
+                      max_generators=20 + nq)
+
+
+def test_param_step_of_a_scalar_system_holds_the_exact_set():
+    res = _scalar_param_reach(True, 100)
+    # the exact set at t = 1: [exp(-1.2), exp(-0.8)] (x0 = 1, a0 = -1, a1 = 0.2)
+    lo, hi = math.exp(-1.2), math.exp(-0.8)
+    assert res["lo"][0] <= lo and hi <= res["hi"][0]
+    # within 15 % of the exact width (measured 1.124 on 2026-12-24; the coefficient in
+    # the remainder, method "flow", gives 1.152: the product e * e is kept)
+    ratio = (res["hi"][0] - res["lo"][0]) / (hi - lo)
+    flow = _scalar_param_reach(False, 100)
+    assert ratio <= 1.15
+    assert ratio < (flow["hi"][0] - flow["lo"][0]) / (hi - lo)
+    # every exact trajectory (e sampled) inside each step's bound on x
+    for k, t in enumerate(res["times"]):
+        lo_k, hi_k = res["outputs"]["x"][k]
+        for e in np.linspace(-1.0, 1.0, 9):
+            for s in np.linspace(0.0, 0.01, 3):
+                assert lo_k <= math.exp((-1.0 + 0.2 * e) * (t + s)) <= hi_k
+
+
+def test_param_pitch_reach_at_20_percent_holds_simulated_corners():
+    from scipy.integrate import solve_ivp
+
+    from ahv_analysis.certify.hypothesis import default_envelope
+    from ahv_analysis.certify.reach import consistent_start, pitch_reach, pitch_system
+
+    env = default_envelope()          # lift, drag, moment at +/-20 %
+    horizon, steps = 0.004, 160
+    res = pitch_reach(env, horizon=horizon, steps=steps, inputs={"Phi": PHI},
+                      method="param", record_every=1)
+    assert res.settings["method"] == "param" and res.error is None
+    # measured 2026-12-24: the whole 4 ms, |delta_e| <= 18.9 deg (method "flow": 2.2 ms
+    # reached, within the limit until 1.18 ms)
+    assert res.reached == pytest.approx(horizon, abs=0) and res.within_limit
+    system, info = pitch_system(env, horizon=horizon, inputs={"Phi": PHI})
+    names = [s.name for s in system.states]
+    x0 = consistent_start(env)
+    args = list(system.states) + list(system.parameters) + system.input_syms + [system.t]
+    rates = sp.lambdify(args, list(system.rates), "math")
+    de = sp.lambdify(args, system.outputs["delta_e"], "math")
+    t_steps = np.array(res.series["t"])
+    nominal = np.array([info["nominal"][p.name] for p in system.parameters])
+    half = np.array([info["halfwidth"][p.name] for p in system.parameters])
+    rng = np.random.default_rng(24)
+    signs = [np.ones(len(half)), -np.ones(len(half))] + [
+        rng.choice([-1.0, 1.0], len(half)) for _ in range(10)]
+    flown = [math.inf, -math.inf]
+    for sgn in signs:
+        p = nominal + sgn * half
+
+        def rhs(t, y, p=p):
+            return rates(*y, *p, PHI[0], 0.0, t)
+
+        sol = solve_ivp(rhs, (0.0, horizon), [x0[n] for n in names], method="LSODA",
+                        rtol=1e-10, atol=1e-12, dense_output=True)
+        assert sol.success
+        for t in np.linspace(0.0, horizon, 161)[:-1] + horizon / 320:
+            k = int(np.searchsorted(t_steps, t, side="right")) - 1
+            value = de(*sol.sol(t), *p, PHI[0], 0.0, t)
+            lo, hi = res.series["delta_e"]["lo"][k], res.series["delta_e"]["hi"][k]
+            assert lo <= value <= hi, (t, value, lo, hi)
+            flown = [min(flown[0], value), max(flown[1], value)]
+    assert res.bounds["delta_e"][0] <= flown[0] and flown[1] <= res.bounds["delta_e"][1]
