@@ -200,3 +200,24 @@ def test_param_pitch_reach_at_20_percent_holds_simulated_corners():
             assert lo <= value <= hi, (t, value, lo, hi)
             flown = [min(flown[0], value), max(flown[1], value)]
     assert res.bounds["delta_e"][0] <= flown[0] and flown[1] <= res.bounds["delta_e"][1]
+
+
+def test_pitch_reach_split_unites_its_pieces_and_checks_them():
+    from ahv_analysis.certify.hypothesis import default_envelope
+    from ahv_analysis.certify.reach import pitch_reach_split
+
+    env = default_envelope()
+    kw = {"horizon": 0.0005, "steps": 20, "inputs": {"Phi": PHI}, "method": "param"}
+    with pytest.raises(ValueError, match="pieces: 'CX' is not an uncertain coefficient"):
+        pitch_reach_split(env, {"CX": 2}, **kw)
+    with pytest.raises(ValueError, match=r"pieces\['CM_de'\] = 0 must be a positive"):
+        pitch_reach_split(env, {"CM_de": 0}, **kw)
+    res = pitch_reach_split(env, {"CM_de": 2}, **kw)
+    pieces = res.settings["pieces"]
+    assert len(pieces) == 2
+    (a_lo, a_hi), (b_lo, b_hi) = (p["coefficient_box"]["CM_de"] for p in pieces)
+    nominal, half = res.settings["coefficients"]["CM_de"]
+    # the pieces meet and cover the envelope's box (rounded outward by 4 ulp)
+    assert a_hi == b_lo and a_lo <= nominal - half and nominal + half <= b_hi
+    assert res.reached == min(p["reached"] for p in pieces) == pytest.approx(0.0005)
+    assert res.delta_e_max_deg == max(p["delta_e_max_deg"] for p in pieces)

@@ -57,7 +57,7 @@ from flint import arb
 from ahv_analysis.certify.interval import compile_arb, interval, lower_float, upper_float
 
 __all__ = ["Zonotope", "LinearReach", "reach_linear", "PitchReach", "pitch_system",
-           "pitch_reach", "ReachSystem", "reach"]
+           "pitch_reach", "pitch_reach_split", "ReachSystem", "reach"]
 
 _EPS = np.finfo(float).eps
 
@@ -547,7 +547,8 @@ def pitch_reach(envelope, *, horizon: float = 1.0, steps: int | None = None,
                 initial_radius: Mapping[str, float] | None = None,
                 inputs: Mapping[str, Sequence[float]] | None = None,
                 record_every: int = 10, coordinates: str = "errors",
-                method: str = "flow") -> PitchReach:
+                method: str = "flow",
+                coefficient_box: Mapping[str, Sequence[float]] | None = None) -> PitchReach:
     """The relational reach set of the closed loop from the consistent start.
 
     Parameters
@@ -573,12 +574,17 @@ def pitch_reach(envelope, *, horizon: float = 1.0, steps: int | None = None,
     record_every : int, optional
     coordinates : {"errors", "plant"}, optional
         :func:`pitch_system`'s.
-    method : {"flow", "euler"}, optional
+    method : {"flow", "param", "euler"}, optional
         ``"flow"`` (the default): the exact flow of the local linearisation in the
         modal coordinates of the start's Jacobian
         (:func:`ahv_analysis.certify.reach_flow.flow_reach`, ``docs/certificate-reach.md``);
+        ``"param"``: the same with the coefficients' share of the Jacobian kept out of
+        the remainder (the products of their factors as generators of their own);
         ``"euler"``: the first-order step of :func:`reach` (the earlier method, kept
         for comparison).
+    coefficient_box : mapping, optional
+        Coefficient name -> ``(lo, hi)``, a piece of its envelope box to use instead
+        of the whole (:func:`pitch_reach_split` covers the box by such pieces).
 
     Raises
     ------
@@ -602,6 +608,19 @@ def pitch_reach(envelope, *, horizon: float = 1.0, steps: int | None = None,
     start_time = time.perf_counter()
     system, info = pitch_system(envelope, horizon=horizon, inputs=inputs,
                                 coordinates=coordinates)
+    for key, box in (coefficient_box or {}).items():
+        if key not in info["nominal"]:
+            raise ValueError(f"coefficient_box: {key!r} is not an uncertain coefficient "
+                             f"({', '.join(info['nominal'])})")
+        lo_c, hi_c = map(float, box)
+        whole = (info["nominal"][key] - info["halfwidth"][key] * (1 + 4 * _EPS),
+                 info["nominal"][key] + info["halfwidth"][key] * (1 + 4 * _EPS))
+        if not (whole[0] <= lo_c < hi_c <= whole[1]):
+            raise ValueError(f"coefficient_box[{key!r}] = {(lo_c, hi_c)} must be an "
+                             f"interval inside the envelope's {whole}")
+        mid = 0.5 * (lo_c + hi_c)
+        info["nominal"][key] = mid
+        info["halfwidth"][key] = max(hi_c - mid, mid - lo_c)
     x0 = consistent_start(envelope)
     names = [s.name for s in system.states]
     radius = dict(initial_radius or {})
@@ -660,6 +679,73 @@ def pitch_reach(envelope, *, horizon: float = 1.0, steps: int | None = None,
                       within_limit=bool(error is None and delta_max <= limit_deg),
                       first_over=first_over, series=series, settings=settings, error=error,
                       wall_time_s=time.perf_counter() - start_time)
+
+
+def pitch_reach_split(envelope, pieces: Mapping[str, int], **kwargs) -> PitchReach:
+    """:func:`pitch_reach` on every piece of the coefficients named in ``pieces``, united.
+
+    Each named coefficient's envelope box is cut into that many equal pieces (their
+    float ends shared, so they cover it); every combination is one
+    :func:`pitch_reach` (``coefficient_box``), the others whole.  The union holds for
+    the whole box: ``reached`` and ``first_over`` are the pieces' smallest, ``bounds``
+    and each window's bounds their hull (windows up to the smallest ``reached``),
+    ``delta_e_max_deg`` their largest; ``settings["pieces"]`` lists each piece's
+    ``reached`` and ``delta_e_max_deg``.  ``docs/certificate-reach.md``.
+    """
+    import itertools
+
+    start = time.perf_counter()
+    for key, count in pieces.items():
+        if isinstance(count, bool) or not isinstance(count, int) or count < 1:
+            raise ValueError(f"pieces[{key!r}] = {count!r} must be a positive integer")
+    _, info = pitch_system(envelope, horizon=kwargs.get("horizon", 1.0),
+                           inputs=kwargs.get("inputs"))
+    cuts = {}
+    for key, count in pieces.items():
+        if key not in info["nominal"]:
+            raise ValueError(f"pieces: {key!r} is not an uncertain coefficient "
+                             f"({', '.join(info['nominal'])})")
+        lo = info["nominal"][key] - info["halfwidth"][key] * (1 + 4 * _EPS)
+        hi = info["nominal"][key] + info["halfwidth"][key] * (1 + 4 * _EPS)
+        ends = [lo + (hi - lo) * k / count for k in range(count)] + [hi]
+        cuts[key] = list(zip(ends[:-1], ends[1:]))
+    results = []
+    for combo in itertools.product(*cuts.values()):
+        results.append(pitch_reach(envelope, coefficient_box=dict(zip(cuts, combo)),
+                                   **kwargs))
+    reached = min(r.reached for r in results)
+    bounds = {}
+    for r in results:
+        for k, (lo_b, hi_b) in r.bounds.items():
+            old_b = bounds.get(k, [math.inf, -math.inf])
+            bounds[k] = [min(old_b[0], lo_b), max(old_b[1], hi_b)]
+    windows = []
+    for w in results[0].windows:
+        if w["t1"] > reached + 1e-12:
+            break
+        same = [next((v for v in r.windows if v["t0"] == w["t0"]), None) for r in results]
+        if any(v is None or v["t1"] != w["t1"] for v in same):
+            break
+        windows.append({"t0": w["t0"], "t1": w["t1"],
+                        "delta_e_deg": [min(v["delta_e_deg"][0] for v in same),
+                                        max(v["delta_e_deg"][1] for v in same)],
+                        "v_Q_dot": [min(v["v_Q_dot"][0] for v in same),
+                                    max(v["v_Q_dot"][1] for v in same)]})
+    overs = [r.first_over for r in results if r.first_over is not None]
+    delta_max = max(r.delta_e_max_deg for r in results)
+    errors = [r.error for r in results if r.error]
+    settings = dict(results[0].settings)
+    settings["pieces"] = [{"coefficient_box": {k: list(v) for k, v in zip(cuts, combo)},
+                           "reached": r.reached, "delta_e_max_deg": r.delta_e_max_deg}
+                          for combo, r in zip(itertools.product(*cuts.values()), results)]
+    settings["coefficients"] = {k: [info["nominal"][k], info["halfwidth"][k]]
+                                for k in info["nominal"]}
+    return PitchReach(horizon=results[0].horizon, reached=reached, bounds=bounds,
+                      delta_e_max_deg=delta_max, windows=windows,
+                      within_limit=all(r.within_limit for r in results),
+                      first_over=min(overs) if overs else None, series={},
+                      settings=settings, error=errors[0] if errors else None,
+                      wall_time_s=time.perf_counter() - start)
 
 
 def _euler_run(system, z0, horizon, steps, max_generators):

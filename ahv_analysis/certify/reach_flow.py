@@ -222,6 +222,7 @@ def flow_reach(system, frame: FlowFrame, z0, t0: float, horizon: float, steps: i
            "max_generators": int(max_generators), "param": param}
     if param is not None:
         param["h_call"] = lambda balls, tb: param["h_fn"](*balls, *u_point, tb)
+        param["hess_call"] = lambda balls, tb: param["hess_fn"](*balls, *u_point, tb)
     error = None
     for k in range(int(steps)):
         t = t0 + k * h
@@ -315,6 +316,7 @@ def _step(system, frame, z, t, h, last, t_end, ctx, names):
     par = ctx.get("param")
     if par is not None:
         pq = _param_terms(system, frame, c_balls, g, ayy, tail, h, t_ball, jac_mid, par)
+        pq["jr"] = jr.reshape(n, rows)
     # --- the remainder l_x (a box in x) and the small y-box s_y, iterated ------------
     ell = np.zeros(n)
     sy = np.zeros(n)
@@ -349,8 +351,8 @@ def _step(system, frame, z, t, h, last, t_end, ctx, names):
             # J_x(xi, p) = J_x(xi, p_c) + sum_i e_i r_i H_i(xi) (f affine in p): the
             # state columns at p_c, the coefficients' share structured (_param_terms)
             kabs[:, :n], pq["ell_extra"] = _param_state_columns(
-                b_balls, c, jx, t_ball, jac_mid, par, pq, gt_full, base_center, box_b,
-                t_abs, g, n)
+                b_balls, c, t_ball, par, pq, gt_full, base_center, box_b, t_abs, g, n,
+                dist_x)
         kabs[:, n:] = jp_dev
         kabs = kabs * (1 + 2 * _EPS)
         dist = np.concatenate([dist_x, rb[n:]]) * _UP
@@ -469,6 +471,10 @@ def param_setup(system) -> dict:
 
     from ahv_analysis.certify.interval import compile_arb
 
+    key = (tuple(system.rates), tuple(system.states), tuple(system.parameters),
+           tuple(system.input_syms))
+    if key in _PARAM_CACHE:
+        return dict(_PARAM_CACHE[key])
     params = list(system.parameters)
     pset = set(params)
     dfdp = []
@@ -486,8 +492,35 @@ def param_setup(system) -> dict:
     # H_i = d f_i / dx (f_i = df/dp_i, free of p), entry (i, k, j) = d f_i[k] / d x_j
     exprs = [dfdp[k][i].diff(xj) for i in range(npar) for k in range(len(system.rates))
              for xj in system.states]
-    h_fn = compile_arb(exprs, system.rows + system.input_syms + [system.t])
-    return {"npar": npar, "pairs": pairs, "nq": len(pairs), "h_fn": h_fn}
+    args = system.rows + system.input_syms + [system.t]
+    h_fn = compile_arb(exprs, args)
+    # the states' Hessian of each rate (a <= b), for the second-order term in x
+    n = len(system.states)
+    hess = []
+    for r in system.rates:
+        for a in range(n):
+            da = sp.sympify(r).diff(system.states[a])
+            hess += [da.diff(system.states[b]) for b in range(a, n)]
+    _PARAM_CACHE[key] = {"npar": npar, "pairs": pairs, "nq": len(pairs), "h_fn": h_fn,
+                         "hess_fn": compile_arb(hess, args)}
+    return dict(_PARAM_CACHE[key])
+
+
+_PARAM_CACHE: dict = {}     # param_setup per system (the pieces of a split share it)
+
+
+def _hessians(values, n):
+    """Float midpoints and radii ``(n, n, n)`` of the packed Hessians (``a <= b``)."""
+    m, r = _mid_rad_list(values)
+    hm, hr = np.zeros((n, n, n)), np.zeros((n, n, n))
+    idx = 0
+    for k in range(n):
+        for a in range(n):
+            for b in range(a, n):
+                hm[k, a, b] = hm[k, b, a] = m[idx]
+                hr[k, a, b] = hr[k, b, a] = r[idx]
+                idx += 1
+    return hm, hr
 
 
 def _param_terms(system, frame, c_balls, g, ayy, tail, h, t_ball, jac_mid, par):
@@ -531,7 +564,23 @@ def _param_terms(system, frame, c_balls, g, ayy, tail, h, t_ball, jac_mid, par):
             v = mats[i][:, j] + mats[j][:, i]
             sy = sy + 2 * _EPS * np.abs(v)
             w_all.append(v)
+    # the second-order term in x at p_c: 1/2 (x - c)^T H_k(c) (x - c) with x - c = U e + D,
+    # U = T G_c; its e_a e_b part joins w (in x, then S), the rest is boxed on B
+    hm, _ = _hessians(par["hess_call"](c_balls, t_ball), n)
+    u, u_err = _product(frame.t_mid, frame.t_rad, gc)
+    ex = np.zeros(n)
+    qx = []
+    for (i, j) in par["pairs"]:
+        v = np.einsum("a,kab,b->k", u[:, i], hm, u[:, j])
+        qx.append(v if i != j else 0.5 * v)
+        ex = ex + _gamma(2 * n) * np.einsum("a,kab,b->k", np.abs(u[:, i]), np.abs(hm),
+                                            np.abs(u[:, j]))
+    qx = np.array(qx).T if qx else np.zeros((n, 0))
+    qy, qy_err = _product(frame.s, None, qx)
+    sy = sy + qy_err + (s_abs @ ex) * (1 + _gamma(n))
+    w_all = [w_all[k] + qy[:, k] for k in range(len(w_all))]
     w = np.array(w_all).T if w_all else np.zeros((n, 0))
+    sy = sy + 2 * _EPS * np.abs(w).sum(axis=1)
     cols1 = h * w
     cols2, c2_err = _product(ayy * (h * h / 2), None, w)
     cols_end = cols1 + cols2
@@ -540,25 +589,26 @@ def _param_terms(system, frame, c_balls, g, ayy, tail, h, t_ball, jac_mid, par):
               + 2 * _EPS * (np.abs(cols1) + np.abs(cols2)).sum(axis=1)) * (1 + _gamma(n))
     return {"cols1": cols1, "cols2": cols2, "cols_end": cols_end, "sy": sy * _UP,
             "in_box": in_box * _UP, "end_err": np.zeros(n), "am": am,
-            "ell_extra": np.zeros(n)}
+            "ell_extra": np.zeros(n), "hm": hm, "u_abs": np.abs(u).sum(axis=1),
+            "u_err": u_err}
 
 
-def _param_state_columns(b_balls, c, jx, t_ball, jac_mid, par, pq, gt_full, base_center,
-                         box_b, t_abs, g, n):
+def _param_state_columns(b_balls, c, t_ball, par, pq, gt_full, base_center, box_b, t_abs,
+                         g, n, dist_x):
     """The state columns of the remainder's Jacobian with the coefficients' share kept out.
 
     On ``B``: ``|J_x(B, p_c) - J_x(c)| + sum_i |r_i H_i(B) - A_i|`` (both times ``|x -
     c|``), and the x-box ``sum_i |A_i| |T| |D|`` of ``e_i A_i D`` with ``D = x - c - T G_c
     e`` over the step (from the time-interval set).
     """
-    rows = len(b_balls)
     npar = par["npar"]
     nominal = list(b_balls[:n]) + [arb(float(v)) for v in c[n:]]
-    j0 = jac_mid(nominal, t_ball)
-    m0, r0 = _mid_rad_list(j0)
-    if not np.all(np.isfinite(r0)):
-        raise ArithmeticError("the Jacobian on the a-priori box is not finite")
-    kx = np.abs(m0.reshape(n, rows)[:, :n] - jx[:, :n]) + r0.reshape(n, rows)[:, :n]
+    # f(x, p_c) - f(c) - jx (x - c) = (J(c) - jx)(x - c) + 1/2 (x - c)^T H(xi) (x - c)
+    kx = pq["jr"][:, :n].copy()
+    hb_m, hb_r = _hessians(par["hess_call"](nominal, t_ball), n)
+    if not np.all(np.isfinite(hb_r)):
+        raise ArithmeticError("the Hessian on the a-priori box is not finite")
+    hdev = np.abs(hb_m - pq["hm"]) + hb_r
     hb = par["h_call"](nominal, t_ball)
     for i in range(npar):
         ri = arb(float(g[n + i, i]))
@@ -577,4 +627,13 @@ def _param_state_columns(b_balls, c, jx, t_ball, jac_mid, par, pq, gt_full, base
     ell = np.zeros(n)
     for i in range(npar):
         ell = ell + np.abs(pq["am"][i]) @ dx
+    # the Hessian's terms not kept: 1/2 dist^T |H(B) - H_m| dist, and with x - c = U e +
+    # D' (D' = D + the rounding of U): |U e|^T |H_m| |D'| + 1/2 |D'|^T |H_m| |D'|
+    dist = dist_x * _UP
+    dd = (dx + pq["u_err"]) * _UP
+    habs = np.abs(pq["hm"])
+    ell = ell + (0.5 * np.einsum("a,kab,b->k", dist, hdev, dist)
+                 + np.einsum("a,kab,b->k", pq["u_abs"], habs, dd)
+                 + 0.5 * np.einsum("a,kab,b->k", dd, habs, dd)) * (1 + _gamma(2 * n))
     return kx * _UP, ell * (1 + _gamma(n)) * _UP
+
