@@ -689,7 +689,8 @@ def pitch_reach_split(envelope, pieces: Mapping[str, int], **kwargs) -> PitchRea
     :func:`pitch_reach` (``coefficient_box``), the others whole.  The union holds for
     the whole box: ``reached`` and ``first_over`` are the pieces' smallest, ``bounds``
     and each window's bounds their hull (windows up to the smallest ``reached``),
-    ``delta_e_max_deg`` their largest; ``settings["pieces"]`` lists each piece's
+    ``delta_e_max_deg`` their largest; ``series`` is left empty (the pieces' steps are
+    not united); ``settings["pieces"]`` lists each piece's ``coefficient_box``,
     ``reached`` and ``delta_e_max_deg``.  ``docs/certificate-reach.md``.
     """
     import itertools
