@@ -57,7 +57,7 @@ from flint import arb
 from ahv_analysis.certify.interval import compile_arb, interval, lower_float, upper_float
 
 __all__ = ["Zonotope", "LinearReach", "reach_linear", "PitchReach", "pitch_system",
-           "pitch_reach", "ReachSystem", "reach"]
+           "pitch_reach", "pitch_reach_split", "ReachSystem", "reach"]
 
 _EPS = np.finfo(float).eps
 
@@ -547,7 +547,8 @@ def pitch_reach(envelope, *, horizon: float = 1.0, steps: int | None = None,
                 initial_radius: Mapping[str, float] | None = None,
                 inputs: Mapping[str, Sequence[float]] | None = None,
                 record_every: int = 10, coordinates: str = "errors",
-                method: str = "flow") -> PitchReach:
+                method: str = "flow",
+                coefficient_box: Mapping[str, Sequence[float]] | None = None) -> PitchReach:
     """The relational reach set of the closed loop from the consistent start.
 
     Parameters
@@ -573,12 +574,17 @@ def pitch_reach(envelope, *, horizon: float = 1.0, steps: int | None = None,
     record_every : int, optional
     coordinates : {"errors", "plant"}, optional
         :func:`pitch_system`'s.
-    method : {"flow", "euler"}, optional
+    method : {"flow", "param", "euler"}, optional
         ``"flow"`` (the default): the exact flow of the local linearisation in the
         modal coordinates of the start's Jacobian
         (:func:`ahv_analysis.certify.reach_flow.flow_reach`, ``docs/certificate-reach.md``);
+        ``"param"``: the same with the coefficients' share of the Jacobian kept out of
+        the remainder (the products of their factors as generators of their own);
         ``"euler"``: the first-order step of :func:`reach` (the earlier method, kept
         for comparison).
+    coefficient_box : mapping, optional
+        Coefficient name -> ``(lo, hi)``, a piece of its envelope box to use instead
+        of the whole (:func:`pitch_reach_split` covers the box by such pieces).
 
     Raises
     ------
@@ -586,13 +592,13 @@ def pitch_reach(envelope, *, horizon: float = 1.0, steps: int | None = None,
         For a non-positive ``horizon``, ``steps`` or ``max_generators``, an unknown
         state in ``initial_radius`` or an unknown ``method``.
     """
-    if method not in ("flow", "euler"):
-        raise ValueError(f"method = {method!r} must be 'flow' or 'euler'")
+    if method not in ("flow", "euler", "param"):
+        raise ValueError(f"method = {method!r} must be 'flow', 'param' or 'euler'")
     if steps is None:
-        steps = max(1, round(horizon * 1000)) if method == "flow" and isinstance(
+        steps = max(1, round(horizon * 1000)) if method != "euler" and isinstance(
             horizon, (int, float)) and math.isfinite(horizon) and horizon > 0 else 2000
     if max_generators is None:
-        max_generators = 80 if method == "flow" else 60
+        max_generators = 60 if method == "euler" else 80
     if not (isinstance(horizon, (int, float)) and math.isfinite(horizon) and horizon > 0):
         raise ValueError(f"horizon = {horizon!r} must be a positive number of seconds")
     for name, value in (("steps", steps), ("max_generators", max_generators),
@@ -602,6 +608,19 @@ def pitch_reach(envelope, *, horizon: float = 1.0, steps: int | None = None,
     start_time = time.perf_counter()
     system, info = pitch_system(envelope, horizon=horizon, inputs=inputs,
                                 coordinates=coordinates)
+    for key, box in (coefficient_box or {}).items():
+        if key not in info["nominal"]:
+            raise ValueError(f"coefficient_box: {key!r} is not an uncertain coefficient "
+                             f"({', '.join(info['nominal'])})")
+        lo_c, hi_c = map(float, box)
+        whole = (info["nominal"][key] - info["halfwidth"][key] * (1 + 4 * _EPS),
+                 info["nominal"][key] + info["halfwidth"][key] * (1 + 4 * _EPS))
+        if not (whole[0] <= lo_c < hi_c <= whole[1]):
+            raise ValueError(f"coefficient_box[{key!r}] = {(lo_c, hi_c)} must be an "
+                             f"interval inside the envelope's {whole}")
+        mid = 0.5 * (lo_c + hi_c)
+        info["nominal"][key] = mid
+        info["halfwidth"][key] = max(hi_c - mid, mid - lo_c)
     x0 = consistent_start(envelope)
     names = [s.name for s in system.states]
     radius = dict(initial_radius or {})
@@ -619,8 +638,9 @@ def pitch_reach(envelope, *, horizon: float = 1.0, steps: int | None = None,
     z0 = Zonotope(center, gens, keep=npar)
     z0 = z0.add_box(np.array([float(radius.get(k, 0.0)) for k in names] + [0.0] * npar))
     error, reached = None, float(horizon)
-    if method == "flow":
-        res = _flow_run(system, info, names, center, radius, horizon, steps, max_generators)
+    if method in ("flow", "param"):
+        res = _flow_run(system, info, names, center, radius, horizon, steps, max_generators,
+                        param=method == "param")
         error, reached = res["error"], float(res["reached"])
     else:
         res = _euler_run(system, z0, horizon, steps, max_generators)
@@ -661,6 +681,74 @@ def pitch_reach(envelope, *, horizon: float = 1.0, steps: int | None = None,
                       wall_time_s=time.perf_counter() - start_time)
 
 
+def pitch_reach_split(envelope, pieces: Mapping[str, int], **kwargs) -> PitchReach:
+    """:func:`pitch_reach` on every piece of the coefficients named in ``pieces``, united.
+
+    Each named coefficient's envelope box is cut into that many equal pieces (their
+    float ends shared, so they cover it); every combination is one
+    :func:`pitch_reach` (``coefficient_box``), the others whole.  The union holds for
+    the whole box: ``reached`` and ``first_over`` are the pieces' smallest, ``bounds``
+    and each window's bounds their hull (windows up to the smallest ``reached``),
+    ``delta_e_max_deg`` their largest; ``series`` is left empty (the pieces' steps are
+    not united); ``settings["pieces"]`` lists each piece's ``coefficient_box``,
+    ``reached`` and ``delta_e_max_deg``.  ``docs/certificate-reach.md``.
+    """
+    import itertools
+
+    start = time.perf_counter()
+    for key, count in pieces.items():
+        if isinstance(count, bool) or not isinstance(count, int) or count < 1:
+            raise ValueError(f"pieces[{key!r}] = {count!r} must be a positive integer")
+    _, info = pitch_system(envelope, horizon=kwargs.get("horizon", 1.0),
+                           inputs=kwargs.get("inputs"))
+    cuts = {}
+    for key, count in pieces.items():
+        if key not in info["nominal"]:
+            raise ValueError(f"pieces: {key!r} is not an uncertain coefficient "
+                             f"({', '.join(info['nominal'])})")
+        lo = info["nominal"][key] - info["halfwidth"][key] * (1 + 4 * _EPS)
+        hi = info["nominal"][key] + info["halfwidth"][key] * (1 + 4 * _EPS)
+        ends = [lo + (hi - lo) * k / count for k in range(count)] + [hi]
+        cuts[key] = list(zip(ends[:-1], ends[1:]))
+    results = []
+    for combo in itertools.product(*cuts.values()):
+        results.append(pitch_reach(envelope, coefficient_box=dict(zip(cuts, combo)),
+                                   **kwargs))
+    reached = min(r.reached for r in results)
+    bounds = {}
+    for r in results:
+        for k, (lo_b, hi_b) in r.bounds.items():
+            old_b = bounds.get(k, [math.inf, -math.inf])
+            bounds[k] = [min(old_b[0], lo_b), max(old_b[1], hi_b)]
+    windows = []
+    for w in results[0].windows:
+        if w["t1"] > reached + 1e-12:
+            break
+        same = [next((v for v in r.windows if v["t0"] == w["t0"]), None) for r in results]
+        if any(v is None or v["t1"] != w["t1"] for v in same):
+            break
+        windows.append({"t0": w["t0"], "t1": w["t1"],
+                        "delta_e_deg": [min(v["delta_e_deg"][0] for v in same),
+                                        max(v["delta_e_deg"][1] for v in same)],
+                        "v_Q_dot": [min(v["v_Q_dot"][0] for v in same),
+                                    max(v["v_Q_dot"][1] for v in same)]})
+    overs = [r.first_over for r in results if r.first_over is not None]
+    delta_max = max(r.delta_e_max_deg for r in results)
+    errors = [r.error for r in results if r.error]
+    settings = dict(results[0].settings)
+    settings["pieces"] = [{"coefficient_box": {k: list(v) for k, v in zip(cuts, combo)},
+                           "reached": r.reached, "delta_e_max_deg": r.delta_e_max_deg}
+                          for combo, r in zip(itertools.product(*cuts.values()), results)]
+    settings["coefficients"] = {k: [info["nominal"][k], info["halfwidth"][k]]
+                                for k in info["nominal"]}
+    return PitchReach(horizon=results[0].horizon, reached=reached, bounds=bounds,
+                      delta_e_max_deg=delta_max, windows=windows,
+                      within_limit=all(r.within_limit for r in results),
+                      first_over=min(overs) if overs else None, series={},
+                      settings=settings, error=errors[0] if errors else None,
+                      wall_time_s=time.perf_counter() - start)
+
+
 def _euler_run(system, z0, horizon, steps, max_generators):
     """:func:`pitch_reach`'s ``method="euler"``: continue as far as the steps go."""
     try:
@@ -683,25 +771,34 @@ def _euler_run(system, z0, horizon, steps, max_generators):
     return {"error": error, "reached": 0.0}
 
 
-def _flow_run(system, info, names, center, radius, horizon, steps, max_generators):
-    """:func:`pitch_reach`'s ``method="flow"``: the modal frame, the initial set, the run."""
-    from ahv_analysis.certify.reach_flow import flow_reach, modal_frame
+def _flow_run(system, info, names, center, radius, horizon, steps, max_generators,
+              param=False):
+    """:func:`pitch_reach`'s ``method="flow"`` or ``"param"``: the frame, the set, the run.
+
+    With ``param`` the products of the coefficients' factors get zero columns of their
+    own after the coefficients' (kept, like them), and ``max_generators`` counts the
+    free generators beyond both.
+    """
+    from ahv_analysis.certify.reach_flow import flow_reach, modal_frame, param_setup
 
     n, npar = len(names), len(system.parameters)
+    par = param_setup(system) if param else None
+    nq = par["nq"] if par else 0
     x0 = center[:n]
     balls = [arb(float(v)) for v in center]
     jm, _ = _mid_rad(system.jac(balls, interval(0.0, 0.0)))
     frame = modal_frame(jm.reshape(n, n + npar)[:, :n], origin=x0)
     r0 = np.array([float(radius.get(k, 0.0)) for k in names])
     cy, gy, ry = frame.to_y(x0, np.diag(r0)[:, r0 > 0], np.zeros(n))
-    gens = np.zeros((n + npar, npar + gy.shape[1]))
+    gens = np.zeros((n + npar, npar + nq + gy.shape[1]))
     for j, p in enumerate(system.parameters):
         gens[n + j, j] = info["halfwidth"][p.name] * (1 + 4 * _EPS)
-    gens[:n, npar:] = gy
-    z0 = Zonotope(np.concatenate([cy, center[n:]]), gens, keep=npar).add_box(
+    gens[:n, npar + nq:] = gy
+    z0 = Zonotope(np.concatenate([cy, center[n:]]), gens, keep=npar + nq).add_box(
         np.concatenate([ry, np.zeros(npar)]))
     return flow_reach(system, frame, z0, 0.0, horizon, steps,
-                      max_generators=max_generators, partial=True)
+                      max_generators=max_generators + nq,
+                      partial=True, param=par)
 
 
 def _windows(times, outs, step, reached):
