@@ -250,7 +250,7 @@ def flow_reach(system, frame: FlowFrame, z0, t0: float, horizon: float, steps: i
 
 def _step(system, frame, z, t, h, last, t_end, ctx, names):
     """One validated step ``[t, t + h]``: ``(zonotope at t + h, x_lo, x_hi, outputs)``."""
-    from ahv_analysis.certify.reach import Zonotope, _mean_value
+    from ahv_analysis.certify.zonotope import Zonotope, _mean_value
 
     n, rows = len(system.states), len(system.rows)
     q = rows - n
