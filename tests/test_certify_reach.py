@@ -118,6 +118,10 @@ def test_pitch_reach_rejects_an_unknown_method():
 
     with pytest.raises(ValueError, match="method = 'rk4' must be 'flow', 'param' or 'euler'"):
         pitch_reach(default_envelope(), horizon=0.01, method="rk4")
+    with pytest.raises(ValueError, match="products = 4 needs method = 'param'"):
+        pitch_reach(default_envelope(), horizon=0.01, products=4)
+    with pytest.raises(ValueError, match=r"fine = \(0.02, 10\) must be \(seconds in"):
+        pitch_reach(default_envelope(), horizon=0.01, method="param", fine=(0.02, 10))
 
 
 def _scalar_param_reach(param, steps):
@@ -171,13 +175,17 @@ def test_param_pitch_reach_at_20_percent_holds_simulated_corners():
     # measured 2026-12-24: the whole 4 ms, |delta_e| <= 18.9 deg (method "flow": 2.2 ms
     # reached, within the limit until 1.18 ms)
     assert res.reached == pytest.approx(horizon, abs=0) and res.within_limit
+    # the products e_i f_k kept and a fine first millisecond (40 steps, then 60 of 50 us)
+    kept = pitch_reach(env, horizon=horizon, steps=60, inputs={"Phi": PHI}, method="param",
+                       record_every=1, products=22, fine=(0.001, 40))
+    assert kept.settings["products"] == 22 and kept.settings["fine"] == [0.001, 40]
+    assert kept.reached == pytest.approx(horizon, abs=0) and kept.within_limit
     system, info = pitch_system(env, horizon=horizon, inputs={"Phi": PHI})
     names = [s.name for s in system.states]
     x0 = consistent_start(env)
     args = list(system.states) + list(system.parameters) + system.input_syms + [system.t]
     rates = sp.lambdify(args, list(system.rates), "math")
     de = sp.lambdify(args, system.outputs["delta_e"], "math")
-    t_steps = np.array(res.series["t"])
     nominal = np.array([info["nominal"][p.name] for p in system.parameters])
     half = np.array([info["halfwidth"][p.name] for p in system.parameters])
     rng = np.random.default_rng(24)
@@ -194,10 +202,11 @@ def test_param_pitch_reach_at_20_percent_holds_simulated_corners():
                         rtol=1e-10, atol=1e-12, dense_output=True)
         assert sol.success
         for t in np.linspace(0.0, horizon, 161)[:-1] + horizon / 320:
-            k = int(np.searchsorted(t_steps, t, side="right")) - 1
             value = de(*sol.sol(t), *p, PHI[0], 0.0, t)
-            lo, hi = res.series["delta_e"]["lo"][k], res.series["delta_e"]["hi"][k]
-            assert lo <= value <= hi, (t, value, lo, hi)
+            for r in (res, kept):
+                k = int(np.searchsorted(np.array(r.series["t"]), t, side="right")) - 1
+                lo, hi = r.series["delta_e"]["lo"][k], r.series["delta_e"]["hi"][k]
+                assert lo <= value <= hi, (r.settings["products"], t, value, lo, hi)
             flown = [min(flown[0], value), max(flown[1], value)]
     assert res.bounds["delta_e"][0] <= flown[0] and flown[1] <= res.bounds["delta_e"][1]
 
@@ -221,3 +230,58 @@ def test_pitch_reach_split_unites_its_pieces_and_checks_them():
     assert a_hi == b_lo and a_lo <= nominal - half and nominal + half <= b_hi
     assert res.reached == min(p["reached"] for p in pieces) == pytest.approx(0.0005)
     assert res.delta_e_max_deg == max(p["delta_e_max_deg"] for p in pieces)
+
+
+def _bilinear_reach(products, schedule=None):
+    from ahv_analysis.certify.reach import ReachSystem, Zonotope
+    from ahv_analysis.certify.reach_flow import flow_reach, modal_frame, param_setup
+
+    # x' = (a0 + e a1) x + b u, a0 = -1, a1 = 0.2, b = 1, e in [-1, 1] constant, u any
+    # signal in [-0.5, 0.5]: the input's free generators meet the coefficient's factor
+    x, p, u = sp.symbols("x p u", real=True)
+    system = ReachSystem(rates=[p * x + u], states=[x], parameters=[p],
+                         inputs={u: (-0.5, 0.5)}, outputs={"x": x})
+    frame = modal_frame(np.array([[-1.0]]), origin=np.array([1.0]))
+    par = param_setup(system)
+    par["products"] = products
+    g = np.zeros((2, 1 + par["nq"]))
+    g[1, 0] = 0.2
+    z0 = Zonotope(np.array([0.0, -1.0]), g, keep=1 + par["nq"])
+    return flow_reach(system, frame, z0, 0.0, 1.0, 100, param=par, max_generators=21,
+                      schedule=schedule)
+
+
+def _bilinear_exact_hull(t):
+    # the extremes are u = +/-0.5 held (x(t) is monotone in u); for each e, x(t) =
+    # exp(a t) (1 +/- 0.5 (1 - exp(-a t)) / a), a = -1 + 0.2 e; e on a dense grid
+    a = -1.0 + 0.2 * np.linspace(-1.0, 1.0, 4001)
+    gain = (np.exp(a * t) - 1.0) / a
+    return float((np.exp(a * t) - 0.5 * gain).min()), float((np.exp(a * t) + 0.5 * gain).max())
+
+
+def test_param_products_of_a_bilinear_system_hold_the_exact_set():
+    boxed = _bilinear_reach(0)
+    kept = _bilinear_reach(4)
+    fine = _bilinear_reach(4, schedule=[(0.05, 20), (0.95, 80)])
+    lo, hi = _bilinear_exact_hull(1.0)
+    widths = {}
+    for name, res in (("boxed", boxed), ("kept", kept), ("fine", fine)):
+        assert res["error"] is None and res["reached"] == 1.0
+        assert res["lo"][0] <= lo and hi <= res["hi"][0], name
+        widths[name] = (res["hi"][0] - res["lo"][0]) / (hi - lo)
+    # measured 2026-12-24: the products e * f_k kept give 1.103 times the exact width,
+    # boxed (products = 0, as before) 1.122, the fine schedule 1.105; the kept must be
+    # tighter than the boxed, and within 11 % of the exact width
+    assert widths["kept"] < widths["boxed"]
+    assert widths["kept"] <= 1.11 and widths["fine"] <= 1.11
+    # every step's bound holds the exact trajectories (e on 5 points, u = +/-0.5 held)
+    for res in (kept, fine):
+        for k, t in enumerate(res["times"]):
+            lo_k, hi_k = res["outputs"]["x"][k]
+            for e in np.linspace(-1.0, 1.0, 5):
+                a = -1.0 + 0.2 * e
+                for uu in (-0.5, 0.5):
+                    value = math.exp(a * t) + uu * (math.exp(a * t) - 1.0) / a
+                    assert lo_k <= value <= hi_k
+    # the fine schedule's steps: 20 of 2.5 ms, then 80 of 11.875 ms
+    assert len(fine["times"]) == 100 and fine["times"][20] == pytest.approx(0.05)

@@ -277,7 +277,9 @@ def pitch_reach(envelope, *, horizon: float = 1.0, steps: int | None = None,
                 inputs: Mapping[str, Sequence[float]] | None = None,
                 record_every: int = 10, coordinates: str = "errors",
                 method: str = "flow",
-                coefficient_box: Mapping[str, Sequence[float]] | None = None) -> PitchReach:
+                coefficient_box: Mapping[str, Sequence[float]] | None = None,
+                products: int = 0,
+                fine: Sequence[float] | None = None) -> PitchReach:
     """The relational reach set of the closed loop from the consistent start.
 
     Parameters
@@ -314,6 +316,13 @@ def pitch_reach(envelope, *, horizon: float = 1.0, steps: int | None = None,
     coefficient_box : mapping, optional
         Coefficient name -> ``(lo, hi)``, a piece of its envelope box to use instead
         of the whole (:func:`pitch_reach_split` covers the box by such pieces).
+    products : int, optional
+        ``method="param"`` only: how many products ``e_i f_k`` of a coefficient's
+        factor with a free generator's factor are kept per step as generator columns
+        (0, the default, boxes them as before; ``docs/certificate-reach.md``).
+    fine : (seconds, steps), optional
+        ``method="flow"`` or ``"param"``: the first ``seconds`` in ``steps`` steps of
+        their own, the rest of the horizon in ``steps`` (the parameter above).
 
     Raises
     ------
@@ -323,6 +332,19 @@ def pitch_reach(envelope, *, horizon: float = 1.0, steps: int | None = None,
     """
     if method not in ("flow", "euler", "param"):
         raise ValueError(f"method = {method!r} must be 'flow', 'param' or 'euler'")
+    if isinstance(products, bool) or not isinstance(products, int) or products < 0:
+        raise ValueError(f"products = {products!r} must be a non-negative integer")
+    if products and method != "param":
+        raise ValueError(f"products = {products} needs method = 'param' (not {method!r})")
+    if fine is not None:
+        if method == "euler":
+            raise ValueError("fine needs method = 'flow' or 'param' (not 'euler')")
+        fine_s, fine_n = fine
+        if not (isinstance(horizon, (int, float)) and isinstance(fine_s, (int, float))
+                and 0 < fine_s < horizon) or isinstance(fine_n, bool) or not isinstance(
+                    fine_n, int) or fine_n < 1:
+            raise ValueError(f"fine = {tuple(fine)!r} must be (seconds in (0, horizon), "
+                             "a positive number of steps)")
     if steps is None:
         steps = max(1, round(horizon * 1000)) if method != "euler" and isinstance(
             horizon, (int, float)) and math.isfinite(horizon) and horizon > 0 else 2000
@@ -368,8 +390,10 @@ def pitch_reach(envelope, *, horizon: float = 1.0, steps: int | None = None,
     z0 = z0.add_box(np.array([float(radius.get(k, 0.0)) for k in names] + [0.0] * npar))
     error, reached = None, float(horizon)
     if method in ("flow", "param"):
+        schedule = None if fine is None else [(float(fine[0]), int(fine[1])),
+                                               (horizon - float(fine[0]), int(steps))]
         res = _flow_run(system, info, names, center, radius, horizon, steps, max_generators,
-                        param=method == "param")
+                        param=method == "param", products=products, schedule=schedule)
         error, reached = res["error"], float(res["reached"])
     else:
         res = _euler_run(system, z0, horizon, steps, max_generators)
@@ -402,7 +426,11 @@ def pitch_reach(envelope, *, horizon: float = 1.0, steps: int | None = None,
                 "initial": {k: float(x0[k]) for k in names},
                 "initial_radius": {k: float(v) for k, v in radius.items()},
                 "coefficients": {k: [info["nominal"][k], info["halfwidth"][k]]
-                                 for k in info["nominal"]}}
+                                 for k in info["nominal"]},
+                "products": int(products),
+                "fine": None if fine is None else [float(fine[0]), int(fine[1])]}
+    if fine is not None:
+        settings["step_s"] = (horizon - float(fine[0])) / steps
     return PitchReach(horizon=float(horizon), reached=float(reached), bounds=bounds,
                       delta_e_max_deg=delta_max, windows=windows,
                       within_limit=bool(error is None and delta_max <= limit_deg),
@@ -501,7 +529,7 @@ def _euler_run(system, z0, horizon, steps, max_generators):
 
 
 def _flow_run(system, info, names, center, radius, horizon, steps, max_generators,
-              param=False):
+              param=False, products=0, schedule=None):
     """:func:`pitch_reach`'s ``method="flow"`` or ``"param"``: the frame, the set, the run.
 
     With ``param`` the products of the coefficients' factors get zero columns of their
@@ -512,6 +540,8 @@ def _flow_run(system, info, names, center, radius, horizon, steps, max_generator
 
     n, npar = len(names), len(system.parameters)
     par = param_setup(system) if param else None
+    if par is not None:
+        par["products"] = int(products)
     nq = par["nq"] if par else 0
     x0 = center[:n]
     balls = [arb(float(v)) for v in center]
@@ -527,7 +557,7 @@ def _flow_run(system, info, names, center, radius, horizon, steps, max_generator
         np.concatenate([ry, np.zeros(npar)]))
     return flow_reach(system, frame, z0, 0.0, horizon, steps,
                       max_generators=max_generators + nq,
-                      partial=True, param=par)
+                      partial=True, param=par, schedule=schedule)
 
 
 def _windows(times, outs, step, reached):

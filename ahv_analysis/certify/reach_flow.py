@@ -168,7 +168,7 @@ def _balls(lo, hi):
 
 def flow_reach(system, frame: FlowFrame, z0, t0: float, horizon: float, steps: int, *,
                max_generators: int = 80, outputs: bool = True, partial: bool = False,
-               param: dict | None = None) -> dict:
+               param: dict | None = None, schedule=None) -> dict:
     """Propagate ``z0`` (a :class:`~ahv_analysis.certify.reach.Zonotope` in ``(y, p)``).
 
     ``system`` is a :class:`~ahv_analysis.certify.reach.ReachSystem` in ``x`` (its states,
@@ -180,6 +180,13 @@ def flow_reach(system, frame: FlowFrame, z0, t0: float, horizon: float, steps: i
     out of the remainder: the products ``e_i e_j`` of the coefficients' factors are then
     generator columns of their own, right after the coefficients' (``z0`` must carry
     them, zero at the start, and ``keep`` both), ``docs/certificate-reach.md``.
+    With ``param["products"] = m > 0`` the products ``e_i f_k`` of the coefficients'
+    factors with the free generators' factors ``f_k`` are kept too: the ``m`` largest
+    become generator columns of their own each step (constant factors), the rest a box.
+
+    ``schedule`` (optional) is a sequence of ``(duration, steps)`` segments that
+    replaces the uniform ``steps`` (their durations must sum to ``horizon``): for
+    example a fine step over the first milliseconds and a coarse one after.
 
     Raises
     ------
@@ -189,7 +196,16 @@ def flow_reach(system, frame: FlowFrame, z0, t0: float, horizon: float, steps: i
     """
     start = time.perf_counter()
     n, rows = len(system.states), len(system.rows)
-    h = float(horizon) / int(steps)
+    if schedule is None:
+        schedule = [(float(horizon), int(steps))]
+    starts, sizes = [], []
+    seg_t = float(t0)
+    for dur, cnt in schedule:
+        hh = float(dur) / int(cnt)
+        starts += [seg_t + j * hh for j in range(int(cnt))]
+        sizes += [hh] * int(cnt)
+        seg_t = seg_t + float(dur)
+    h = sizes[0]
     z = z0
     names = system.output_names if outputs else []
     outs: dict[str, list] = {k: [] for k in names}
@@ -224,10 +240,10 @@ def flow_reach(system, frame: FlowFrame, z0, t0: float, horizon: float, steps: i
         param["h_call"] = lambda balls, tb: param["h_fn"](*balls, *u_point, tb)
         param["hess_call"] = lambda balls, tb: param["hess_fn"](*balls, *u_point, tb)
     error = None
-    for k in range(int(steps)):
-        t = t0 + k * h
+    for k in range(len(sizes)):
+        t, h = starts[k], sizes[k]
         try:
-            z, x_lo, x_hi, step_outs = _step(system, frame, z, t, h, k + 1 == steps,
+            z, x_lo, x_hi, step_outs = _step(system, frame, z, t, h, k + 1 == len(sizes),
                                              t0 + horizon, ctx, names)
         except ArithmeticError as exc:
             if not partial:
@@ -239,7 +255,7 @@ def flow_reach(system, frame: FlowFrame, z0, t0: float, horizon: float, steps: i
         boxes.append(np.stack([x_lo, x_hi], axis=1))
         times.append(t)
         rems.append(ctx["last_remainder"])
-    reached = (len(times) * h) if error else float(horizon)
+    reached = (starts[len(times)] - t0) if error else float(horizon)
     lo, hi = _hull_x(frame, z.center, z.generators, np.zeros(rows), n)
     return {"zonotope": z, "lo": lo, "hi": hi, "times": np.array(times),
             "outputs": {k: np.array(v).reshape(-1, 2) for k, v in outs.items()},
@@ -332,7 +348,7 @@ def _step(system, frame, z, t, h, last, t_end, ctx, names):
                   + 4 * _EPS * (np.abs(g1).sum(axis=1))) * (1 + _gamma(n)) * _UP
         u_gen = np.hstack([g1, g2])
         if par is not None:     # the products e_i e_j over the step, as fresh factors
-            u_gen = np.hstack([u_gen, pq["cols1"], pq["cols2"]])
+            u_gen = np.hstack([u_gen, pq["p1"], pq["p2"], pq["cols1"], pq["cols2"]])
             in_box = in_box + pq["in_box"]
         gt_full = np.vstack([np.hstack([gt, u_gen]),
                              np.hstack([g[n:], np.zeros((q, u_gen.shape[1]))])])
@@ -412,7 +428,8 @@ def _step(system, frame, z, t, h, last, t_end, ctx, names):
         # own (never reduced) columns; the fresh time-interval copies are dropped
         k1, kq = par["npar"], par["npar"] + par["nq"]
         g_new[:, k1:kq] = g_new[:, k1:kq] + pq["cols_end"]
-        u_gen = u_gen[:, :u_gen.shape[1] - 2 * par["nq"]]
+        u_gen = np.hstack([u_gen[:, :u_gen.shape[1] - 2 * par["nq"] - 2 * pq["p1"].shape[1]],
+                           pq["p_end"]])
         end_box = end_box + pq["end_err"] * _UP
     g_end = np.vstack([np.hstack([g_new, u_gen]),
                        np.hstack([g[n:], np.zeros((q, u_gen.shape[1]))])])
@@ -581,16 +598,64 @@ def _param_terms(system, frame, c_balls, g, ayy, tail, h, t_ball, jac_mid, par):
     w_all = [w_all[k] + qy[:, k] for k in range(len(w_all))]
     w = np.array(w_all).T if w_all else np.zeros((n, 0))
     sy = sy + 2 * _EPS * np.abs(w).sum(axis=1)
+    # e_i A_i T g_k f_k for the free generators g_k (after the coefficients' and the
+    # products' columns): a constant factor e_i f_k in [-1, 1] per column; the
+    # ``products`` largest (scaled by the set's width per row) are kept, the rest a y-box
+    prod = _free_products(mats_free(frame, am, g, n, npar + par["nq"], s_abs), g, sy,
+                          int(par.get("products", 0)))
+    sy = prod["sy"]
     cols1 = h * w
     cols2, c2_err = _product(ayy * (h * h / 2), None, w)
     cols_end = cols1 + cols2
     wabs = np.abs(w).sum(axis=1)
     in_box = (h * (tail @ wabs) + 2 * _EPS * np.abs(cols1).sum(axis=1) + c2_err
               + 2 * _EPS * (np.abs(cols1) + np.abs(cols2)).sum(axis=1)) * (1 + _gamma(n))
+    pw = prod["w"]
+    p1 = h * pw
+    p2, p2_err = _product(ayy * (h * h / 2), None, pw)
+    pabs = np.abs(pw).sum(axis=1)
+    in_box = in_box + (h * (tail @ pabs) + 2 * _EPS * np.abs(p1).sum(axis=1) + p2_err
+                       + 2 * _EPS * (np.abs(p1) + np.abs(p2)).sum(axis=1)) * (1 + _gamma(n))
     return {"cols1": cols1, "cols2": cols2, "cols_end": cols_end, "sy": sy * _UP,
+            "p1": p1, "p2": p2, "p_end": p1 + p2, "free_kept": prod["on"],
             "in_box": in_box * _UP, "end_err": np.zeros(n), "am": am,
             "ell_extra": np.zeros(n), "hm": hm, "u_abs": np.abs(u).sum(axis=1),
             "u_err": u_err}
+
+
+def mats_free(frame, am, g, n, kq, s_abs):
+    """``S A_i T g_k`` for the free columns ``g_k = g[:n, kq:]``: per ``i`` the float
+    product and its error bound per row (``T``'s radius and the rounding)."""
+    gf = g[:n, kq:]
+    out = []
+    for a in am:
+        sa = frame.s @ a
+        mi = sa @ frame.t_mid
+        sa_abs = s_abs @ np.abs(a)
+        ki = (_gamma(n) * 2 * sa_abs @ np.abs(frame.t_mid) + sa_abs @ frame.t_rad) * _UP
+        out.append(_product(mi, ki, gf) if gf.shape[1] else (np.zeros((n, 0)), np.zeros(n)))
+    return out
+
+
+def _free_products(mats, g, sy, keep):
+    """The columns ``S A_i T g_k`` kept (``keep`` largest), the rest and errors in ``sy``.
+
+    With ``keep = 0`` nothing is kept here (the term stays in the x-box of the
+    remainder, as without products): ``on`` says whether the free columns are taken
+    out of that box.
+    """
+    n = len(sy)
+    if keep <= 0 or not mats or mats[0][0].shape[1] == 0:
+        return {"w": np.zeros((n, 0)), "sy": sy, "on": False}
+    w = np.hstack([m[0] for m in mats])
+    for m in mats:
+        sy = sy + m[1]
+    scale = np.abs(w).sum(axis=1)
+    scaled = np.abs(w) / np.where(scale > 0, scale, 1.0)[:, None]
+    order = np.argsort(scaled.sum(axis=0))[::-1]
+    kept, boxed = w[:, order[:keep]], w[:, order[keep:]]
+    sy = sy + np.abs(boxed).sum(axis=1) * (1 + _gamma(boxed.shape[1])) * _UP
+    return {"w": kept, "sy": sy, "on": True}
 
 
 def _param_state_columns(b_balls, c, t_ball, par, pq, gt_full, base_center, box_b, t_abs,
@@ -624,9 +689,21 @@ def _param_state_columns(b_balls, c, t_ball, par, pq, gt_full, base_center, box_
           + np.abs(gt_full[:n, npar:]).sum(axis=1) + box_b[:n]) * (1 + _gamma(
               gt_full.shape[1])) * _UP
     dx = (t_abs @ dy) * (1 + _gamma(n)) * _UP
+    dx_a = dx
+    if pq["free_kept"]:
+        # the free columns' start values g_k f_k are in the kept products (e_i A_i T g_k
+        # f_k, _free_products): here only their change over the step, (exp(As) - I) g_k
+        kq, m = npar + par["nq"], g.shape[1]
+        dy_a = (np.abs(base_center[:n] - c[:n])
+                + np.abs(gt_full[:n, :npar] - g[:n, :npar]).sum(axis=1)
+                + np.abs(gt_full[:n, npar:kq]).sum(axis=1)
+                + np.abs(gt_full[:n, kq:m] - g[:n, kq:]).sum(axis=1)
+                + np.abs(gt_full[:n, m:]).sum(axis=1) + box_b[:n]) * (1 + _gamma(
+                    gt_full.shape[1])) * _UP
+        dx_a = (t_abs @ dy_a) * (1 + _gamma(n)) * _UP
     ell = np.zeros(n)
     for i in range(npar):
-        ell = ell + np.abs(pq["am"][i]) @ dx
+        ell = ell + np.abs(pq["am"][i]) @ dx_a
     # the Hessian's terms not kept: 1/2 dist^T |H(B) - H_m| dist, and with x - c = U e +
     # D' (D' = D + the rounding of U): |U e|^T |H_m| |D'| + 1/2 |D'|^T |H_m| |D'|
     dist = dist_x * _UP
