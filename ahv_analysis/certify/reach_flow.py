@@ -240,8 +240,14 @@ def flow_reach(system, frame: FlowFrame, z0, t0: float, horizon: float, steps: i
         param["h_call"] = lambda balls, tb: param["h_fn"](*balls, *u_point, tb)
         param["hess_call"] = lambda balls, tb: param["hess_fn"](*balls, *u_point, tb)
     error = None
+    # the true time: the exact sum of the steps' float lengths, kept as an arb ball (the
+    # float starts t0 + j h only label the steps; their rounding is not the flow's time)
+    t_true = arb(float(t0))
     for k in range(len(sizes)):
         t, h = starts[k], sizes[k]
+        ctx["t_ball"] = t_true.union(t_true + arb(h))
+        ctx["t_start"] = t_true.union(arb(t))   # the label and the true start, one ball
+        t_true = t_true + arb(h)
         try:
             z, x_lo, x_hi, step_outs = _step(system, frame, z, t, h, k + 1 == len(sizes),
                                              t0 + horizon, ctx, names)
@@ -276,12 +282,12 @@ def _step(system, frame, z, t, h, last, t_end, ctx, names):
     u_balls, u_r, s_abs, t_abs = ctx["u_balls"], ctx["u_r"], ctx["s_abs"], ctx["t_abs"]
     f_mid, jac_mid, u_point = ctx["f_mid"], ctx["jac_mid"], ctx["u_point"]
     step_outs = []
-    t_ball = interval(t, t + h) if not last else interval(t, t_end)
+    t_ball = ctx.get("t_ball") or (interval(t, t + h) if not last else interval(t, t_end))
     c, g = z.center, z.generators
     # --- linearisation at the centre (in x), then in y ------------------------------
     cx, _, rcx = frame.to_x(c[:n], np.zeros((n, 0)), np.zeros(n))
     c_balls = _balls(cx - rcx, cx + rcx) + [arb(float(v)) for v in c[n:]]
-    fcm, fcr = _mid_rad_list(f_mid(c_balls, arb(t)))
+    fcm, fcr = _mid_rad_list(f_mid(c_balls, ctx.get("t_start") or arb(t)))
     ftm, ftr = _mid_rad_list(ft_fn(c_balls, u_point, t_ball))
     jm, jr = _mid_rad_list(jac_mid(c_balls, t_ball))
     if not (np.all(np.isfinite(fcr)) and np.all(np.isfinite(jr))

@@ -232,9 +232,12 @@ def reach(system: ReachSystem, x0: Zonotope, t0: float, horizon: float, steps: i
     z = x0
     outs = {k: [] for k in system.output_names}
     boxes, times = [], []
+    t_true = arb(float(t0))    # the exact sum of the steps' lengths, as a ball
     for k in range(int(steps)):
         t = t0 + k * h
-        t_ball = interval(t, t + h) if k + 1 < steps else interval(t, t0 + horizon)
+        t_ball = t_true.union(t_true + arb(h)).union(
+            interval(t, t + h) if k + 1 < steps else interval(t, t0 + horizon))
+        t_true = t_true + arb(h)
         lo, hi = z.hull()
         b_lo, b_hi, fb = _apriori(system, lo, hi, t_ball, h, n)
         b_balls = _balls(b_lo, b_hi)
