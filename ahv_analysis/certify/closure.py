@@ -28,8 +28,9 @@ makes ``V sin(gamma_ref) = -k_h e_h + h_ref_dot``, so ``e_h_dot = -k_h e_h + V
 
 Not implied (stated, so the closure is conditional on them and says so):
 ``thrust_dist`` (the disturbance is an input), ``Phi`` (the FER after its limits),
-``gamma_ref_dot``, the coefficient box and ``V``'s governor state ``V_adj`` (taken
-as 0: no FER saturation).  The thrust disturbance's time-varying ``Theta_Phi`` is
+``gamma_ref_dot``, the coefficient box and ``V``'s governor state ``V_adj`` (its
+envelope box: ``V = V_des + V_adj + e_V``; the FER may saturate, the governor (14)
+keeps (33), ``docs/guide-certify.md``).  The thrust disturbance's time-varying ``Theta_Phi`` is
 covered: (33) is re-derived with ``d_dot`` as a bounded term
 (:func:`~ahv_analysis.symbolic.chain.velocity_constants_tv`; the derivation is in
 ``docs/certificate-closure.md``).
