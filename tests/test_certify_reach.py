@@ -162,10 +162,8 @@ def test_param_step_of_a_scalar_system_holds_the_exact_set():
 
 
 def test_param_pitch_reach_at_20_percent_holds_simulated_corners():
-    from scipy.integrate import solve_ivp
-
     from ahv_analysis.certify.hypothesis import default_envelope
-    from ahv_analysis.certify.reach import consistent_start, pitch_reach, pitch_system
+    from ahv_analysis.certify.reach import pitch_reach, pitch_simulator
 
     env = default_envelope()          # lift, drag, moment at +/-20 %
     horizon, steps = 0.004, 160
@@ -180,34 +178,23 @@ def test_param_pitch_reach_at_20_percent_holds_simulated_corners():
                        record_every=1, products=22, fine=(0.001, 40))
     assert kept.settings["products"] == 22 and kept.settings["fine"] == [0.001, 40]
     assert kept.reached == pytest.approx(horizon, abs=0) and kept.within_limit
-    system, info = pitch_system(env, horizon=horizon, inputs={"Phi": PHI})
-    names = [s.name for s in system.states]
-    x0 = consistent_start(env)
-    args = list(system.states) + list(system.parameters) + system.input_syms + [system.t]
-    rates = sp.lambdify(args, list(system.rates), "math")
-    de = sp.lambdify(args, system.outputs["delta_e"], "math")
-    nominal = np.array([info["nominal"][p.name] for p in system.parameters])
-    half = np.array([info["halfwidth"][p.name] for p in system.parameters])
+    info, fly = pitch_simulator(env, horizon=horizon, inputs={"Phi": PHI})
+    names = list(info["nominal"])
+    nominal = np.array([info["nominal"][n] for n in names])
+    half = np.array([info["halfwidth"][n] for n in names])
     rng = np.random.default_rng(24)
     signs = [np.ones(len(half)), -np.ones(len(half))] + [
         rng.choice([-1.0, 1.0], len(half)) for _ in range(10)]
     flown = [math.inf, -math.inf]
+    times = np.linspace(0.0, horizon, 161)[:-1] + horizon / 320
     for sgn in signs:
-        p = nominal + sgn * half
-
-        def rhs(t, y, p=p):
-            return rates(*y, *p, PHI[0], 0.0, t)
-
-        sol = solve_ivp(rhs, (0.0, horizon), [x0[n] for n in names], method="LSODA",
-                        rtol=1e-10, atol=1e-12, dense_output=True)
-        assert sol.success
-        for t in np.linspace(0.0, horizon, 161)[:-1] + horizon / 320:
-            value = de(*sol.sol(t), *p, PHI[0], 0.0, t)
+        values = fly(dict(zip(names, nominal + sgn * half)), (PHI[0], 0.0), times)
+        for t, value in zip(times, values):
             for r in (res, kept):
                 k = int(np.searchsorted(np.array(r.series["t"]), t, side="right")) - 1
                 lo, hi = r.series["delta_e"]["lo"][k], r.series["delta_e"]["hi"][k]
                 assert lo <= value <= hi, (r.settings["products"], t, value, lo, hi)
-            flown = [min(flown[0], value), max(flown[1], value)]
+        flown = [min(flown[0], values.min()), max(flown[1], values.max())]
     assert res.bounds["delta_e"][0] <= flown[0] and flown[1] <= res.bounds["delta_e"][1]
 
 

@@ -136,10 +136,8 @@ def test_filter_range_over_a_window_matches_the_integrated_filter():
 
 @pytest.mark.parametrize("method", ["flow", "euler"])
 def test_pitch_reach_holds_simulated_trajectories(method):
-    from scipy.integrate import solve_ivp
-
     from ahv_analysis.certify.hypothesis import default_envelope
-    from ahv_analysis.certify.reach import consistent_start, pitch_reach, pitch_system
+    from ahv_analysis.certify.reach import pitch_reach, pitch_simulator
 
     env = default_envelope()
     phi = (0.3179, 0.3179)            # the trim's FER (consistent start), held
@@ -148,26 +146,14 @@ def test_pitch_reach_holds_simulated_trajectories(method):
                       method=method)
     assert res.error is None and res.reached == horizon
     assert res.settings["method"] == method
-    system, info = pitch_system(env, horizon=horizon, inputs={"Phi": phi})
-    names = [s.name for s in system.states]
-    x0 = consistent_start(env)
-    args = list(system.states) + list(system.parameters) + system.input_syms + [system.t]
-    rates = sp.lambdify(args, list(system.rates), "math")
-    delta_e = sp.lambdify(args, system.outputs["delta_e"], "math")
+    info, fly = pitch_simulator(env, horizon=horizon, inputs={"Phi": phi})
     rng = np.random.default_rng(1)
     lo, hi = res.bounds["delta_e"]
     for _ in range(4):
-        p = [info["nominal"][s.name] + info["halfwidth"][s.name] * rng.choice([-1.0, 1.0])
-             for s in system.parameters]
-
-        def rhs(t, y, p=p):
-            return rates(*y, *p, phi[0], 0.0, t)
-
-        sol = solve_ivp(rhs, (0.0, horizon), [x0[n] for n in names], method="LSODA",
-                        rtol=1e-10, atol=1e-12, dense_output=True)
-        for t in np.linspace(0.0, horizon, 11):
-            y = sol.sol(t)
-            assert lo <= delta_e(*y, *p, phi[0], 0.0, t) <= hi
+        p = {n: info["nominal"][n] + info["halfwidth"][n] * rng.choice([-1.0, 1.0])
+             for n in info["nominal"]}
+        values = fly(p, (phi[0], 0.0), np.linspace(0.0, horizon, 11))
+        assert np.all((lo <= values) & (values <= hi))
     # the measured enclosure over the first 0.5 ms (docs/certificate-tube.md)
     assert math.degrees(hi) < 30.0
 

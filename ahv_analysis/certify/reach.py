@@ -59,7 +59,7 @@ from ahv_analysis.certify.zonotope import (_EPS, LinearReach, ReachSystem, Zonot
                                            reach, reach_linear)
 
 __all__ = ["Zonotope", "LinearReach", "reach_linear", "PitchReach", "pitch_system",
-           "pitch_reach", "pitch_reach_split", "ReachSystem", "reach"]
+           "pitch_reach", "pitch_reach_split", "pitch_simulator", "ReachSystem", "reach"]
 
 # --- the vehicle's closed loop -----------------------------------------------------------
 FILTER_STATES = ("h_ref", "h_ref_dot")
@@ -165,6 +165,58 @@ def pitch_system(envelope, *, horizon: float, inputs: Mapping[str, Sequence[floa
                          outputs=outputs)
     return system, {"nominal": nominal, "halfwidth": halfwidth, "inputs": boxes,
                     "horizon": float(horizon)}
+
+
+def pitch_simulator(envelope, *, horizon: float,
+                    inputs: Mapping[str, Sequence[float]] | None = None):
+    """Fly the reach set's own equations for one coefficient draw: the independent check.
+
+    The system of :func:`pitch_system` (the same sympy formulation) compiled to floats
+    and integrated by SciPy's LSODA (``rtol = 1e-10``, ``atol = 1e-12``) from
+    :func:`consistent_start`, with constant inputs.  A reach set must contain what this
+    flies for every draw in its box (``tests/test_certify_reach.py``).
+
+    Parameters
+    ----------
+    envelope : Envelope
+    horizon : float
+        [s].
+    inputs : mapping, optional
+        As :func:`pitch_system`'s.
+
+    Returns
+    -------
+    tuple
+        ``(info, fly)``: ``info`` as :func:`pitch_system` returns it, and
+        ``fly(coefficients, input_values, times, output="delta_e")``, which gives the
+        output at ``times`` [native units] for ``coefficients`` (by name; the nominal
+        for any not given) and ``input_values`` (one float per input, in the order of
+        ``system.input_syms``).
+    """
+    from scipy.integrate import solve_ivp
+
+    system, info = pitch_system(envelope, horizon=horizon, inputs=inputs)
+    names = [x.name for x in system.states]
+    start = consistent_start(envelope)
+    args = list(system.states) + list(system.parameters) + system.input_syms + [system.t]
+    rates = sp.lambdify(args, list(system.rates), "math")
+    compiled: dict[str, object] = {}
+
+    def fly(coefficients: Mapping[str, float], input_values: Sequence[float],
+            times: Sequence[float], output: str = "delta_e") -> np.ndarray:
+        p = [float(coefficients.get(q.name, info["nominal"][q.name]))
+             for q in system.parameters]
+        u = [float(v) for v in input_values]
+        if output not in compiled:
+            compiled[output] = sp.lambdify(args, system.outputs[output], "math")
+        fn = compiled[output]
+        sol = solve_ivp(lambda t, y: rates(*y, *p, *u, t), (0.0, float(horizon)),
+                        [start[n] for n in names], method="LSODA", rtol=1e-10,
+                        atol=1e-12, dense_output=True)
+        if not sol.success:
+            raise ArithmeticError(f"LSODA failed: {sol.message}")
+        return np.array([fn(*sol.sol(t), *p, *u, t) for t in times])
+    return info, fly
 
 
 def consistent_start(envelope) -> dict[str, float]:
