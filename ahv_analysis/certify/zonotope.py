@@ -17,13 +17,53 @@ from collections.abc import Mapping, Sequence
 
 import numpy as np
 import sympy as sp
-from flint import arb
+from flint import arb, arb_mat
 
 from ahv_analysis.certify.interval import compile_arb, interval, lower_float, upper_float
 
 __all__ = ["Zonotope", "LinearReach", "reach_linear", "ReachSystem", "reach"]
 
 _EPS = np.finfo(float).eps
+_UP = 1.0 + 1e-10          # margin on float sums of non-negative bounds
+
+
+def _gamma(k: int) -> float:
+    """A bound on the relative rounding error of a float dot product of length ``k``."""
+    return (k + 2) * _EPS
+
+
+def _mid_rad_list(values) -> tuple[np.ndarray, np.ndarray]:
+    """Float midpoints and radii of ``arb`` balls such that ``[m - r, m + r]`` holds each."""
+    mid = np.array([float(v.mid()) for v in values])
+    rad = np.array([float(v.rad()) for v in values])
+    finite = np.array([v.is_finite() for v in values], dtype=bool)
+    rad = rad * (1 + 4 * _EPS) + np.abs(mid) * 2 * _EPS + 1e-300
+    rad[~finite] = np.inf
+    mid[~finite] = 0.0
+    return mid, rad
+
+
+def _mat_mid_rad(m: arb_mat) -> tuple[np.ndarray, np.ndarray]:
+    mid, rad = _mid_rad_list(m.entries())
+    return mid.reshape(m.nrows(), m.ncols()), rad.reshape(m.nrows(), m.ncols())
+
+
+def _product(am: np.ndarray, ar: np.ndarray | None, g: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``(A) g`` for a ball matrix ``A = am +/- ar``: the float product and a row bound.
+
+    Every ``A' g`` with ``A'`` in the ball lies in ``am @ g`` plus a box of the returned
+    radius per row (the ball's radius and the rounding of the float product).
+    """
+    prod = am @ g
+    absg = np.abs(g)
+    err = _gamma(am.shape[1]) * (np.abs(am) @ absg)
+    if ar is not None:
+        err = err + ar @ absg
+    if err.ndim == 2:
+        err = err.sum(axis=1)
+    return prod, err * _UP + 1e-300
+
+
 
 
 # --- zonotopes ----------------------------------------------------------------------------
