@@ -442,3 +442,57 @@ def test_tolerances_are_documented():
     for key in TOLERANCES:
         assert f"`{key}`" in text
     assert "duals" in text
+
+
+def test_ratio_closure_rechecks_without_an_lp_solver(tmp_path, monkeypatch):
+    """A closure bounded by sup |f/g| (43) re-checks with every LP solve refused.
+
+    The ratio's witness coefficients are the vertex of the affine worst case, in closed
+    form (``ratio._vertex``), so the re-check replays the closure, ratio included, in
+    floats and balls alone; expected: exit 0, as for the untouched certificates above.
+    """
+    cert = closure_mod.close(default_envelope(), max_boxes=400, surface_bound="ratio",
+                             ratio_max_boxes=400, quantities=(
+                                 "e_V_nor", "e_gamma_nor", "e_alpha_nor", "e_Q_nor",
+                                 "alpha", "gamma", "V"))
+    data = json.loads(cert.to_json())
+    ratio = data["closure"]["surface_ratio"]
+    assert ratio, "the closure records its ratio bound"
+
+    def refuse(*args, **kwargs):
+        raise AssertionError("the re-check called an LP solver")
+    monkeypatch.setattr(cp.Problem, "solve", refuse)
+    result = _recheck(data)
+    assert result.ok, result.first_difference
+    path = tmp_path / "ratio.json"
+    path.write_text(json.dumps(data))
+    assert main(["certify", "--recheck", str(path)]) == 0
+
+
+def test_ratio_witness_vertex_gives_the_worst_case():
+    """``_vertex`` against the closed form of an affine worst case over a box.
+
+    ``f = 2 c1 - 3 c2 + 1`` with ``c1 in [0, 1]``, ``c2 in [-1, 1]`` (analytic):
+    ``sup |f| = 6`` at ``(1, -1)``; ``inf |f| = 0`` (the box holds ``f = 0``);
+    ``g = c1 + 5`` on ``c1 in [0, 1]``: ``inf |g| = 5`` at ``c1 = 0``.
+    """
+    import sympy as sp
+
+    from ahv_analysis.certify.bounds import Objective
+    from ahv_analysis.certify.ratio import _vertex
+
+    x, c1, c2 = sp.symbols("x c1 c2")
+    box = {"x": (0.0, 2.0)}
+    coefs = {"c1": (0.5, 0.0, 1.0), "c2": (0.0, -1.0, 1.0)}
+    fractions = {"c1": 1.0, "c2": 1.0}
+    f = 2 * c1 - 3 * c2 + x                     # at x = 1: 2 c1 - 3 c2 + 1
+    top = Objective(f, "max_abs", box, coefs, fractions)
+    assert _vertex(top, [1.0]) == {"c1": 1.0, "c2": -1.0}
+    assert float(top.values([[1.0]])[0]) == 6.0
+    low = Objective(f, "min_abs", box, coefs, fractions)
+    v = _vertex(low, [1.0])
+    assert abs(2 * v["c1"] - 3 * v["c2"] + 1) < 1e-15
+    assert 0.0 <= v["c1"] <= 1.0 and -1.0 <= v["c2"] <= 1.0
+    g = Objective(c1 + 4 + x, "min_abs", box, {"c1": (0.5, 0.0, 1.0)}, {"c1": 1.0})
+    assert _vertex(g, [1.0]) == {"c1": 0.0}
+    assert float(g.values([[1.0]])[0]) == 5.0

@@ -107,15 +107,37 @@ class RatioObjective:
         return upper_float(fb.abs_upper() / gb.abs_lower())
 
     def witness(self, point):
-        """The state point with the coefficients at which the ratio is attained."""
-        from ahv_analysis.certify.bounds import coefficient_worst_case_lp
+        """The state point with the coefficients at which the ratio is attained.
 
+        ``f`` and ``g`` are affine in their coefficients, ``a^T c + b``, so the worst
+        case over the coefficient box is a vertex, in closed form: for ``sup |f|``,
+        ``c = c_mid + s sign(a) r`` with ``s = sign(a^T c_mid + b)``; for ``inf |g|``,
+        ``c = c_mid - s sign(a) r`` when that keeps the sign of ``g``, else the point on
+        the segment where ``g = 0``.  No LP solver is needed, here or in a re-check
+        (the value is what :meth:`values` gives: ``|a^T c_mid + b| +- |a|^T r``).
+        """
         point = np.asarray(point, dtype=float)
         out = {n: float(v) for n, v in zip(self.state_names, point)}
         for obj, idx in ((self.f, self._fi), (self.g, self._gi)):
-            _, coef, _ = coefficient_worst_case_lp(obj, point[idx])
-            out.update(coef)
+            out.update(_vertex(obj, point[idx]))
         return out
+
+
+def _vertex(obj, point):
+    """The coefficients (by name) at which ``obj`` takes its worst case at ``point``."""
+    if not obj.coef_names:
+        return {}
+    a, b = obj.affine_parts(point)
+    nominal = float(a @ obj.c_mid + b)
+    s = 1.0 if nominal >= 0.0 else -1.0
+    step = np.sign(a) * obj.c_rad
+    if obj.sense == "max_abs":
+        c = obj.c_mid + s * step
+    else:
+        spread = float(np.abs(a) @ obj.c_rad)
+        t = 1.0 if spread <= abs(nominal) else abs(nominal) / spread
+        c = np.clip(obj.c_mid - s * t * step, obj.c_lo, obj.c_hi)
+    return dict(zip(obj.coef_names, map(float, c)))
 
 
 def ratio_bracket(f, g, box, coefficients, fractions, *, tolerance=0.01, max_boxes=20000,
