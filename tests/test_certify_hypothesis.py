@@ -57,8 +57,9 @@ def test_a_choked_flight_says_when_and_is_judged_by_its_boxes(flight, traced):
     assert item["respected"] is False and item["informational"] is True
     assert "fer_not_saturated" not in traced["broken"]
     assert traced["choked"] == {"saturated": True, "first_s": item["first_exit_s"]}
-    assert "V_adj" in traced["items"] and traced["items"]["V_adj"]["informational"] \
-        if "informational" in traced["items"]["V_adj"] else True
+    # V_adj is a box of the hypothesis (a condition), not an informational item
+    assert "informational" not in traced["items"]["V_adj"]
+    assert traced["items"]["V_adj"]["observed"][0] < -1.0     # the governor moved it
     lo, hi = traced["items"]["V_adj"]["observed"]
     assert traced["items"]["V_adj"]["respected"] is (default_envelope().box("V_adj")[0]
                                                       <= lo and hi
