@@ -163,16 +163,35 @@ def test_box_budget_keeps_the_bound_sound():
     assert np.abs(np.sin(5 * x) * np.cos(7 * y) + x * y).max() <= b.certified
 
 
-def test_lp_matches_closed_form():
-    """The cvxpy LP of the coefficient worst case equals |a.c_mid + b| + |a|.r (closed form)."""
+@pytest.mark.parametrize("loop, sense", [("gamma", "max_abs"), ("gamma", "min_abs"),
+                                         ("Q", "max_abs"), ("Q", "min_abs")])
+def test_coefficient_vertex_matches_the_lp(loop, sense):
+    """The closed-form vertex of the coefficient worst case against the cvxpy LP.
+
+    Two formulations of one problem, ``max`` (or ``min``) of ``|a^T c + b|`` over the
+    coefficient box at fixed states: the vertex of :func:`coefficient_vertex` and
+    Clarabel's optimum (an interior-point solver: accurate to about 1e-8 relative);
+    the vertex also equals the objective's own closed form ``|a^T c_mid + b| +- |a|^T r``
+    to float rounding, and lies in the box.
+    """
+    from ahv_analysis.certify.bounds import coefficient_vertex
+
     expr = derive_expressions()
     boxes, coefs, fractions = _boxes(expr, default_envelope())
-    obj = Objective(expr.f("gamma"), "max_abs", boxes, coefs, fractions)
-    point = 0.5 * (obj.lo + obj.hi)
-    value, coef, status = coefficient_worst_case_lp(obj, point)
-    assert status == "optimal"
-    np.testing.assert_allclose(value, obj.values(point[None, :])[0], rtol=1e-6)  # Clarabel
-    # is an interior-point solver: its optimum is accurate to ~1e-8 relative
+    e = expr.f(loop) if sense == "max_abs" else expr.g(loop)
+    # f_Q carries v_Q_dot (49); any stated box will do for this comparison
+    obj = Objective(e, sense, dict(boxes, v_Q_dot=(-1.0, 1.0)), coefs, fractions)
+    rng = np.random.default_rng(5)
+    for _ in range(3):
+        point = obj.lo + (obj.hi - obj.lo) * rng.random(obj.dim)
+        value, coef, status = coefficient_vertex(obj, point)
+        lp_value, lp_coef, lp_status = coefficient_worst_case_lp(obj, point)
+        assert status == lp_status == "optimal"
+        np.testing.assert_allclose(value, lp_value, rtol=1e-6, atol=1e-12)
+        np.testing.assert_allclose(value, obj.values(point[None, :])[0], rtol=1e-12,
+                                   atol=1e-15)
+        c = np.array([coef[n] for n in obj.coef_names])
+        assert np.all((obj.c_lo <= c) & (c <= obj.c_hi))
 
 
 # --- model brackets and the chain --------------------------------------------------------

@@ -107,6 +107,13 @@ PLAIN = {
     "lp_value": (lambda d: d["brackets"]["gamma"]["f_max"].__setitem__(
         "lp_value", d["brackets"]["gamma"]["f_max"]["lp_value"] * 1.01),
         "brackets.gamma.f_max.lp_value"),
+    # the vertex is recomputed exactly: one ulp of lp_value or of a witness coefficient
+    "lp_value by one ulp": (lambda d: d["brackets"]["gamma"]["f_max"].__setitem__(
+        "lp_value", math.nextafter(d["brackets"]["gamma"]["f_max"]["lp_value"], math.inf)),
+        "brackets.gamma.f_max.lp_value"),
+    "witness coefficient by one ulp": (lambda d: d["brackets"]["gamma"]["f_max"][
+        "witness"].__setitem__("CL_alpha", math.nextafter(
+            d["brackets"]["gamma"]["f_max"]["witness"]["CL_alpha"], 0.0)), None),
     "solver.status": (lambda d: d["solver"]["status"].__setitem__("g_min gamma", "infeasible"),
                       "solver.status.g_min gamma"),
     "quantity label": (lambda d: d["brackets"]["alpha"]["g_max"].__setitem__(
@@ -467,6 +474,21 @@ def test_ratio_closure_rechecks_without_an_lp_solver(tmp_path, monkeypatch):
     path = tmp_path / "ratio.json"
     path.write_text(json.dumps(data))
     assert main(["certify", "--recheck", str(path)]) == 0
+
+
+def test_plain_certificate_rechecks_without_an_lp_solver(plain, monkeypatch):
+    """The plain brackets' witness coefficients are the closed-form vertex, not an LP.
+
+    Expected: the default certificate re-checks (exit 0) with every LP solve refused,
+    and a certificate is also computed without one (the found side's vertex).
+    """
+    def refuse(*args, **kwargs):
+        raise AssertionError("an LP solver was called")
+    monkeypatch.setattr(cp.Problem, "solve", refuse)
+    result = _recheck(json.loads(json.dumps(plain)))
+    assert result.ok, result.first_difference
+    cert = certify(default_envelope(), tolerance=0.05, max_boxes=100)
+    assert cert.brackets["gamma"]["f_max"]["lp_status"] == "optimal"
 
 
 def test_ratio_witness_vertex_gives_the_worst_case():

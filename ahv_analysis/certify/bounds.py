@@ -6,11 +6,14 @@ uncertain coefficients at fixed states, ``f = a(x)^T c + b(x)``.  Two sides:
 *found*
     A value the expression really takes, so a lower bound of ``|f|max`` and an upper
     bound of ``|g|min``.  Over the coefficient box at fixed states the worst case is a
-    linear program, ``max_c |a^T c + b| = |a^T c_mid + b| + |a|^T r``; the state search
+    linear program, ``max_c |a^T c + b| = |a^T c_mid + b| + |a|^T r``, whose optimum is a
+    vertex of the box in closed form (:func:`coefficient_vertex`); the state search
     samples the vertices and seeded random points of the state box, polishes the best
-    ones by bounded local optimisation (L-BFGS-B), and solves the LP at the witness
-    with cvxpy (Clarabel, named; HiGHS would print a banner on stdout, which corrupts
-    ``--json`` output) to confirm the coefficient worst case and record its status.
+    ones by bounded local optimisation (L-BFGS-B), and records the vertex at the
+    witness (its coefficients and ``lp_value``), so that a re-check recomputes both
+    exactly.  :func:`coefficient_worst_case_lp` solves the same LP with cvxpy
+    (Clarabel, named; HiGHS would print a banner on stdout, which corrupts ``--json``
+    output): the tests' independent cross-check of the vertex.
 
 *certified*
     A sound bound.  Interval branch-and-bound over the state box: each box is evaluated with
@@ -51,7 +54,7 @@ from ahv_analysis.certify.interval import (compile_arb, compile_numpy, interval,
 from ahv_analysis.progress import progress_bar
 
 __all__ = ["BOUNDING", "Objective", "Bracket", "bracket", "search", "branch_and_bound",
-           "replay_tree", "coefficient_worst_case_lp", "LP_SOLVER"]
+           "replay_tree", "coefficient_vertex", "coefficient_worst_case_lp", "LP_SOLVER"]
 
 LP_SOLVER = cp.CLARABEL
 BOUNDING = ("interval", "relaxation", "both")
@@ -88,10 +91,11 @@ class Bracket:
     history : list of (int, float, float)
         ``(boxes, found, certified)`` as refinement went on.
     lp_status : str
-        Status of the cvxpy LP at the witness (``"optimal"``; ``"none"`` without
-        coefficients).
+        Status of the coefficient worst case at the witness (``"optimal"``, its closed
+        form; ``"none"`` without coefficients).
     lp_value : float or None
-        Its optimum (equals ``found`` up to the solver's tolerance).
+        Its optimum, the expression at the witness's coefficient vertex (equals
+        ``found`` up to float rounding).
     bounding : str
         The bounding function of the branch-and-bound (:class:`Objective`).
     duals : list or None
@@ -314,6 +318,41 @@ class Objective:
             return max(up, down)
         # min |g| >= max(0, min g, min -g) = max(0, -max(-g), -max(g))
         return -max(0.0, -up, -down)
+
+
+def coefficient_vertex(objective, point):
+    """The coefficient worst case at fixed states, in closed form (no solver).
+
+    ``f = a^T c + b`` is affine in the coefficients, so its worst case over the
+    coefficient box is a vertex: for ``max |f|``, ``c = c_mid + s sign(a) r`` with
+    ``s = sign(a^T c_mid + b)``; for ``min |f|``, ``c = c_mid - s sign(a) r`` when that
+    keeps the sign of ``f``, else the point of that segment where ``f = 0`` (clipped into
+    the box).  The coefficients lie in the box exactly, and the same floats give the
+    same vertex in a re-check, so the witness is compared exactly
+    (:func:`coefficient_worst_case_lp` solves the same problem as an LP, the
+    independent cross-check of the tests).
+
+    Returns
+    -------
+    tuple
+        ``(value, coefficients, status)``: ``|a^T c + b|`` at the vertex, the vertex by
+        coefficient name, ``"optimal"`` (``"none"`` without coefficients).
+    """
+    a, b = objective.affine_parts(point)
+    if not objective.coef_names:
+        return abs(b), {}, "none"
+    nominal = float(a @ objective.c_mid + b)
+    s = 1.0 if nominal >= 0.0 else -1.0
+    step = np.sign(a) * objective.c_rad
+    if objective.sense == "max_abs":
+        c = objective.c_mid + s * step
+    else:
+        spread = float(np.abs(a) @ objective.c_rad)
+        t = 1.0 if spread <= abs(nominal) else abs(nominal) / spread
+        c = objective.c_mid - s * t * step
+    c = np.clip(c, objective.c_lo, objective.c_hi)
+    value = abs(sum(float(ai) * float(ci) for ai, ci in zip(a, c)) + float(b))
+    return value, dict(zip(objective.coef_names, map(float, c))), "optimal"
 
 
 def coefficient_worst_case_lp(objective, point):
@@ -560,12 +599,16 @@ def replay_tree(objective: Objective, tree: Iterable[int],
 
 def bracket(objective: Objective, *, tolerance: float = 0.01, max_boxes: int = 20000,
             seed: int = 0, progress: bool = False, label: str = "") -> Bracket:
-    """Search, then branch-and-bound, then the LP at the witness: a :class:`Bracket`."""
+    """Search, then branch-and-bound, then the coefficient vertex at the witness.
+
+    Returns a :class:`Bracket`; its ``lp_value`` is the expression at the witness's
+    coefficient vertex (:func:`coefficient_vertex`).
+    """
     score, point = search(objective, seed=seed)
     bb = branch_and_bound(objective, score, point, tolerance=tolerance, max_boxes=max_boxes,
                           progress=progress, label=label)
     point = bb["found_point"]
-    lp_value, coef, status = coefficient_worst_case_lp(objective, point)
+    lp_value, coef, status = coefficient_vertex(objective, point)
     sign = 1.0 if objective.sense == "max_abs" else -1.0
     found, certified = sign * bb["found_score"], sign * bb["certified_score"]
     witness = {n: float(v) for n, v in zip(objective.state_names, point)}

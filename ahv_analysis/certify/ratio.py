@@ -34,7 +34,7 @@ import math
 import numpy as np
 from flint import arb
 
-from ahv_analysis.certify.bounds import Objective, branch_and_bound, search
+from ahv_analysis.certify.bounds import Objective, branch_and_bound, coefficient_vertex, search
 from ahv_analysis.certify.interval import interval, upper_float
 
 __all__ = ["RatioObjective", "ratio_bracket", "envelope_boxes", "surface_ratios"]
@@ -125,19 +125,7 @@ class RatioObjective:
 
 def _vertex(obj, point):
     """The coefficients (by name) at which ``obj`` takes its worst case at ``point``."""
-    if not obj.coef_names:
-        return {}
-    a, b = obj.affine_parts(point)
-    nominal = float(a @ obj.c_mid + b)
-    s = 1.0 if nominal >= 0.0 else -1.0
-    step = np.sign(a) * obj.c_rad
-    if obj.sense == "max_abs":
-        c = obj.c_mid + s * step
-    else:
-        spread = float(np.abs(a) @ obj.c_rad)
-        t = 1.0 if spread <= abs(nominal) else abs(nominal) / spread
-        c = np.clip(obj.c_mid - s * t * step, obj.c_lo, obj.c_hi)
-    return dict(zip(obj.coef_names, map(float, c)))
+    return coefficient_vertex(obj, point)[1]
 
 
 def ratio_bracket(f, g, box, coefficients, fractions, *, tolerance=0.01, max_boxes=20000,

@@ -18,7 +18,15 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from ahv_analysis.certify import closure as _closure
-from ahv_analysis.certify.bounds import BOUNDING, LP_SOLVER, Bracket, Objective, _gap, replay_tree
+from ahv_analysis.certify.bounds import (
+    BOUNDING,
+    LP_SOLVER,
+    Bracket,
+    Objective,
+    _gap,
+    coefficient_vertex,
+    replay_tree,
+)
 from ahv_analysis.certify.certificate import (LOOPS, Certificate, _first_difference,
                                               _jsonable, _MISSING)
 from ahv_analysis.certify.compute import METHOD
@@ -58,7 +66,8 @@ class RecheckResult:
 
 
 # the witness's coefficients come from an interior-point LP (solver tolerance)
-_LP_REL = 1e-6
+# float rounding of one number evaluated two ways (a sum of some tens of products)
+_ROUNDING = 1e-12
 # a relaxation-bounded bracket written before its duals were stored
 _NO_DUALS = ("duals missing: a relaxation-bounded bracket is re-checked from its stored LP "
              "duals in ball arithmetic, and this certificate (written before they were "
@@ -169,8 +178,8 @@ def recheck_certificate(certificate: Certificate | Mapping[str, Any] | PathLike
             if history_diff:
                 diffs.append(f"brackets.{loop}.{quantity}.{history_diff}")
                 check["ok"] = False
-                check["detail"] = (f"{history_diff}: not the found value to the LP's "
-                                   f"tolerance {_LP_REL:g}" if history_diff == "lp_value"
+                check["detail"] = ("lp_value: not the expression at the witness's "
+                                   "coefficient vertex" if history_diff == "lp_value"
                                    else f"{history_diff} does not follow the split tree")
     complete = all(q in pairs.get(loop, {}) for loop in LOOPS for q in _QUANTITIES[loop])
     if complete:
@@ -255,12 +264,18 @@ def _recheck_bracket(expr: BoundExpressions, loop: str, quantity: str, b: Mappin
     outside = [n for n, v, lo, hi in zip(obj.state_names, point, obj.lo, obj.hi)
                if not lo <= v <= hi]
     c = np.array([witness[n] for n in obj.coef_names], dtype=float)
-    slack = _LP_REL * np.maximum(np.abs(obj.c_hi - obj.c_lo), np.abs(obj.c_mid))
-    outside += [n for n, v, lo, hi, tol in zip(obj.coef_names, c, obj.c_lo, obj.c_hi, slack)
-                if not lo - tol <= v <= hi + tol]
+    outside += [n for n, v, lo, hi in zip(obj.coef_names, c, obj.c_lo, obj.c_hi)
+                if not lo <= v <= hi]
     if outside:
         return ({"ok": False, "field": "witness", "detail": "witness outside the envelope: "
                  + ", ".join(outside)}, None, None)
+    # the coefficient worst case at the witness's states is a vertex in closed form:
+    # recomputed from the same floats, it is compared exactly
+    vertex_value, vertex, _ = coefficient_vertex(obj, point)
+    moved = [n for n in obj.coef_names if witness[n] != vertex[n]]
+    if moved:
+        return ({"ok": False, "field": "witness", "detail": "the witness's coefficients are "
+                 "not the worst-case vertex at its states: " + ", ".join(moved)}, None, None)
     # the relaxation's bounds come from the stored duals, evaluated in balls: no LP is
     # solved here, and each node's bound comes out as the search's, bit for bit
     saved_duals = b.get("duals", _MISSING)
@@ -309,10 +324,13 @@ def _recheck_bracket(expr: BoundExpressions, loop: str, quantity: str, b: Mappin
                                        root, found, certified, tol)
     lp_value = b.get("lp_value")
     if not isinstance(lp_value, (int, float)) or isinstance(lp_value, bool) or \
-            not math.isclose(lp_value, found, rel_tol=_LP_REL, abs_tol=1e-300):
+            lp_value != vertex_value:
         # named after the re-derived fields: a moved witness names found first
         history_diff = history_diff or "lp_value"
-    if not math.isclose(at_coefs, found, rel_tol=_LP_REL, abs_tol=1e-300):
+    # found (|a^T c_mid + b| +- |a|^T r) and the expression at the vertex are one number
+    # evaluated two ways in floats: they agree to the rounding of the terms' magnitude
+    scale = float(np.abs(a) @ np.abs(c)) + abs(b0) if obj.coef_names else abs(b0)
+    if not abs(at_coefs - found) <= _ROUNDING * scale:
         problems.append(("witness", f"the witness's coefficients give {at_coefs:.12g}, "
                          f"not the found value {found:.12g}"))
     if not sign * found <= sign * certified:
@@ -340,13 +358,16 @@ INFORMATIONAL = {
     "brackets.*.*.history[1:-1].certified": "the bound of a refinement step before the last",
     "closure.iterations[*].error": "the message of an iteration that stopped",
 }
-# Where a re-derived number is compared with a tolerance, and why: the witness's
-# coefficients and lp_value come from an interior-point LP (cvxpy, Clarabel) on the
-# found side -- a value the expression takes, not a bound.  No certified bound needs a
-# tolerance: the relaxation's bounds are evaluated from the stored duals in balls and
-# compared exactly (each node's ``bound`` and every number derived from it).
-TOLERANCES = {"brackets.*.*.witness (coefficients)": _LP_REL,
-              "brackets.*.*.lp_value": _LP_REL}
+# Where a re-derived number is compared with a tolerance, and why.  One cross-check
+# only, on the found side: ``found`` (the closed form |a^T c_mid + b| +- |a|^T r) against
+# the expression evaluated at the witness's coefficient vertex -- one number computed two
+# ways in floats, so they agree to the rounding of the terms' magnitude.  The witness's
+# coefficients and ``lp_value`` are that vertex, recomputed and compared exactly; no
+# certified bound needs a tolerance: the relaxation's bounds are evaluated from the
+# stored duals in balls and compared exactly (each node's ``bound`` and every number
+# derived from it).
+TOLERANCES = {"brackets.*.*.witness (found against the expression at the vertex, "
+              "relative to sum |a_i c_i| + |b|)": _ROUNDING}
 # The command's limits on the settings (``ahv-analysis certify``, and ``close``'s defaults).
 _LIMIT_FACTOR = 4.0
 _SURFACE_LIMIT_DEG = (0.0, 90.0)
