@@ -96,6 +96,20 @@ def v_adj_box(envelope: Envelope) -> tuple[float, float]:
     return tuple(envelope.boxes.get("V_adj", (0.0, 0.0)))  # type: ignore[return-value]
 
 
+def sup_beta(k: Mapping[str, Any], loop: str, envelope: Envelope) -> arb:
+    """``sup beta_x`` over the envelope's time interval, an ``arb`` ball's upper end.
+
+    ``beta_x(t) = (w0 - winf) exp(-t / tau) + winf`` (16), with the decay taken over the
+    envelope's ``time_s`` (:meth:`Envelope.decay_box`): over a late time interval the
+    performance function has decayed, and its supremum is that of the interval, not
+    ``beta_x(0)``.
+    """
+    lo, hi = envelope.decay_box(k[f"beta_{loop}_tau"])
+    w0, winf = arb(k[f"beta_{loop}_w0"]), arb(k[f"beta_{loop}_winf"])
+    # beta never exceeds max(w0, winf): the clamp keeps beta(0) exact for [0, inf)
+    return ((w0 - winf) * interval(lo, hi) + winf).abs_upper().min(w0.max(winf))
+
+
 def evaluate(e: Any, envelope: Envelope, expr: BoundExpressions,
              boxes: Mapping[str, Sequence[float]]) -> arb:
     """An expression over the envelope's boxes, coefficients as balls (``arb``)."""
@@ -310,12 +324,7 @@ def implied_boxes(envelope: Envelope, certificate: Certificate, expr: BoundExpre
     (v_lo, v_hi), _ = filter_ranges(v_des0, s.V_cmd, s.filter_zeta, s.filter_omega_n,
                                     window=window)
     V = interval(*boxes["V"])
-    # sup of beta_gamma over the window: it decays from beta(t0) (or rises to winf)
-    # beta (16) = (w0 - winf) decay + winf with decay over the envelope's time interval
-    sup_beta_g = interval(*envelope.decay_box(k["beta_gamma_tau"])).abs_upper() * \
-        (arb(k["beta_gamma_w0"]) - arb(k["beta_gamma_winf"])).abs_upper() + \
-        arb(k["beta_gamma_winf"])
-    sup_beta_g = sup_beta_g.min(arb(k["beta_gamma_w0"]).max(arb(k["beta_gamma_winf"])))
+    sup_beta_g = sup_beta(k, "gamma", envelope)
     e_h0 = arb(abs(float(s.e_h0 if initial_e_h is None else initial_e_h)))
     e_h = (V.abs_upper() * sup_beta_g * arb(b["gamma"]) / arb(s.k_h)).max(e_h0)
     put("h", interval(h_lo, h_hi) + interval(-upper_float(e_h), upper_float(e_h)),
@@ -338,7 +347,7 @@ def implied_boxes(envelope: Envelope, certificate: Certificate, expr: BoundExpre
         put("gamma_ref_dot", rate, "d/dt asin((-k_h e_h + h_ref_dot) / V) (15): e_h_dot = "
             "V (sin gamma - sin gamma_ref) - k_h e_h, h_ref_ddot the filter's range, V_dot "
             "of the plant")
-    beta_v = arb(k["beta_V_w0"]).max(arb(k["beta_V_winf"]))
+    beta_v = sup_beta(k, "V", envelope)
     if "V_adj" in envelope.boxes:
         put("V", interval(v_lo, v_hi) + interval(*v_adj_box(envelope))
             + beta_v * err_box["e_V_nor"], "V_des (filter range) + V_adj + beta_V e_V_nor "
