@@ -109,9 +109,8 @@ LOOP_QUANTITIES = {
 
 def _beta(k, loop, envelope):
     """``sup beta_x`` over the envelope's time interval (16), an ``arb`` ball."""
-    lo, hi = envelope.decay_box(k[f"beta_{loop}_tau"])
-    w0, winf = arb(k[f"beta_{loop}_w0"]), arb(k[f"beta_{loop}_winf"])
-    return ((w0 - winf) * interval(lo, hi) + winf).abs_upper()
+    from ahv_analysis.certify.closure import sup_beta
+    return sup_beta(k, loop, envelope)
 
 
 # the slice's first normalized-error boxes +- rho (the closure widens them to what the
@@ -297,7 +296,8 @@ def tube(base, *, slices: Sequence[float] | None = None, end: float | None = Non
          tolerance: float = 0.01, max_boxes: int = 20000, max_iterations: int = 8,
          surface_limit_deg: float = 30.0, limit_factor: float = 4.0,
          bounding: str = "interval", progress: bool = False,
-         rho: dict | None = None, ratio_max_boxes: int = 100000, stated=None) -> dict:
+         rho: dict | None = None, ratio_max_boxes: int = 100000, stated=None,
+         windows: Sequence | None = None) -> dict:
     """Close every time slice of the flight on its own (module docstring).
 
     Parameters
@@ -317,7 +317,13 @@ def tube(base, *, slices: Sequence[float] | None = None, end: float | None = Non
         Budget of the ratio's branch-and-bound (43) per surface and iteration.
     stated : callable, optional
         ``stated(t0, t1)`` -> the slice's stated boxes (native units); default
-        :func:`stated_boxes` of :data:`STATED_WINDOWS`.
+        :func:`stated_boxes` of ``windows``.
+    windows : sequence of rows, optional
+        The stated windows, rows as :data:`STATED_WINDOWS` (default that table, made
+        for the paper's scenario at +-20 %); for another coefficient box, windows from
+        its own flights (:func:`~ahv_analysis.certify.tube_windows.fly_windows`,
+        :func:`~ahv_analysis.certify.tube_windows.windows_from_flights`).  Not used
+        with ``stated``.
 
     Returns
     -------
@@ -335,7 +341,8 @@ def tube(base, *, slices: Sequence[float] | None = None, end: float | None = Non
         ``e_nor_end`` (the error bounds handed to the next slice);
         ``closed_loops_all`` (loops that close in
         every slice); ``canard_closes`` (``delta_c`` implied inside its limit in every
-        slice); ``wall_time_s``.
+        slice); ``windows`` (the stated windows' rows, file units; ``None`` with
+        ``stated``); ``wall_time_s``.
 
     Raises
     ------
@@ -352,13 +359,20 @@ def tube(base, *, slices: Sequence[float] | None = None, end: float | None = Non
     if not stop > cuts[-1]:
         raise ValueError(f"end = {stop!r} must lie after the last slice start {cuts[-1]!r}")
     bounds = list(zip(cuts, cuts[1:] + [stop]))
+    rows = STATED_WINDOWS if windows is None else tuple(tuple(r) for r in windows)
+    if stated is None:
+        def stated(t0, t1):
+            return stated_boxes(base, t0, t1, rows)
+        used = rows
+    else:
+        used = None
     initial = dict(base.initial)
     eta0 = initial_elastic_state(base)
     e_h0 = None
     out, certs = [], {}
     for index, (t0, t1) in enumerate(bounds):
         t_slice = time.perf_counter()
-        given = stated_boxes(base, t0, t1) if stated is None else dict(stated(t0, t1))
+        given = dict(stated(t0, t1))
         env = slice_envelope(base, t0, t1, initial=initial,
                              rho=DEFAULT_RHO if rho is None else rho, stated=given)
         # the limits of the slice's own first envelope: what the closure's default gives
@@ -433,8 +447,7 @@ def tube(base, *, slices: Sequence[float] | None = None, end: float | None = Non
             nb = bounds[index + 1]
             nxt = slice_envelope(base, *nb, initial=initial,
                                  rho=DEFAULT_RHO if rho is None else rho,
-                                 stated=stated_boxes(base, *nb) if stated is None
-                                 else dict(stated(*nb)))
+                                 stated=dict(stated(*nb)))
             entry["hands_off"] = {
                 q: bool(q in full_implied and nxt.box(q)[0] <= full_implied[q]["box"][0]
                         and full_implied[q]["box"][1] <= nxt.box(q)[1])
@@ -450,4 +463,6 @@ def tube(base, *, slices: Sequence[float] | None = None, end: float | None = Non
     return {"slices": out, "certificates": certs,
             "closed_loops_all": [x for x in LOOP_QUANTITIES if x in every],
             "canard_closes": all(e["canard_within_limit"] for e in out),
+            "windows": None if used is None else [
+                [r[0], r[1]] + [None if b is None else list(b) for b in r[2:]] for r in used],
             "slice_starts": cuts, "end": stop, "wall_time_s": time.perf_counter() - start}

@@ -42,8 +42,16 @@ With ``--close --tube`` (issue 24) the flight is cut into time slices, each clos
 its own (:mod:`ahv_analysis.certify.tube`): ``--json`` prints ``slices`` (per slice
 ``t0``, ``t1``, ``closed``, ``broken_by``, ``closed_loops``, ``canard_within_limit``,
 ``delta_c_implied_deg``, ``hands_off``, ``wall_time_s``), ``closed_loops_all``,
-``canard_closes`` and ``wall_time_s``; ``--out DIR`` writes ``tube.json`` and one
-certificate per slice (``slice-<k>.json``).
+``canard_closes``, ``uncertainty`` (the lift, drag and moment fractions certified),
+``windows_source`` (where the stated ``delta_e``, ``Phi``, ``V_adj`` windows come
+from: ``kind`` ``stored``, ``flights`` with ``runs``, ``seeds``, ``margin``, or
+``file``), ``windows_check`` (``runs``, ``held``, ``fraction_held``,
+``envelope_held``, ``fraction_envelope_held`` of the other flights, or ``null``) and
+``wall_time_s``; ``--out DIR`` writes ``tube.json`` (also ``windows``, the rows, and
+the check's ``exits``) and one certificate per slice (``slice-<k>.json``).
+``--windows-from N`` states the windows from N flights of the envelope's own box,
+``--uncertainty PCT`` sets that box (``docs/certificate-tube.md``, "Windows from
+flights").
 
 Exit status: 0 certified (and, with ``--from-run``, every bound dominates the run);
 1 a bound does not dominate what the run observed; 2 refused input (a bad envelope,
@@ -57,6 +65,7 @@ certificate that ``--out FILE`` writes.
 """
 
 import json
+import math
 import os
 import time
 from pathlib import Path
@@ -106,6 +115,24 @@ def add_arguments(parser):
                              "(envelopes from the command filters' range over each slice "
                              "and the governors); --out DIR gets tube.json and one "
                              "certificate per slice")
+    parser.add_argument("--uncertainty", type=float, default=None, metavar="PCT",
+                        help="set the envelope's lift, drag and moment groups to +-PCT "
+                             "percent (default: the envelope's own)")
+    parser.add_argument("--windows-from", type=int, default=0, metavar="N",
+                        help="with --tube: state the delta_e, Phi and V_adj windows from N "
+                             "flights of the envelope's coefficient box (seeds 1..N, fast "
+                             "path) widened by --windows-margin (default 0: the stored "
+                             "windows, made at +-20 %%)")
+    parser.add_argument("--windows", metavar="FILE",
+                        help="with --tube: the stated windows from FILE (the `windows` "
+                             "rows of a previous tube.json)")
+    parser.add_argument("--windows-margin", type=float, default=0.2, metavar="F",
+                        help="with --windows-from: relative widening of each window on "
+                             "each side (default 0.2)")
+    parser.add_argument("--windows-check", type=int, default=None, metavar="M",
+                        help="with --tube: fly M other draws (seeds 1001..1000+M) and "
+                             "report how many stay inside the windows and the envelope "
+                             "(default 50 with --windows-from, else 0)")
     parser.add_argument("--fly-runs", type=int, default=4, metavar="N",
                         help="with --search: Monte Carlo runs (fast path) of the best "
                              "setting at the largest uncertainty level, held against its "
@@ -165,9 +192,17 @@ def run(args):
             raise ValueError("--tube needs --close")
         if args.search or args.from_run:
             raise ValueError("--tube does not combine with --search or --from-run")
+    windows = _windows_arguments(args)
+    if args.uncertainty is not None and not (math.isfinite(args.uncertainty)
+                                             and 0.0 <= args.uncertainty < 100.0):
+        raise ValueError(f"--uncertainty {args.uncertainty!r}: must be a percentage in "
+                         "[0, 100)")
     envelope = load_envelope(args.envelope) if args.envelope else default_envelope()
+    if args.uncertainty is not None:
+        envelope = envelope.replace(uncertainty={g: args.uncertainty / 100.0
+                                                 for g in ("lift", "drag", "moment")})
     if args.tube:
-        return _tube(args, envelope, start)
+        return _tube(args, envelope, start, windows)
     if args.search:
         return _search(args, envelope, start)
 
@@ -264,7 +299,91 @@ def _is_certificate(path):
     return isinstance(data, dict) and all(k in data for k in _CERTIFICATE_KEYS)
 
 
-def _tube(args, envelope, start):
+def _windows_arguments(args):
+    """Check the --windows* flags before any work; the rows of ``--windows FILE``."""
+    from ahv_analysis.certify.tube_windows import windows_from_json
+
+    used = [f for f, v in (("--windows-from", args.windows_from), ("--windows", args.windows),
+                           ("--windows-check", args.windows_check)) if v]
+    if used and not args.tube:
+        raise ValueError(f"{used[0]} needs --close --tube")
+    if args.windows_from < 0 or args.windows_from > 1000:
+        raise ValueError(f"--windows-from {args.windows_from!r}: must be in [0, 1000] (the "
+                         "check flies seeds from 1001)")
+    if args.windows_from and args.windows:
+        raise ValueError("--windows-from and --windows exclude each other")
+    if not (math.isfinite(args.windows_margin) and args.windows_margin >= 0.0):
+        raise ValueError(f"--windows-margin {args.windows_margin!r}: must be a finite "
+                         "number >= 0")
+    if args.windows_check is not None and args.windows_check < 0:
+        raise ValueError(f"--windows-check {args.windows_check!r}: must be >= 0")
+    if not args.windows:
+        return None
+    path = Path(args.windows)
+    try:
+        data = json.loads(path.read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise ValueError(f"--windows {args.windows!r}: not a readable JSON file ({exc})") \
+            from exc
+    if isinstance(data, dict) and "windows" in data:
+        data = data["windows"]
+    return windows_from_json(data, origin=f"--windows {args.windows!r}")
+
+
+def _tube_windows(args, envelope, windows):
+    """The stated windows, their source and their check on other flights."""
+    from ahv_analysis.certify.tube import STATED_WINDOWS
+    from ahv_analysis.certify.tube_windows import (
+        fly_windows,
+        windows_from_flights,
+        windows_held,
+        windows_to_json,
+    )
+    from ahv_analysis.progress import progress_bar
+
+    uncertainty = {g: float(envelope.uncertainty.get(g, 0.0))
+                   for g in ("lift", "drag", "moment")}
+
+    def flights(seeds, desc, trace):
+        with progress_bar(total=len(seeds), desc=desc, unit="run",
+                          enabled=not args.no_progress) as bar:
+            return fly_windows(envelope, seeds, trace=trace,
+                               progress=lambda done, total: bar.update(1))
+
+    if args.windows_from:
+        seeds = list(range(1, args.windows_from + 1))
+        rows = windows_from_flights(flights(seeds, "flights for the windows", False),
+                                    margin=args.windows_margin)
+        source = {"kind": "flights", "runs": len(seeds), "seeds": [seeds[0], seeds[-1]],
+                  "margin": args.windows_margin, "uncertainty": uncertainty,
+                  "engine": "fast"}
+    elif windows is not None:
+        rows = windows
+        source = {"kind": "file", "file": str(args.windows)}
+    else:
+        rows = STATED_WINDOWS
+        source = {"kind": "stored", "uncertainty": {"lift": 0.2, "drag": 0.2,
+                                                    "moment": 0.2}}
+    count = args.windows_check if args.windows_check is not None else \
+        (50 if args.windows_from else 0)
+    check = None
+    if count:
+        seeds = list(range(1001, 1001 + count))
+        seen = flights(seeds, "flights checking the windows", True)
+        held = windows_held(rows, seen)
+        env_held = sum(f["envelope"]["respected"] for f in seen)
+        check = {"runs": count, "seeds": [seeds[0], seeds[-1]], "held": held["held"],
+                 "fraction_held": held["fraction_held"],
+                 "exits": [{"seed": f["seed"], **r["first_exit"]}
+                           for f, r in zip(seen, held["runs"]) if not r["held"]],
+                 "envelope_held": env_held, "fraction_envelope_held": env_held / count,
+                 "envelope_exits": [{"seed": f["seed"], **f["envelope"]["first_exit"]}
+                                    for f in seen if not f["envelope"]["respected"]]}
+    return rows, {"windows": windows_to_json(rows), "windows_source": source,
+                  "windows_check": check}
+
+
+def _tube(args, envelope, start, windows=None):
     """``--close --tube``: :func:`ahv_analysis.certify.tube.tube`, per slice verdicts.
 
     ``--out DIR`` (a folder, written atomically) gets ``tube.json`` (the summary below
@@ -279,10 +398,12 @@ def _tube(args, envelope, start):
     from ahv_analysis.outputs import owned_output
 
     def compute():
-        return tube(envelope, tolerance=args.tolerance, max_boxes=args.max_boxes,
-                    max_iterations=args.max_iterations,
-                    surface_limit_deg=args.surface_limit_deg, bounding=args.bounding,
-                    progress=not args.no_progress)
+        rows, about = _tube_windows(args, envelope, windows)
+        result = tube(envelope, tolerance=args.tolerance, max_boxes=args.max_boxes,
+                      max_iterations=args.max_iterations,
+                      surface_limit_deg=args.surface_limit_deg, bounding=args.bounding,
+                      progress=not args.no_progress, windows=rows)
+        return {**result, **about}
 
     keys = ("t0", "t1", "closed", "broken_by", "closed_loops", "canard_within_limit",
             "delta_c_implied_deg", "hands_off", "wall_time_s")
@@ -299,7 +420,15 @@ def _tube(args, envelope, start):
         result["wall_time_s"] = time.perf_counter() - start
     summary = {"slices": [{k: s[k] for k in keys} for s in result["slices"]],
                "closed_loops_all": result["closed_loops_all"],
-               "canard_closes": result["canard_closes"], "wall_time_s": result["wall_time_s"]}
+               "canard_closes": result["canard_closes"],
+               "uncertainty": {g: float(envelope.uncertainty.get(g, 0.0))
+                               for g in ("lift", "drag", "moment")},
+               "windows_source": result["windows_source"],
+               "windows_check": None if result["windows_check"] is None else {
+                   k: result["windows_check"][k] for k in (
+                       "runs", "held", "fraction_held", "envelope_held",
+                       "fraction_envelope_held")},
+               "wall_time_s": result["wall_time_s"]}
     if args.json:
         print(json.dumps(_jsonable(summary), indent=2))
     else:
@@ -309,6 +438,10 @@ def _tube(args, envelope, start):
                   + ("closed" if s["closed"] else f"broken by {b['quantity']}")
                   + f"; loops that close: {', '.join(s['closed_loops']) or 'none'}; "
                   f"delta_c implied +-{max(map(abs, s['delta_c_implied_deg'] or [0])):.1f} deg")
+        check = summary["windows_check"]
+        if check is not None:
+            print(f"windows ({result['windows_source']['kind']}) held by {check['held']} of "
+                  f"{check['runs']} other flights, the envelope by {check['envelope_held']}")
         print(f"closed in every slice: {', '.join(summary['closed_loops_all']) or 'none'}; "
               f"canard within its limit everywhere: {summary['canard_closes']}; "
               f"{summary['wall_time_s']:.0f} s")
