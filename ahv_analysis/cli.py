@@ -112,6 +112,18 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print(f"ahv-analysis {args.command}: interrupted", file=sys.stderr)
         return status.INTERRUPTED
+    except SystemError as exc:
+        # a signal that arrives while compiled code (numba) calls back into Python is
+        # re-raised by it as a SystemError caused by the interrupt: still an interrupt
+        cause = _interrupt_in(exc)
+        if isinstance(cause, status.Terminated):
+            print(f"ahv-analysis {args.command}: terminated (SIGTERM)", file=sys.stderr)
+            return status.TERMINATED
+        if cause is not None:
+            print(f"ahv-analysis {args.command}: interrupted", file=sys.stderr)
+            return status.INTERRUPTED
+        traceback.print_exc()
+        return status.INTERNAL
     except Exception:
         traceback.print_exc()
         return status.INTERNAL
@@ -120,6 +132,18 @@ def main(argv: list[str] | None = None) -> int:
             import signal
 
             signal.signal(signal.SIGTERM, previous)
+
+
+def _interrupt_in(exc: BaseException) -> KeyboardInterrupt | None:
+    """The ``KeyboardInterrupt`` (or :class:`~status.Terminated`) behind ``exc``, if any."""
+    seen: set[int] = set()
+    current: BaseException | None = exc
+    while current is not None and id(current) not in seen:
+        if isinstance(current, KeyboardInterrupt):
+            return current
+        seen.add(id(current))
+        current = current.__cause__ or current.__context__
+    return None
 
 
 def _short(exc: object, limit: int = 2000) -> str:

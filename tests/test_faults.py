@@ -1034,6 +1034,30 @@ def test_help_states_the_exit_statuses(capsys):
         assert re.search(rf"(^|\s){code}\s", text), code
 
 
+@pytest.mark.parametrize("cause, code, said", [
+    (status.Terminated(), status.TERMINATED, "terminated (SIGTERM)"),
+    (KeyboardInterrupt(), status.INTERRUPTED, "interrupted"),
+    (None, status.INTERNAL, "Traceback"),
+])
+def test_an_interrupt_inside_compiled_code_is_an_interrupt(cause, code, said, monkeypatch,
+                                                           capsys):
+    # numba re-raises a signal that arrives while its compiled integrator calls back
+    # into Python as a SystemError whose __cause__ is the interrupt (seen on
+    # `certify --close --tube --windows-from` under SIGTERM, 2026-12-24): the command
+    # must exit as interrupted, not with a traceback and exit 70
+    from ahv_analysis.commands import trim as trim_command
+
+    def raising(args):
+        error = SystemError("CPUDispatcher(<function integrate>) returned a result with "
+                            "an exception set")
+        if cause is None:
+            raise error
+        raise error from cause
+    monkeypatch.setattr(trim_command, "run", raising)
+    assert main(["trim"]) == code
+    assert said in capsys.readouterr().err
+
+
 # ---------------------------------------------------------------------------------
 # 3, 6. Schedulers: none, not Dask, no worker, workers lost; loopback only
 # ---------------------------------------------------------------------------------

@@ -320,7 +320,8 @@ class Objective:
         return -max(0.0, -up, -down)
 
 
-def coefficient_vertex(objective, point):
+def coefficient_vertex(objective: "Objective",
+                       point: ArrayLike) -> tuple[float, dict[str, float], str]:
     """The coefficient worst case at fixed states, in closed form (no solver).
 
     ``f = a^T c + b`` is affine in the coefficients, so its worst case over the
