@@ -182,10 +182,24 @@ def test_sup_beta_over_a_late_interval_is_the_closed_form():
     (["--close", "--tube", "--windows-margin", "-0.5"], "--windows-margin -0.5"),
     (["--close", "--tube", "--windows-check", "-2"], "--windows-check -2"),
     (["--uncertainty", "120"], "--uncertainty 120"),
+    (["--recheck", "c.json", "--uncertainty", "10"], "--recheck does not combine with "
+                                                     "--uncertainty"),
 ])
 def test_window_options_refused_before_work(argv, message, capsys):
     assert main(["certify", "--no-progress"] + argv) == 2
     assert message in capsys.readouterr().err
+
+
+def test_a_windows_file_with_a_bad_row_is_refused_before_work(tmp_path, capsys):
+    # a tube.json whose windows table has a Phi box upside down: exit 2, the row named
+    path = tmp_path / "tube.json"
+    path.write_text(json.dumps({"windows": [[0.0, 0.05, None, None, [-3.0, 1.0]],
+                                            [0.05, 1.0, [7.6, 24.4], [0.6, 0.3],
+                                             [-120.0, 1.0]]]}))
+    assert main(["certify", "--close", "--tube", "--no-progress", "--windows",
+                 str(path)]) == 2
+    err = capsys.readouterr().err
+    assert "row 1 Phi" in err and str(path) in err
 
 
 def test_the_tube_closes_every_loop_but_pitch_at_15_percent(tmp_path, capsys):

@@ -155,6 +155,12 @@ def run(args):
 
     start = time.perf_counter()
     if args.recheck:
+        given = [f for f, v in (("--uncertainty", args.uncertainty is not None),
+                                ("--envelope", args.envelope), ("--close", args.close))
+                 if v]
+        if given:
+            raise ValueError(f"--recheck does not combine with {given[0]}: a certificate "
+                             "is re-checked on the envelope and settings it holds")
         result = recheck_certificate(args.recheck)
         if args.json:
             print(json.dumps({"ok": result.ok, "first_difference": result.first_difference,
