@@ -155,6 +155,30 @@ def test_windows_from_the_21_flights_redo_the_stored_windows():
         assert mine[4][1] == stored[4][1] == 1.0
 
 
+def test_a_flight_that_cannot_be_flown_is_outside_and_states_no_window(monkeypatch):
+    # seed 2's flight raises (as a domain error would): it is kept as a mission that did
+    # not complete, the windows come from seed 1 alone, and the check counts it outside
+    import ahv_analysis.simulation.run as run_module
+    from ahv_analysis.certify.hypothesis import load_envelope
+    from ahv_analysis.certify.tube_windows import fly_windows
+
+    real = run_module.fly
+
+    def fly(scenario, **kwargs):
+        if scenario.seed == 2:
+            raise ValueError("math domain error")
+        return real(scenario, **kwargs)
+    monkeypatch.setattr(run_module, "fly", fly)
+    env = load_envelope("ahv_analysis/certify/data/consistent-start.toml")
+    flights = fly_windows(env, [1, 2], trace=True)
+    assert flights[1]["completed"] is False and "math domain error" in flights[1]["error"]
+    assert flights[1]["envelope"]["respected"] is False
+    rows = windows_from_flights(flights)
+    assert rows == windows_from_flights(flights[:1])
+    held = windows_held(rows, flights)
+    assert held["held"] == 1 and held["runs"][1]["first_exit"]["quantity"] == "not completed"
+
+
 def test_sup_beta_over_a_late_interval_is_the_closed_form():
     from ahv_analysis.certify.closure import sup_beta
     from ahv_analysis.certify.hypothesis import default_envelope

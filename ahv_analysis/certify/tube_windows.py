@@ -278,7 +278,9 @@ def fly_windows(envelope: Any, seeds: Iterable[int], *,
     -------
     list of dict
         :func:`flight_windows` of each run, with its ``seed``; with ``trace`` also
-        ``envelope`` ``{"respected", "first_exit"}``.
+        ``envelope`` ``{"respected", "first_exit"}``.  A run that raises (a domain
+        error, a failed start) gets no windows (``rows`` all ``None``), ``completed``
+        false and its ``error``.
     """
     from ahv_analysis.certify.hypothesis_trace import trace as trace_run
     from ahv_analysis.simulation.run import fly
@@ -287,7 +289,19 @@ def fly_windows(envelope: Any, seeds: Iterable[int], *,
     rows = _check_rows(rows)
     out = []
     for i, seed in enumerate(seeds):
-        run = fly(scenario_of(envelope, seed), engine="fast")
+        try:
+            run = fly(scenario_of(envelope, seed), engine="fast")
+        except (ArithmeticError, RuntimeError, ValueError) as exc:
+            # a flight that cannot be flown is a mission that did not complete: it
+            # states no window and is outside every window it is checked against
+            out.append({"seed": seed, "rows": [None] * len(rows), "completed": False,
+                        "stop_s": None, "error": f"{type(exc).__name__}: {exc}",
+                        **({"envelope": {"respected": False, "first_exit": {
+                            "time_s": None, "box": "not flown", "value": None,
+                            "limit": None}}} if trace else {})})
+            if progress is not None:
+                progress(i + 1, len(seeds))
+            continue
         entry = {"seed": seed, **flight_windows(run, rows)}
         if trace:
             check = trace_run(envelope, run)
