@@ -12,7 +12,8 @@ from hypothesis import strategies as st
 from flint import arb
 
 from ahv_analysis.certify import chain
-from ahv_analysis.certify.bounds import Objective, bracket, coefficient_worst_case_lp
+from ahv_analysis.certify.bounds import Objective, bracket
+from ahv_analysis.certify.worst_case import coefficient_worst_case_lp
 from ahv_analysis.certify.certificate import Certificate
 from ahv_analysis.certify.compute import _boxes, certify
 from ahv_analysis.certify.flight_check import check_run, compare_with_run
@@ -174,7 +175,7 @@ def test_coefficient_vertex_matches_the_lp(loop, sense):
     the vertex also equals the objective's own closed form ``|a^T c_mid + b| +- |a|^T r``
     to float rounding, and lies in the box.
     """
-    from ahv_analysis.certify.bounds import coefficient_vertex
+    from ahv_analysis.certify.worst_case import coefficient_vertex
 
     expr = derive_expressions()
     boxes, coefs, fractions = _boxes(expr, default_envelope())

@@ -7,11 +7,13 @@ uncertain coefficients at fixed states, ``f = a(x)^T c + b(x)``.  Two sides:
     A value the expression really takes, so a lower bound of ``|f|max`` and an upper
     bound of ``|g|min``.  Over the coefficient box at fixed states the worst case is a
     linear program, ``max_c |a^T c + b| = |a^T c_mid + b| + |a|^T r``, whose optimum is a
-    vertex of the box in closed form (:func:`coefficient_vertex`); the state search
+    vertex of the box in closed form
+    (:func:`~ahv_analysis.certify.worst_case.coefficient_vertex`); the state search
     samples the vertices and seeded random points of the state box, polishes the best
     ones by bounded local optimisation (L-BFGS-B), and records the vertex at the
     witness (its coefficients and ``lp_value``), so that a re-check recomputes both
-    exactly.  :func:`coefficient_worst_case_lp` solves the same LP with cvxpy
+    exactly.  :func:`~ahv_analysis.certify.worst_case.coefficient_worst_case_lp` solves
+    the same LP with cvxpy
     (Clarabel, named; HiGHS would print a banner on stdout, which corrupts ``--json``
     output): the tests' independent cross-check of the vertex.
 
@@ -42,7 +44,6 @@ import math
 from collections.abc import Iterable, Mapping, Sequence
 from typing import Any
 
-import cvxpy as cp
 import numpy as np
 import scipy.optimize
 import sympy as sp
@@ -51,12 +52,12 @@ from numpy.typing import ArrayLike, NDArray
 
 from ahv_analysis.certify.interval import (compile_arb, compile_numpy, interval,
                                            lower_float, upper_float)
+from ahv_analysis.certify.worst_case import coefficient_vertex
 from ahv_analysis.progress import progress_bar
 
 __all__ = ["BOUNDING", "Objective", "Bracket", "bracket", "search", "branch_and_bound",
-           "replay_tree", "coefficient_vertex", "coefficient_worst_case_lp", "LP_SOLVER"]
+           "replay_tree"]
 
-LP_SOLVER = cp.CLARABEL
 BOUNDING = ("interval", "relaxation", "both")
 
 
@@ -320,74 +321,6 @@ class Objective:
         return -max(0.0, -up, -down)
 
 
-def coefficient_vertex(objective: "Objective",
-                       point: ArrayLike) -> tuple[float, dict[str, float], str]:
-    """The coefficient worst case at fixed states, in closed form (no solver).
-
-    ``f = a^T c + b`` is affine in the coefficients, so its worst case over the
-    coefficient box is a vertex: for ``max |f|``, ``c = c_mid + s sign(a) r`` with
-    ``s = sign(a^T c_mid + b)``; for ``min |f|``, ``c = c_mid - s sign(a) r`` when that
-    keeps the sign of ``f``, else the point of that segment where ``f = 0`` (clipped into
-    the box).  The coefficients lie in the box exactly, and the same floats give the
-    same vertex in a re-check, so the witness is compared exactly
-    (:func:`coefficient_worst_case_lp` solves the same problem as an LP, the
-    independent cross-check of the tests).
-
-    Returns
-    -------
-    tuple
-        ``(value, coefficients, status)``: ``|a^T c + b|`` at the vertex, the vertex by
-        coefficient name, ``"optimal"`` (``"none"`` without coefficients).
-    """
-    a, b = objective.affine_parts(point)
-    if not objective.coef_names:
-        return abs(b), {}, "none"
-    nominal = float(a @ objective.c_mid + b)
-    s = 1.0 if nominal >= 0.0 else -1.0
-    step = np.sign(a) * objective.c_rad
-    if objective.sense == "max_abs":
-        c = objective.c_mid + s * step
-    else:
-        spread = float(np.abs(a) @ objective.c_rad)
-        t = 1.0 if spread <= abs(nominal) else abs(nominal) / spread
-        c = objective.c_mid - s * t * step
-    c = np.clip(c, objective.c_lo, objective.c_hi)
-    value = abs(sum(float(ai) * float(ci) for ai, ci in zip(a, c)) + float(b))
-    return value, dict(zip(objective.coef_names, map(float, c))), "optimal"
-
-
-def coefficient_worst_case_lp(objective, point):
-    """The LP of the coefficient worst case at fixed states, solved with cvxpy and Clarabel.
-
-    Returns
-    -------
-    tuple
-        ``(value, coefficients, status)``: ``max |a^T c + b|`` (or ``min``) over the
-        box, the maximising coefficient vector, and the solver status.
-    """
-    a, b = objective.affine_parts(point)
-    if not objective.coef_names:
-        return abs(b), {}, "none"
-    c = cp.Variable(len(a))
-    cons = [c >= objective.c_lo, c <= objective.c_hi]
-    expr = a @ c + b
-    if objective.sense == "max_abs":
-        best = None
-        for sign in (1.0, -1.0):
-            prob = cp.Problem(cp.Maximize(sign * expr), cons)
-            prob.solve(solver=LP_SOLVER)
-            if best is None or prob.value > best[0]:
-                best = (float(prob.value), np.array(c.value, dtype=float), prob.status)
-    else:
-        # min |a^T c + b| = min s.t. -s <= a^T c + b <= s
-        s = cp.Variable()
-        prob = cp.Problem(cp.Minimize(s), cons + [expr <= s, -expr <= s])
-        prob.solve(solver=LP_SOLVER)
-        best = (float(prob.value), np.array(c.value, dtype=float), prob.status)
-    value, vec, status = best
-    return value, dict(zip(objective.coef_names, map(float, vec))), status
-
-
 def search(objective, *, seed=0, n_random=4000, n_polish=6):
     """Found side: vertices, seeded random points and local polishing.
 
@@ -603,7 +536,7 @@ def bracket(objective: Objective, *, tolerance: float = 0.01, max_boxes: int = 2
     """Search, then branch-and-bound, then the coefficient vertex at the witness.
 
     Returns a :class:`Bracket`; its ``lp_value`` is the expression at the witness's
-    coefficient vertex (:func:`coefficient_vertex`).
+    coefficient vertex (:func:`~ahv_analysis.certify.worst_case.coefficient_vertex`).
     """
     score, point = search(objective, seed=seed)
     bb = branch_and_bound(objective, score, point, tolerance=tolerance, max_boxes=max_boxes,

@@ -38,7 +38,8 @@ from flint import arb
 
 from ahv_analysis.certify import chain
 from ahv_analysis.controllers import performance
-from ahv_analysis.certify.bounds import LP_SOLVER, Bracket, Objective, bracket
+from ahv_analysis.certify.bounds import Bracket, Objective, bracket
+from ahv_analysis.certify.relaxation import LP_SOLVER
 from ahv_analysis.certify.certificate import LOOPS, Certificate, _jsonable
 from ahv_analysis.certify.hypothesis import Envelope
 from ahv_analysis.certify.interval import compile_arb, interval, upper_float

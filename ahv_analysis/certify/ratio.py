@@ -34,7 +34,8 @@ import math
 import numpy as np
 from flint import arb
 
-from ahv_analysis.certify.bounds import Objective, branch_and_bound, coefficient_vertex, search
+from ahv_analysis.certify.bounds import Objective, branch_and_bound, search
+from ahv_analysis.certify.worst_case import coefficient_vertex
 from ahv_analysis.certify.interval import interval, upper_float
 
 __all__ = ["RatioObjective", "ratio_bracket", "envelope_boxes", "surface_ratios"]

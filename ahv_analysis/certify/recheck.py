@@ -18,15 +18,9 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from ahv_analysis.certify import closure as _closure
-from ahv_analysis.certify.bounds import (
-    BOUNDING,
-    LP_SOLVER,
-    Bracket,
-    Objective,
-    _gap,
-    coefficient_vertex,
-    replay_tree,
-)
+from ahv_analysis.certify.bounds import BOUNDING, Bracket, Objective, _gap, replay_tree
+from ahv_analysis.certify.relaxation import LP_SOLVER
+from ahv_analysis.certify.worst_case import coefficient_vertex
 from ahv_analysis.certify.certificate import (LOOPS, Certificate, _first_difference,
                                               _jsonable, _MISSING)
 from ahv_analysis.certify.compute import METHOD
