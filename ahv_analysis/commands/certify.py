@@ -81,6 +81,8 @@ NOT_DOMINATED = status.NOT_DOMINATED
 RECHECK_FAILED = status.RECHECK_FAILED
 
 _CERTIFICATE_KEYS = ("envelope", "brackets", "chain", "assumptions", "method")
+# the coefficient groups --uncertainty sets (the paper's draw: aerodynamics only)
+_AERO_GROUPS = ("lift", "drag", "moment")
 
 
 def add_arguments(parser):
@@ -206,7 +208,7 @@ def run(args):
     envelope = load_envelope(args.envelope) if args.envelope else default_envelope()
     if args.uncertainty is not None:
         envelope = envelope.replace(uncertainty={g: args.uncertainty / 100.0
-                                                 for g in ("lift", "drag", "moment")})
+                                                 for g in _AERO_GROUPS})
     if args.tube:
         return _tube(args, envelope, start, windows)
     if args.search:
@@ -336,6 +338,11 @@ def _windows_arguments(args):
     return windows_from_json(data, origin=f"--windows {args.windows!r}")
 
 
+def _aero_fractions(envelope):
+    """The envelope's lift, drag and moment fractions (what ``--uncertainty`` sets)."""
+    return {g: float(envelope.uncertainty.get(g, 0.0)) for g in _AERO_GROUPS}
+
+
 def _tube_windows(args, envelope, windows):
     """The stated windows, their source and their check on other flights."""
     from ahv_analysis.certify.tube import STATED_WINDOWS
@@ -347,8 +354,7 @@ def _tube_windows(args, envelope, windows):
     )
     from ahv_analysis.progress import progress_bar
 
-    uncertainty = {g: float(envelope.uncertainty.get(g, 0.0))
-                   for g in ("lift", "drag", "moment")}
+    uncertainty = _aero_fractions(envelope)
 
     def flights(seeds, desc, trace):
         with progress_bar(total=len(seeds), desc=desc, unit="run",
@@ -427,8 +433,7 @@ def _tube(args, envelope, start, windows=None):
     summary = {"slices": [{k: s[k] for k in keys} for s in result["slices"]],
                "closed_loops_all": result["closed_loops_all"],
                "canard_closes": result["canard_closes"],
-               "uncertainty": {g: float(envelope.uncertainty.get(g, 0.0))
-                               for g in ("lift", "drag", "moment")},
+               "uncertainty": _aero_fractions(envelope),
                "windows_source": result["windows_source"],
                "windows_check": None if result["windows_check"] is None else {
                    k: result["windows_check"][k] for k in (
