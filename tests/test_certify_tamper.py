@@ -137,15 +137,20 @@ PLAIN = {
 }
 
 
-@pytest.mark.parametrize("name", list(PLAIN))
-def test_plain_tamper_is_refused(plain, name):
-    edit, field = PLAIN[name]
-    data = copy.deepcopy(plain)
+def _assert_tamper_refused(certificate, edit, field):
+    """``edit`` a copy of ``certificate``: the re-check fails, first at ``field``
+    (``None``: any field)."""
+    data = copy.deepcopy(certificate)
     edit(data)
     result = recheck_certificate(data)
     assert not result.ok
     if field is not None:
         assert result.first_difference == field
+
+
+@pytest.mark.parametrize("name", list(PLAIN))
+def test_plain_tamper_is_refused(plain, name):
+    _assert_tamper_refused(plain, *PLAIN[name])
 
 
 def test_old_interval_certificate_without_duals_rechecks(plain):
@@ -246,11 +251,8 @@ CLOSED = {
 @pytest.mark.parametrize("name", list(CLOSED))
 def test_closure_tamper_is_refused(closed, name):
     edit, field = CLOSED[name]
-    data = copy.deepcopy(closed)
-    edit(data)
-    result = recheck_certificate(data)
-    assert not result.ok
-    assert result.first_difference == field
+    assert field is not None
+    _assert_tamper_refused(closed, edit, field)
 
 
 def test_cli_statuses(plain, tmp_path, capsys):
@@ -355,11 +357,8 @@ RELAXED = {
 @pytest.mark.parametrize("name", list(RELAXED))
 def test_relaxed_tamper_is_refused(relaxed, no_lp_solver, name):
     edit, field = RELAXED[name]
-    data = copy.deepcopy(relaxed)
-    edit(data)
-    result = recheck_certificate(data)
-    assert not result.ok
-    assert result.first_difference == field
+    assert field is not None
+    _assert_tamper_refused(relaxed, edit, field)
 
 
 def test_duals_missing_says_why(relaxed):
